@@ -1,0 +1,225 @@
+"""The dynamic complementarity-free contact model, eqs. (1)–(9) of the paper, in pure JAX.
+
+Velocities are v = [v_o (6: linear in world, angular in body frame, as MuJoCo's free joint),
+v_r (7 joints)]. With Q = blkdiag(M_o/h², K_v/h) and b = [τ_o + M_o v_o/h; K_v u] (eq. 3),
+
+    β = max(−h K (J̃ Q⁻¹ b + φ̃) − D J̃ Q⁻¹ b / h, 0)              (8)
+    v⁺ = Q⁻¹ b / h + Q⁻¹ J̃ᵀ β / h²                                (9)
+
+and the pose is integrated semi-implicitly with v⁺ (quaternions on the unit sphere).
+
+K and D. Taken literally (scalars times I) the paper's K = 0.55, D = 0.15 depend on its
+implementation's units; here the gains are built from the rows' coupling A = J̃ Q⁻¹ J̃ᵀ
+(:func:`contact_gains`) so that their parameters are dimensionless:
+
+* ``"rowsum"`` (default): K = κ / Σ_s |A_rs|, D = d h² / Σ_s |A_rs|. Each row's correction is
+  normalised by everything that moves with it (the other rows of the same cone, the other
+  contacts of the same face, duplicated contacts), so one κ means "close the fraction κ of the
+  predicted penetration in one step" whatever the number of contacts.
+* ``"diagonal"``: K = κ / A_rr, D = d h² / A_rr (each row's own effective mass).
+* ``"literal"``: K = κ I, D = d I, the paper's form.
+"""
+
+import jax
+import jax.numpy as jnp
+
+from cfjax._pytree import pytree_dataclass, static
+from cfjax.contacts import Contacts
+from cfjax.rotations import quat_integrate
+from cfjax.scene import KV
+
+GRAVITY = (0.0, 0.0, -9.81)
+SCALINGS = ("rowsum", "diagonal", "literal")
+
+
+@pytree_dataclass
+class Params:
+    """Model parameters.
+
+    Attributes:
+      h: time step (s).
+      K_v: joint velocity-impedance gain of eq. (1), N m s/rad (scalar: times I). The default
+        is the plant's velocity-actuator gains: with h K_v ≫ the arm's inertia, eq. (1) is the
+        quasi-static response of that controller. (The paper's 0.5 makes the arm yield ~1 rad/s
+        under a 0.1 kg object here.)
+      kappa: stiffness κ (dimensionless unless ``scaling="literal"``).
+      damping: damping d (dimensionless unless ``scaling="literal"``).
+      smoothing: None for the exact max; s > 0 for softplus(s x)/s (differentiable).
+      scaling: how K and D are built, one of :data:`SCALINGS`.
+    """
+
+    h: float = 0.02
+    K_v: tuple = tuple(KV)
+    kappa: float = 2.0
+    damping: float = 0.5
+    smoothing: float | None = static(None)
+    scaling: str = static("rowsum")
+
+
+@pytree_dataclass
+class Body:
+    """The object's inertial data: mass (kg), principal inertia (3,) (kg m²), gravity (3,) (m/s²)."""
+
+    mass: jax.Array
+    inertia: jax.Array
+    gravity: jax.Array
+
+    @staticmethod
+    def of(scene, gravity=GRAVITY) -> "Body":
+        return Body(jnp.asarray(scene.mass), jnp.asarray(scene.inertia), jnp.asarray(gravity, dtype=float))
+
+    def M(self):
+        """(6,) diagonal of the object's mass matrix in free-joint coordinates."""
+        return jnp.concatenate([jnp.full(3, self.mass), self.inertia])
+
+    def tau(self, v_o):
+        """(6,) non-contact generalised force: gravity and −ω × Iω (body frame)."""
+        w = v_o[3:]
+        return jnp.concatenate([self.mass * self.gravity, -jnp.cross(w, self.inertia * w)])
+
+
+@pytree_dataclass
+class State:
+    """System state.
+
+    Attributes:
+      q_o: (7,) object position (m) and unit quaternion (w, x, y, z) of its centre-of-mass frame.
+      v_o: (6,) object linear velocity (world, m/s) and angular velocity (body, rad/s).
+      q_r: (7,) joint positions (rad).
+      v_r: (7,) joint velocities (rad/s).
+    """
+
+    q_o: jax.Array
+    v_o: jax.Array
+    q_r: jax.Array
+    v_r: jax.Array
+
+    @staticmethod
+    def from_mujoco(qpos, qvel) -> "State":
+        """From MuJoCo's qpos (14: arm, object) and qvel (13: arm, object)."""
+        return State(q_o=qpos[..., 7:14], v_o=qvel[..., 7:13], q_r=qpos[..., :7], v_r=qvel[..., :7])
+
+    def qpos(self):
+        return jnp.concatenate([self.q_r, self.q_o], axis=-1)
+
+    def qvel(self):
+        return jnp.concatenate([self.v_r, self.v_o], axis=-1)
+
+
+def _as_matrix_or_vector(x, n):
+    x = jnp.asarray(x, dtype=float)
+    return jnp.full(n, x) if x.ndim == 0 else x
+
+
+def _apply(G, x):
+    """G x for G a scalar, a diagonal (vector) or a matrix."""
+    return G @ x if jnp.ndim(G) == 2 else G * x
+
+
+def assemble_Q_b(M_o, tau_o, v_o, K_v, u, h):
+    """Q (13, 13) and b (13,) of eq. (3).
+
+    Args:
+      M_o: (6, 6) or (6,) diagonal object mass matrix; tau_o: (6,) non-contact force;
+      v_o: (6,) object velocity; K_v: scalar, (7,) or (7, 7) impedance gain; u: (7,) joint
+      velocity command (rad/s); h: time step (s).
+    """
+    M = jnp.asarray(M_o, dtype=float)
+    M = jnp.diag(M) if M.ndim == 1 else M
+    Kv = _as_matrix_or_vector(K_v, u.shape[0])
+    Kv = jnp.diag(Kv) if Kv.ndim == 1 else Kv
+    n_o, n_r = M.shape[0], Kv.shape[0]
+    Q = jnp.zeros((n_o + n_r, n_o + n_r)).at[:n_o, :n_o].set(M / h**2).at[n_o:, n_o:].set(Kv / h)
+    b = jnp.concatenate([tau_o + M @ v_o / h, Kv @ u])
+    return Q, b
+
+
+def _resolve(qinv, b, J, phi, h, K, D, smoothing):
+    """Eqs. (8)–(9) with ``qinv(x) = Q⁻¹ x``. Returns (v⁺, β)."""
+    free = qinv(b)
+    Jf = J @ free
+    x = -h * _apply(K, Jf + phi) - _apply(D, Jf / h)
+    beta = jax.nn.relu(x) if smoothing is None else jax.nn.softplus(smoothing * x) / smoothing
+    return free / h + qinv(J.T @ beta) / h**2, beta
+
+
+def next_velocity(Q, b, J, phi, *, h, K, D, smoothing=None):
+    """v⁺ of eq. (9), computed literally with the K and D given.
+
+    Args:
+      Q: (n, n) matrix or (n,) diagonal; b: (n,); J: (R, n) J̃; phi: (R,) φ̃ (m); h: time step (s);
+      K, D: scalars (times I), (R,) diagonals or (R, R) matrices; smoothing: None for the exact
+      max, s > 0 for softplus(s x)/s.
+    """
+    Q = jnp.asarray(Q)
+    qinv = (lambda x: x / Q) if Q.ndim == 1 else (lambda x: jnp.linalg.solve(Q, x))
+    return _resolve(qinv, b, J, phi, h, K, D, smoothing)[0]
+
+
+def q_diag(params: Params, body: Body, n_r: int = 7):
+    """(13,) diagonal of Q."""
+    Kv = _as_matrix_or_vector(params.K_v, n_r)
+    return jnp.concatenate([body.M() / params.h**2, Kv / params.h])
+
+
+def contact_gains(params: Params, J, Qd):
+    """K and D (each (R,) diagonal, or scalars for ``"literal"``) for J̃ (R, 13) and Q's diagonal."""
+    if params.scaling == "literal":
+        return jnp.asarray(params.kappa), jnp.asarray(params.damping)
+    A = (J / Qd) @ J.T
+    scale = jnp.abs(A).sum(axis=1) if params.scaling == "rowsum" else jnp.diagonal(A)
+    inv = jnp.where(scale > 0, 1.0 / jnp.where(scale > 0, scale, 1.0), 0.0)
+    return params.kappa * inv, params.damping * params.h**2 * inv
+
+
+def step(params: Params, body: Body, state: State, u, contacts: Contacts) -> State:
+    """One step of length h: the state after commanding joint velocities ``u`` (7,)."""
+    Qd = q_diag(params, body)
+    K, D = contact_gains(params, contacts.J, Qd)
+    return _step(params, body, Qd, K, D, state, u, contacts.J, contacts.phi)
+
+
+def _step(params, body, Qd, K, D, state, u, J, phi):
+    h = params.h
+    b = jnp.concatenate([body.tau(state.v_o) + body.M() * state.v_o / h, Qd[6:] * h * u])
+    v, _ = _resolve(lambda x: x / Qd, b, J, phi, h, K, D, params.smoothing)
+    v_o, v_r = v[:6], v[6:]
+    q_o = jnp.concatenate([state.q_o[:3] + h * v_o[:3], quat_integrate(state.q_o[3:], v_o[3:], h)])
+    return State(q_o=q_o, v_o=v_o, q_r=state.q_r + h * v_r, v_r=v_r)
+
+
+def rollout(params: Params, body: Body, state: State, us, contacts: Contacts, update_phi: bool = False):
+    """Roll out commands ``us`` (H, 7) with contacts frozen at ``state`` (the paper's planning model).
+
+    With ``update_phi`` the distances follow the predicted motion to first order,
+    φ_i ← φ_i + h J_n,i v⁺, while J̃ stays frozen. Returns the states after each step (stacked, H).
+    """
+    Qd = q_diag(params, body)
+    K, D = contact_gains(params, contacts.J, Qd)
+    n_d = contacts.n_d
+
+    def f(carry, u):
+        s, phi = carry
+        s2 = _step(params, body, Qd, K, D, s, u, contacts.J, phi)
+        if update_phi:
+            v = jnp.concatenate([s2.v_o, s2.v_r])
+            phi = phi + jnp.repeat(params.h * (contacts.normal @ v), n_d)
+        return (s2, phi), s2
+
+    _, traj = jax.lax.scan(f, (state, contacts.phi), us)
+    return traj
+
+
+def check_state(state: State) -> State:
+    """Validate a concrete (host) state: shapes, finite values, a unit quaternion (renormalised
+    when within 1e-3). Raises :class:`cfjax.checks.InvalidInput` naming the bad value."""
+    from cfjax import checks
+
+    q_o = checks.finite("object pose q_o", state.q_o, (7,))
+    quat = checks.unit_quaternion("object quaternion", q_o[3:])
+    return State(
+        q_o=jnp.concatenate([jnp.asarray(q_o[:3]), jnp.asarray(quat)]),
+        v_o=jnp.asarray(checks.finite("object velocity v_o", state.v_o, (6,))),
+        q_r=jnp.asarray(checks.finite("joint positions q_r", state.q_r, (7,))),
+        v_r=jnp.asarray(checks.finite("joint velocities v_r", state.v_r, (7,))),
+    )

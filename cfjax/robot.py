@@ -1,0 +1,89 @@
+"""The Franka Research 3: kinematics from Franka's published (modified) DH parameters, limits, MJCF.
+
+The chain is exact (the controller's Jacobians come from it); link inertias are plausible
+approximations and the geometry is primitive, for looks only (the arm collides with nothing).
+"""
+
+import numpy as np
+
+#: Modified (Craig) DH rows (a_{i-1} [m], d_i [m], alpha_{i-1} [rad]) of joints 1..7.
+DH = (
+    (0.0, 0.333, 0.0),
+    (0.0, 0.0, -np.pi / 2),
+    (0.0, 0.316, np.pi / 2),
+    (0.0825, 0.0, np.pi / 2),
+    (-0.0825, 0.384, -np.pi / 2),
+    (0.0, 0.0, np.pi / 2),
+    (0.088, 0.0, np.pi / 2),
+)
+#: Distance (m) from joint 7's frame to the flange along its z axis.
+FLANGE_D = 0.107
+
+Q_MIN = np.array([-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159])
+Q_MAX = np.array([2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159])
+#: Joint velocity limits (rad/s).
+DQ_MAX = np.array([2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26])
+#: Joint torque limits (N m).
+TAU_MAX = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
+#: Approximate link masses (kg).
+LINK_MASS = (2.74, 2.74, 2.38, 2.38, 2.74, 1.55, 0.54)
+#: The paper's start configuration (rad): the tray is level there.
+Q_REF = np.array([0.11, 1.37, 1.69, -2.02, 1.82, 1.57, 0.24])
+
+
+def _dh(a, d, alpha, theta):
+    ca, sa, ct, st = np.cos(alpha), np.sin(alpha), np.cos(theta), np.sin(theta)
+    return np.array(
+        [
+            [ct, -st, 0, a],
+            [st * ca, ct * ca, -sa, -d * sa],
+            [st * sa, ct * sa, ca, d * ca],
+            [0, 0, 0, 1],
+        ]
+    )
+
+
+def flange_pose(q) -> np.ndarray:
+    """(4, 4) pose of the flange in the base frame at joint angles ``q`` (7,)."""
+    T = np.eye(4)
+    for (a, d, alpha), th in zip(DH, q):
+        T = T @ _dh(a, d, alpha, th)
+    return T @ _dh(0.0, FLANGE_D, 0.0, 0.0)
+
+
+def _fmt(v):
+    return " ".join(f"{x:.10g}" for x in np.ravel(v))
+
+
+def mjcf_chain(tray_xml: str, kv: np.ndarray) -> tuple[str, str]:
+    """MJCF for the arm: (worldbody fragment, actuator fragment).
+
+    ``tray_xml`` is placed in the flange frame. The arm is gravity-compensated and driven by
+    velocity actuators ``kv`` (N m s/rad), ctrl clipped to :data:`DQ_MAX`.
+    """
+    body, close = [], []
+    for i, (a, d, alpha) in enumerate(DH):
+        pos = (a, -d * np.sin(alpha), d * np.cos(alpha))
+        quat = (np.cos(alpha / 2), np.sin(alpha / 2), 0.0, 0.0)
+        m = LINK_MASS[i]
+        body.append(
+            f'<body name="link{i + 1}" pos="{_fmt(pos)}" quat="{_fmt(quat)}" gravcomp="1">'
+            f'<inertial pos="0 0 0" mass="{m}" diaginertia="{_fmt([0.01 * m, 0.01 * m, 0.005 * m])}"/>'
+            f'<joint name="joint{i + 1}" axis="0 0 1" range="{Q_MIN[i]} {Q_MAX[i]}" damping="0.1" armature="0.1"/>'
+            f'<geom class="link" fromto="0 0 -0.06 0 0 0.06"/>'
+        )
+        close.append("</body>")
+    flange = f'<body name="flange" pos="0 0 {FLANGE_D}" gravcomp="1">{tray_xml}</body>'
+    world = (
+        '<body name="base"><geom class="link" type="cylinder" size="0.08 0.05" pos="0 0 0.05"/>'
+        + "".join(body)
+        + flange
+        + "".join(close)
+        + "</body>"
+    )
+    act = "".join(
+        f'<velocity name="v{i + 1}" joint="joint{i + 1}" kv="{kv[i]}" ctrlrange="{-DQ_MAX[i]} {DQ_MAX[i]}" '
+        f'forcerange="{-TAU_MAX[i]} {TAU_MAX[i]}" forcelimited="true"/>'
+        for i in range(7)
+    )
+    return world, act

@@ -1,0 +1,221 @@
+"""The on-palm scene: an FR3 with a flat tray on its flange, one free object, a floor.
+
+cfjax writes the MJCF itself; users pick an object by name (``cube``, ``duck``, ``teapot``) or
+give a mesh path and a mass. The object's body frame is put at its centre of mass with its
+principal axes, so its mass matrix in MuJoCo's free-joint coordinates is the constant
+``diag(m, m, m, I1, I2, I3)`` that the contact model uses.
+"""
+
+import dataclasses
+import os
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from cfjax import robot
+from cfjax.checks import InvalidInput, finite, one_of, positive
+
+#: The paper's reference object position (m): the cube's centre when resting at the tray's centre.
+P_REF = np.array([0.1, 0.55, 0.623])
+#: Side (m) of the cube: 0.1 kg with inertia m s²/6 = 2e-4 kg m² (Table II).
+CUBE_SIDE = float(np.sqrt(6 * 2e-4 / 0.1))
+TRAY_HALF = (0.15, 0.15, 0.005)
+FRICTION = 0.6
+#: Velocity-actuator gains (N m s/rad) of the arm's impedance controller.
+KV = np.array([300.0, 300.0, 300.0, 300.0, 60.0, 60.0, 60.0])
+#: Vertex cap of mesh collision hulls (MJX's convex collider slows with hull size).
+MAX_HULL_VERT = 32
+
+BUILTIN_MESHES = {"duck": ("contactdb/rubber_duck.stl", 0.2), "teapot": ("contactdb/teapot.stl", 0.1)}
+OBJECTS = ("cube", *BUILTIN_MESHES)
+
+
+def asset_dir(path: str | os.PathLike | None = None) -> Path:
+    """Folder of the external meshes: ``path``, else ``$CFJAX_ASSETS``, else ``../shared/assets``.
+
+    The last is looked for beside the source checkout and beside the working directory.
+    """
+    if path is not None:
+        return Path(path)
+    if os.environ.get("CFJAX_ASSETS"):
+        return Path(os.environ["CFJAX_ASSETS"])
+    for root in (Path(__file__).resolve().parents[1], Path.cwd()):
+        cand = root.parent / "shared" / "assets"
+        if cand.is_dir():
+            return cand
+    return Path("../shared/assets")
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectSpec:
+    """An object to manipulate: a box (``half_size``, m) or a mesh file, and its mass (kg)."""
+
+    name: str
+    mass: float
+    half_size: tuple | None = None
+    mesh: Path | None = None
+
+    def geom_xml(self) -> str:
+        if self.mesh is None:
+            return f'type="box" size="{robot._fmt(self.half_size)}"'
+        return 'type="mesh" mesh="object"'
+
+    def asset_xml(self) -> str:
+        if self.mesh is None:
+            return ""
+        return f'<mesh name="object" file="{self.mesh}" maxhullvert="{MAX_HULL_VERT}"/>'
+
+
+def get_object(name: str, mass: float | None = None, assets: str | os.PathLike | None = None) -> ObjectSpec:
+    """The object ``name`` (``cube``, ``duck``, ``teapot``) or a mesh at path ``name`` with ``mass`` (kg)."""
+    if mass is not None:
+        mass = positive("mass", mass)
+    if name == "cube":
+        return ObjectSpec("cube", mass or 0.1, half_size=(CUBE_SIDE / 2,) * 3)
+    if name in BUILTIN_MESHES:
+        rel, default_mass = BUILTIN_MESHES[name]
+        path = asset_dir(assets) / rel
+        if not path.is_file():
+            raise InvalidInput(
+                f"mesh for {name!r} not found at {path}; set CFJAX_ASSETS (or pass assets=) to the folder holding {rel}"
+            )
+        return ObjectSpec(name, mass or default_mass, mesh=path)
+    path = Path(name)
+    if path.suffix.lower() in (".stl", ".obj", ".msh"):
+        if not path.is_file():
+            raise InvalidInput(f"mesh file {str(path)!r} does not exist")
+        if mass is None:
+            raise InvalidInput(f"a mesh object ({path}) needs a mass in kg (--mass)")
+        return ObjectSpec(path.stem, mass, mesh=path.resolve())
+    one_of("object", name, [*OBJECTS, "PATH.stl|.obj"])
+    raise AssertionError  # unreachable
+
+
+@dataclasses.dataclass(frozen=True)
+class Scene:
+    """Compiled models and the constants the controller needs.
+
+    Attributes:
+      obj: the object.
+      plant: the MuJoCo model (simulator and collision detector).
+      mass: object mass (kg); inertia: (3,) principal inertia (kg m²).
+      q_up: (4,) object orientation that shows the mesh as in its file (identity for the cube).
+      p_ref: (3,) object centre when resting upright at the tray's centre at ``q_ref`` (m).
+      q_ref: (7,) the arm's start configuration (rad).
+      tray_top: height of the tray's surface at ``q_ref`` (m).
+    """
+
+    obj: ObjectSpec
+    plant: mujoco.MjModel
+    mass: float
+    inertia: np.ndarray
+    q_up: np.ndarray
+    p_ref: np.ndarray
+    q_ref: np.ndarray
+    tray_top: float
+
+    @property
+    def object_body(self) -> int:
+        return self.plant.body("object").id
+
+    @property
+    def tray_body(self) -> int:
+        return self.plant.body("tray").id
+
+    @property
+    def object_geom(self) -> int:
+        return self.plant.geom("object").id
+
+    def initial_qpos(self, p=None, quat=None) -> np.ndarray:
+        """(14,) qpos: the arm at ``q_ref``, the object at ``p`` (default ``p_ref``), ``quat`` (default ``q_up``)."""
+        p = self.p_ref if p is None else p
+        quat = self.q_up if quat is None else quat
+        return np.concatenate([self.q_ref, p, quat])
+
+
+def _tray_mount(tray_top: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pose (pos, quat) of the tray in the flange frame that makes it level, axis-aligned with the
+    base and centred under ``P_REF`` (x, y) at ``q_ref``, its top at ``tray_top``."""
+    F = robot.flange_pose(robot.Q_REF)
+    T = np.eye(4)
+    T[:3, 3] = [P_REF[0], P_REF[1], tray_top - TRAY_HALF[2]]
+    M = np.linalg.inv(F) @ T
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, M[:3, :3].ravel())
+    return M[:3, 3], quat
+
+
+def _xml(obj: ObjectSpec, geom_pose=("0 0 0", "1 0 0 0"), tray_top: float = 0.5) -> str:
+    pos, quat = _tray_mount(tray_top)
+    tray = (
+        f'<body name="tray" pos="{robot._fmt(pos)}" quat="{robot._fmt(quat)}" gravcomp="1">'
+        f'<geom name="tray" type="box" size="{robot._fmt(TRAY_HALF)}" mass="0.3" rgba="0.75 0.75 0.8 1" '
+        f'contype="1" conaffinity="0" friction="{FRICTION} 0.005 0.0001"/></body>'
+    )
+    world, act = robot.mjcf_chain(tray, KV)
+    return f"""
+<mujoco model="cfjax_on_palm">
+  <compiler angle="radian" autolimits="true"/>
+  <option timestep="0.002" integrator="implicitfast"><flag multiccd="enable"/></option>
+  <default>
+    <default class="link"><geom type="capsule" size="0.045" contype="0" conaffinity="0" rgba="0.9 0.9 0.9 1" mass="0"/></default>
+  </default>
+  <asset>{obj.asset_xml()}</asset>
+  <visual><global offwidth="640" offheight="480"/></visual>
+  <worldbody>
+    <light pos="0.5 0.5 2" dir="0 0 -1"/>
+    <geom name="floor" type="plane" size="2 2 0.1" rgba="0.3 0.35 0.4 1" contype="1" conaffinity="0" friction="{FRICTION} 0.005 0.0001"/>
+    <camera name="side" pos="1.2 0.05 1.0" xyaxes="-0.38 0.92 0 -0.35 -0.15 0.92"/>
+    {world}
+    <body name="object" pos="0.1 0.55 1.0">
+      <freejoint name="object"/>
+      <geom name="object" {obj.geom_xml()} pos="{geom_pose[0]}" quat="{geom_pose[1]}" mass="{obj.mass}"
+            contype="0" conaffinity="1" friction="{FRICTION} 0.005 0.0001" rgba="0.9 0.5 0.1 1"/>
+    </body>
+  </worldbody>
+  <actuator>{act}</actuator>
+</mujoco>"""
+
+
+def _compile(xml: str, what: str) -> mujoco.MjModel:
+    try:
+        return mujoco.MjModel.from_xml_string(xml)
+    except ValueError as e:
+        raise InvalidInput(f"MuJoCo could not build the scene for {what}: {e}") from e
+
+
+def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, assets=None) -> Scene:
+    """Build the scene for ``obj`` (an :class:`ObjectSpec` or a name/path for :func:`get_object`)."""
+    if not isinstance(obj, ObjectSpec):
+        obj = get_object(obj, mass=mass, assets=assets)
+    # Pass 1: where MuJoCo puts the object's inertial frame in its body; pass 2 moves the
+    # geom by the inverse so the body frame is the inertial frame.
+    m0 = _compile(_xml(obj), obj.name)
+    b = m0.body("object").id
+    ipos, iquat = m0.body_ipos[b].copy(), m0.body_iquat[b].copy()
+    inv_quat = iquat * np.array([1, -1, -1, -1])
+    R_inv = np.zeros(9)
+    mujoco.mju_quat2Mat(R_inv, inv_quat)
+    geom_pose = (robot._fmt(-R_inv.reshape(3, 3) @ ipos), robot._fmt(inv_quat))
+    mass = float(m0.body_mass[b])
+    inertia = m0.body_inertia[b].copy()
+    if not (mass > 0 and np.all(inertia > 0)):
+        raise InvalidInput(f"object {obj.name!r} has degenerate mass {mass} or inertia {inertia}")
+
+    # Resting height of the centre above the surface, upright (q_up = iquat shows the file's pose).
+    q_up = iquat / np.linalg.norm(iquat)
+    R_up = np.zeros(9)
+    mujoco.mju_quat2Mat(R_up, q_up)
+    if obj.mesh is None:
+        rest = obj.half_size[2]
+    else:
+        mesh = m0.mesh("object")
+        verts = m0.mesh_vert[mesh.vertadr[0] : mesh.vertadr[0] + mesh.vertnum[0]]
+        # compiled vertices are in the mesh's inertial frame = the body frame after pass 2
+        rest = -np.min((verts @ R_up.reshape(3, 3).T)[:, 2])
+    tray_top = P_REF[2] - CUBE_SIDE / 2
+    p_ref = np.array([P_REF[0], P_REF[1], tray_top + rest])
+
+    plant = _compile(_xml(obj, geom_pose, tray_top), obj.name)
+    return Scene(obj, plant, mass, inertia, q_up, p_ref, robot.Q_REF.copy(), float(tray_top))
