@@ -21,19 +21,21 @@ from tqdm import tqdm
 from cfjax import model, report
 from cfjax.contacts import mjx_contacts
 from cfjax.rotations import quat_angle
-from cfjax.scene import KV, build_scene
+from cfjax.scene import build_scene
 from cfjax.sim import Plant
 
 H = 0.02
 AHEAD = 10
 GRID = [
     ("literal (paper) K=0.55 D=0.15 Kv=0.5", model.Params(h=H, K_v=0.5, kappa=0.55, damping=0.15, scaling="literal")),
-    ("diagonal k=0.1375 d=0", model.Params(h=H, K_v=tuple(KV), kappa=0.1375, damping=0.0, scaling="diagonal")),
-    ("diagonal k=0.3 d=0", model.Params(h=H, K_v=tuple(KV), kappa=0.3, damping=0.0, scaling="diagonal")),
-    ("rowsum k=1 d=0.5", model.Params(h=H, K_v=tuple(KV), kappa=1.0, damping=0.5, scaling="rowsum")),
-    ("rowsum k=2 d=0", model.Params(h=H, K_v=tuple(KV), kappa=2.0, damping=0.0, scaling="rowsum")),
-    ("rowsum k=2 d=0.5", model.Params(h=H, K_v=tuple(KV), kappa=2.0, damping=0.5, scaling="rowsum")),
-    ("rowsum k=2 d=0.5 Kv=0.5", model.Params(h=H, K_v=0.5, kappa=2.0, damping=0.5, scaling="rowsum")),
+    ("diagonal k=0.1375 d=0", model.Params(h=H, kappa=0.1375, damping=0.0, scaling="diagonal")),
+    ("diagonal k=0.3 d=0", model.Params(h=H, kappa=0.3, damping=0.0, scaling="diagonal")),
+    ("rowsum k=1 d=0", model.Params(h=H, kappa=1.0, damping=0.0)),
+    ("rowsum k=1 d=0.5", model.Params(h=H, kappa=1.0, damping=0.5)),
+    ("rowsum k=2 d=0", model.Params(h=H, kappa=2.0, damping=0.0)),
+    ("rowsum k=2 d=0.5", model.Params(h=H, kappa=2.0, damping=0.5)),
+    ("rowsum k=3 d=0", model.Params(h=H, kappa=3.0, damping=0.0)),
+    ("rowsum k=2 d=0 Kv=0.5", model.Params(h=H, K_v=0.5, kappa=2.0, damping=0.0)),
 ]
 
 

@@ -1,16 +1,25 @@
 """Contact queries: the fixed-size (φ̃, J̃) the contact model needs, from MuJoCo or MJX.
 
-For each object–tray or object–floor contact i (normal n_i pointing from the tray/floor to the
-object; tangent directions d_ij spaced evenly from the tray's x axis, or the world's for the
-floor) the n_d rows of J̃ are J_n − μ J_d,j of eq. (6), over the velocities
-v = [v_o (6, MuJoCo's free-joint order: linear world, angular body), v_r (7 joints)], with
-J = J_object(p_i) − J_environment(p_i): a row is positive while the contact separates.
+For each contact i (normal n_i pointing from the tray or floor to the object; tangents d_ij
+spaced evenly from the tray's x axis, or the world's for the floor) the n_d rows of J̃ are
+J_n − μ J_d,j of eq. (6), over v = [v_o (6, MuJoCo's free-joint order: linear world, angular
+body), v_r (7 joints)], with J = J_object(p_i) − J_environment(p_i): a row is positive while
+the contact separates.
 
-Contacts are wanted slightly *before* touching (distance up to ``margin``). MJX supports no
-contact margin for meshes, so both implementations do the same instead: the detector runs with
-the object moved by ``margin`` against the tray's normal, and each reported distance gets
-``margin·(n·z_tray)`` back (exact for contacts on the tray's face, whose normal is z_tray).
-Jacobians are taken at the true configuration.
+Where contacts come from:
+
+* the tray's top face: every vertex of the object's collision hull (the box's corners) that lies
+  over the face within ``MARGIN`` of it. For a convex hull on a flat face this is the exact
+  support set; collision detectors report only part of it for meshes (MuJoCo's multi-point CCD
+  gave 3 of a duck's 6 base vertices, MJX's collider at most 4), which lets the model tip the
+  object over an edge of the partial support.
+* everything else (the floor, the tray's rim and sides): the collision detector, MuJoCo's
+  ``mj_collision`` or ``mjx.collision``. Contacts are wanted slightly before touching but MJX has no
+  contact margin for meshes, so the detector runs with the object moved by ``MARGIN`` against the
+  tray's normal and each distance gets ``MARGIN (n · z_tray)`` back.
+
+A sliding object in the CF model hovers about h μ |v_t| above the surface; ``MARGIN`` keeps it in
+contact up to |v_t| ≈ MARGIN / (h μ) (2.5 m/s at h = 0.02 s, μ = 0.6).
 
 Contacts are padded to ``n_contacts``: padding rows have J̃ = 0 and φ̃ = :data:`PAD_DIST` and are
 inert in the model. When more are found, the deepest are kept and the rest counted.
@@ -22,11 +31,14 @@ import mujoco
 import numpy as np
 
 from cfjax._pytree import pytree_dataclass, static
-from cfjax.scene import Scene
+from cfjax.rotations import quat_to_mat
+from cfjax.scene import TRAY_THICKNESS, Scene, hull_vertices
 
 PAD_DIST = 1.0
 NV = 13  # object 6 + arm 7
 MARGIN = 0.03
+#: Detector contacts with a normal this close to the tray's are face contacts (found from vertices).
+FACE_COS = 0.99
 
 
 @pytree_dataclass
@@ -38,7 +50,7 @@ class Contacts:
       J: (n_contacts * n_d, 13) J̃ over [v_o, v_r].
       normal: (n_contacts, 13) normal Jacobian J_n of each contact (zero for padding).
       active: (n_contacts,) whether a slot holds a real contact.
-      n_found: contacts the detector reported within the margin (may exceed n_contacts).
+      n_found: contacts found within the margin (may exceed n_contacts).
       n_d: cone faces per contact.
     """
 
@@ -55,15 +67,47 @@ class Contacts:
         return jnp.maximum(self.n_found - self.active.shape[-1], 0)
 
 
-def _reorder(jac):
-    """(…, 13) columns from MuJoCo's qvel order [arm 7, object 6] to the model's [object 6, arm 7]."""
-    return jnp.concatenate([jac[..., 7:13], jac[..., 0:7]], axis=-1)
+def object_vertices(scene: Scene) -> np.ndarray:
+    """(V, 3) vertices of the object's collision hull in its body frame (the box's 8 corners)."""
+    m, g = scene.plant, scene.object_geom
+    if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+        s = m.geom_size[g]
+        return np.array([[x, y, z] for x in (-s[0], s[0]) for y in (-s[1], s[1]) for z in (-s[2], s[2])])
+    return hull_vertices(m, m.geom_dataid[g])
 
 
-def _cone_rows(n, env_xmat, jac_rel, dist, mu, n_d):
+@pytree_dataclass
+class _Frames:
+    """What a detector hands to :func:`_assemble` (one configuration).
+
+    Attributes:
+      obj_pos (3,), obj_R (3, 3): the object's pose. tray_pos (3,), tray_R (3, 3): the tray's.
+      tray_jacp, tray_jacr (3, 7): the tray body's linear (at its origin) and angular Jacobians.
+      det_dist (K,): detector distances in the shifted configuration; det_normal (K, 3) oriented
+      tray/floor → object; det_pos (K, 3); det_on_tray (K,): against the tray (else the floor);
+      det_ok (K,): an object contact.
+    """
+
+    obj_pos: jax.Array
+    obj_R: jax.Array
+    tray_pos: jax.Array
+    tray_R: jax.Array
+    tray_jacp: jax.Array
+    tray_jacr: jax.Array
+    det_dist: jax.Array
+    det_normal: jax.Array
+    det_pos: jax.Array
+    det_on_tray: jax.Array
+    det_ok: jax.Array
+
+
+def _skew(r):
+    return jnp.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+
+
+def _cone_rows(n, ref, jac_rel, dist, mu, n_d):
     """One contact's rows: φ̃ (n_d,), J̃ (n_d, 13), J_n (13,), from its (3, 13) relative Jacobian."""
-    x, y = env_xmat[:, 0], env_xmat[:, 1]
-    ref = jnp.where(jnp.abs(jnp.dot(x, n)) < 0.9, x, y)
+    ref = jnp.where(jnp.abs(jnp.dot(ref[0], n)) < 0.9, ref[0], ref[1])
     t1 = ref - jnp.dot(ref, n) * n
     t1 = t1 / jnp.maximum(jnp.linalg.norm(t1), 1e-12)
     t2 = jnp.cross(n, t1)
@@ -73,88 +117,93 @@ def _cone_rows(n, env_xmat, jac_rel, dist, mu, n_d):
     return jnp.full((n_d,), dist), Jn[None] - mu * (d @ jac_rel), Jn
 
 
-def _from_candidates(dist_shifted, normal, jac_rel, env_xmat, ok, tray_z, n_contacts, mu, n_d):
-    """Padded :class:`Contacts` from detector candidates (shifted by the margin; see module doc).
+def _assemble(f: _Frames, verts, tray_half_xy, n_contacts, mu, n_d) -> Contacts:
+    """Padded :class:`Contacts` from tray-face vertex contacts and detector contacts."""
+    z = f.tray_R[:, 2]
+    # tray face: hull vertices over the face within the margin
+    w = f.obj_pos + verts @ f.obj_R.T
+    local = (w - f.tray_pos) @ f.tray_R
+    v_dist = local[:, 2] - TRAY_THICKNESS / 2
+    v_ok = (v_dist <= MARGIN) & jnp.all(jnp.abs(local[:, :2]) <= tray_half_xy, axis=1)
+    v_point = w - v_dist[:, None] * z
+    # detector: the rest (floor, rim); undo the margin shift
+    d_dist = f.det_dist + MARGIN * (f.det_normal @ z)
+    face = f.det_on_tray & (f.det_normal @ z > FACE_COS)
+    d_ok = f.det_ok & ~face & (d_dist <= MARGIN)
 
-    Args: per candidate k: ``dist_shifted`` (K,), ``normal`` (K, 3) tray/floor → object,
-      ``jac_rel`` (K, 3, 13), ``env_xmat`` (K, 3, 3) orientation of the tray/floor body, ``ok`` (K,)
-      whether it is an object contact within the margin; ``tray_z`` (3,).
-    """
-    # MJX's convex collider repeats a point when it finds fewer than its fixed count: keep one.
-    same = jnp.all(jnp.abs(jac_rel[:, None] - jac_rel[None]) < 1e-9, axis=(2, 3)) & (
-        jnp.abs(dist_shifted[:, None] - dist_shifted[None]) < 1e-9
-    )
-    earlier = jnp.tril(same & ok[None, :], k=-1).any(axis=1)
-    ok = ok & ~earlier
-    n_found = jnp.sum(ok)
-    k = min(n_contacts, dist_shifted.shape[0])
-    _, idx = jax.lax.top_k(jnp.where(ok, -dist_shifted, -jnp.inf), k)
+    dist = jnp.concatenate([v_dist, d_dist])
+    ok = jnp.concatenate([v_ok, d_ok])
+    normal = jnp.concatenate([jnp.broadcast_to(z, v_point.shape), f.det_normal])
+    point = jnp.concatenate([v_point, f.det_pos])
+    on_tray = jnp.concatenate([jnp.ones(len(verts), bool), f.det_on_tray])
+
+    k = min(n_contacts, dist.shape[0])
+    _, idx = jax.lax.top_k(jnp.where(ok, -dist, -jnp.inf), k)
     idx = jnp.concatenate([idx, jnp.repeat(idx[:1], n_contacts - k)])
     valid = ok[idx] & (jnp.arange(n_contacts) < k)
-    n = normal[idx]
-    dist = dist_shifted[idx] + MARGIN * (n @ tray_z)
+
+    def jac_rel(p, tray):
+        r_body = f.obj_R.T @ (p - f.obj_pos)
+        j_obj = jnp.concatenate([jnp.eye(3), -f.obj_R @ _skew(r_body)], axis=1)  # (3, 6)
+        j_tray = f.tray_jacp - _skew(p - f.tray_pos) @ f.tray_jacr  # (3, 7)
+        return jnp.concatenate([j_obj, -jnp.where(tray, j_tray, 0.0)], axis=1)
+
+    jacs = jax.vmap(jac_rel)(point[idx], on_tray[idx])
+    refs = jnp.where(on_tray[idx, None, None], f.tray_R.T[None, :2], jnp.eye(3)[None, :2])
     rows = jax.vmap(_cone_rows, in_axes=(0, 0, 0, 0, None, None))
-    phi, J, Jn = rows(n, env_xmat[idx], jac_rel[idx], dist, mu, n_d)
+    phi, J, Jn = rows(normal[idx], refs, jacs, dist[idx], mu, n_d)
     return Contacts(
         phi=jnp.where(valid[:, None], phi, PAD_DIST).reshape(-1),
         J=jnp.where(valid[:, None, None], J, 0.0).reshape(-1, NV),
         normal=jnp.where(valid[:, None], Jn, 0.0),
         active=valid,
-        n_found=n_found,
+        n_found=jnp.sum(ok),
         n_d=n_d,
     )
 
 
 class MujocoContacts:
-    """Contact queries on the CPU with MuJoCo (``mj_collision`` + ``mj_jac``).
+    """Contact queries on the CPU with MuJoCo (``mj_collision``, ``mj_jacBody``).
 
     ``MujocoContacts(scene)(qpos) -> Contacts`` for ``qpos`` (14,) in MuJoCo order
     [arm 7, object position 3, object quaternion 4].
     """
 
-    #: Detector candidates considered (MuJoCo reports a few per geom pair).
-    MAX_CANDIDATES = 32
+    #: Detector contacts considered (MuJoCo reports a few per geom pair).
+    MAX_DETECTED = 16
 
     def __init__(self, scene: Scene, n_contacts: int = 8, n_d: int = 4, mu: float = 0.6):
         self.scene = scene
         self.data = mujoco.MjData(scene.plant)
-        self._jac = np.zeros((3, scene.plant.nv))
-        self._jac_env = np.zeros((3, scene.plant.nv))
-        self._finish = jax.jit(lambda *a: _from_candidates(*a, n_contacts=n_contacts, mu=mu, n_d=n_d))
+        verts = object_vertices(scene)
+        half = scene.plant.geom_size[scene.plant.geom("tray").id][:2].copy()
+        self._assemble = jax.jit(lambda f: _assemble(f, verts, half, n_contacts, mu, n_d))
+        self._jacp, self._jacr = np.zeros((3, scene.plant.nv)), np.zeros((3, scene.plant.nv))
 
     def __call__(self, qpos) -> Contacts:
         m, d, s = self.scene.plant, self.data, self.scene
         qpos = np.asarray(qpos, dtype=float)
         d.qpos[:] = qpos
         mujoco.mj_kinematics(m, d)
-        tray_z = d.xmat[s.tray_body].reshape(3, 3)[:, 2].copy()
-        d.qpos[7:10] -= MARGIN * tray_z
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_jacBody(m, d, self._jacp, self._jacr, s.tray_body)
+        tray_pos, tray_R = d.xpos[s.tray_body].copy(), d.xmat[s.tray_body].reshape(3, 3).copy()
+        obj_pos, obj_R = d.xpos[s.object_body].copy(), d.xmat[s.object_body].reshape(3, 3).copy()
+        d.qpos[7:10] -= MARGIN * tray_R[:, 2]
         mujoco.mj_kinematics(m, d)
         mujoco.mj_collision(m, d)
-        found = []
-        for c in d.contact[: d.ncon]:
-            if s.object_geom in (c.geom1, c.geom2) and c.dist <= 0:
-                sign = 1.0 if c.geom2 == s.object_geom else -1.0  # MuJoCo's normal: geom1 → geom2
-                env = m.geom_bodyid[c.geom1 if sign > 0 else c.geom2]
-                found.append((c.dist, sign * c.frame[:3], c.pos.copy(), env))
-        found.sort(key=lambda f: f[0])
-        K = self.MAX_CANDIDATES
-        dist, normal = np.ones(K), np.tile([0.0, 0.0, 1.0], (K, 1))
-        jac_rel, env_xmat = np.zeros((K, 3, NV)), np.tile(np.eye(3), (K, 1, 1))
-        ok = np.zeros(K, bool)
-        d.qpos[:] = qpos  # Jacobians at the true configuration
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        for k, (dist_k, n, pos, env) in enumerate(found[:K]):
-            point = pos + 0.5 * MARGIN * tray_z
-            mujoco.mj_jac(m, d, self._jac, None, point, s.object_body)
-            rel = self._jac.copy()
-            if env != 0:
-                mujoco.mj_jac(m, d, self._jac_env, None, point, env)
-                rel -= self._jac_env
-            dist[k], normal[k], jac_rel[k], env_xmat[k], ok[k] = dist_k, n, _reorder(rel), d.xmat[env].reshape(3, 3), True
-        contacts = self._finish(dist, normal, jac_rel, env_xmat, ok, tray_z)
-        return contacts.replace(n_found=jnp.asarray(len(found)))
+        K = self.MAX_DETECTED
+        dist, normal, pos = np.ones(K), np.tile([0.0, 0.0, 1.0], (K, 1)), np.zeros((K, 3))
+        on_tray, ok = np.zeros(K, bool), np.zeros(K, bool)
+        found = [c for c in d.contact[: d.ncon] if s.object_geom in (c.geom1, c.geom2) and c.dist <= 0]
+        for k, c in enumerate(sorted(found, key=lambda c: c.dist)[:K]):
+            sign = 1.0 if c.geom2 == s.object_geom else -1.0  # MuJoCo's normal: geom1 → geom2
+            env = c.geom1 if sign > 0 else c.geom2
+            dist[k], normal[k], pos[k] = c.dist, sign * c.frame[:3], c.pos + 0.5 * MARGIN * tray_R[:, 2]
+            on_tray[k], ok[k] = m.geom_bodyid[env] == s.tray_body, True
+        f = _Frames(obj_pos, obj_R, tray_pos, tray_R, self._jacp[:, :7].copy(), self._jacr[:, :7].copy(),
+                    dist, normal, pos, on_tray, ok)
+        return self._assemble(f)
 
 
 def mjx_contacts(scene: Scene, n_contacts: int = 8, n_d: int = 4, mu: float = 0.6):
@@ -162,27 +211,30 @@ def mjx_contacts(scene: Scene, n_contacts: int = 8, n_d: int = 4, mu: float = 0.
     from mujoco import mjx
 
     m = mjx.put_model(scene.plant)
-    obj_geom, obj_body, tray_body = scene.object_geom, scene.object_body, scene.tray_body
+    verts = object_vertices(scene)
+    half = scene.plant.geom_size[scene.plant.geom("tray").id][:2].copy()
+    obj_geom, tray_body = scene.object_geom, scene.tray_body
     geom_body = jnp.asarray(scene.plant.geom_bodyid)
 
     def query(qpos):
         d = mjx.com_pos(m, mjx.kinematics(m, mjx.make_data(m).replace(qpos=qpos)))
-        tray_z = d.xmat[tray_body][:, 2]
-        shifted = qpos.at[7:10].add(-MARGIN * tray_z)
+        tray_pos, tray_R = d.xpos[tray_body], d.xmat[tray_body]
+        jacp, jacr = mjx.jac(m, d, tray_pos, tray_body)
+        shifted = qpos.at[7:10].add(-MARGIN * tray_R[:, 2])
         c = mjx.collision(m, mjx.kinematics(m, d.replace(qpos=shifted)))._impl.contact
         g1, g2 = c.geom[:, 0], c.geom[:, 1]
-        ok = ((g1 == obj_geom) | (g2 == obj_geom)) & (c.dist <= 0)
         sign = jnp.where(g2 == obj_geom, 1.0, -1.0)
-        env = geom_body[jnp.where(sign > 0, g1, g2)]
-        normal = sign[:, None] * c.frame[:, 0]
-
-        def jac_rel(pos, eb):
-            point = pos + 0.5 * MARGIN * tray_z
-            jo, _ = mjx.jac(m, d, point, obj_body)
-            je, _ = mjx.jac(m, d, point, eb)
-            return _reorder((jo - jnp.where(eb == 0, 0.0, je)).T)
-
-        jacs = jax.vmap(jac_rel)(c.pos, env)
-        return _from_candidates(c.dist, normal, jacs, d.xmat[env], ok, tray_z, n_contacts, mu, n_d)
+        env = jnp.where(sign > 0, g1, g2)
+        # MJX's convex collider repeats a point when it finds fewer than its fixed count
+        same = (jnp.abs(c.pos[:, None] - c.pos[None]).max(-1) < 1e-9) & (jnp.abs(c.dist[:, None] - c.dist[None]) < 1e-9)
+        repeat = jnp.tril(same, k=-1).any(axis=1)
+        f = _Frames(
+            obj_pos=qpos[7:10], obj_R=quat_to_mat(qpos[10:14] / jnp.linalg.norm(qpos[10:14])),
+            tray_pos=tray_pos, tray_R=tray_R, tray_jacp=jacp[:7].T, tray_jacr=jacr[:7].T,
+            det_dist=c.dist, det_normal=sign[:, None] * c.frame[:, 0], det_pos=c.pos + 0.5 * MARGIN * tray_R[:, 2],
+            det_on_tray=geom_body[env] == tray_body,
+            det_ok=((g1 == obj_geom) | (g2 == obj_geom)) & (c.dist <= 0) & ~repeat,
+        )
+        return _assemble(f, verts, half, n_contacts, mu, n_d)
 
     return query

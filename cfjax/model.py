@@ -12,10 +12,10 @@ K and D. Taken literally (scalars times I) the paper's K = 0.55, D = 0.15 depend
 implementation's units; here the gains are built from the rows' coupling A = J̃ Q⁻¹ J̃ᵀ
 (:func:`contact_gains`) so that their parameters are dimensionless:
 
-* ``"rowsum"`` (default): K = κ / Σ_s |A_rs|, D = d h² / Σ_s |A_rs|. Each row's correction is
-  normalised by everything that moves with it (the other rows of the same cone, the other
-  contacts of the same face, duplicated contacts), so one κ means "close the fraction κ of the
-  predicted penetration in one step" whatever the number of contacts.
+* ``"rowsum"`` (default, κ = 2, d = 0): K = κ / Σ_s |A_rs|, D = d h² / Σ_s |A_rs|. Each row's
+  correction is normalised by everything that moves with it (the other rows of the same cone,
+  the other contacts of the same face), so κ does not depend on the number of contacts. Since
+  Σ|A_rs| over-counts the coupling, κ ≈ 2 is about dead-beat: the cube rests 0.4 mm deep.
 * ``"diagonal"``: K = κ / A_rr, D = d h² / A_rr (each row's own effective mass).
 * ``"literal"``: K = κ I, D = d I, the paper's form.
 """
@@ -51,7 +51,7 @@ class Params:
     h: float = 0.02
     K_v: tuple = tuple(KV)
     kappa: float = 2.0
-    damping: float = 0.5
+    damping: float = 0.0
     smoothing: float | None = static(None)
     scaling: str = static("rowsum")
 

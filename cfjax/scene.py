@@ -20,7 +20,9 @@ from cfjax.checks import InvalidInput, finite, one_of, positive
 P_REF = np.array([0.1, 0.55, 0.623])
 #: Side (m) of the cube: 0.1 kg with inertia m s²/6 = 2e-4 kg m² (Table II).
 CUBE_SIDE = float(np.sqrt(6 * 2e-4 / 0.1))
-TRAY_HALF = (0.15, 0.15, 0.005)
+#: Tray side lengths (m) by default, and its thickness (m).
+TRAY_SIZE = (0.3, 0.3)
+TRAY_THICKNESS = 0.01
 FRICTION = 0.6
 #: Velocity-actuator gains (N m s/rad) of the arm's impedance controller.
 KV = np.array([300.0, 300.0, 300.0, 300.0, 60.0, 60.0, 60.0])
@@ -139,18 +141,19 @@ def _tray_mount(tray_top: float) -> tuple[np.ndarray, np.ndarray]:
     base and centred under ``P_REF`` (x, y) at ``q_ref``, its top at ``tray_top``."""
     F = robot.flange_pose(robot.Q_REF)
     T = np.eye(4)
-    T[:3, 3] = [P_REF[0], P_REF[1], tray_top - TRAY_HALF[2]]
+    T[:3, 3] = [P_REF[0], P_REF[1], tray_top - TRAY_THICKNESS / 2]
     M = np.linalg.inv(F) @ T
     quat = np.zeros(4)
     mujoco.mju_mat2Quat(quat, M[:3, :3].ravel())
     return M[:3, 3], quat
 
 
-def _xml(obj: ObjectSpec, geom_pose=("0 0 0", "1 0 0 0"), tray_top: float = 0.5) -> str:
+def _xml(obj: ObjectSpec, geom_pose=("0 0 0", "1 0 0 0"), tray_top: float = 0.5, tray_size=TRAY_SIZE) -> str:
     pos, quat = _tray_mount(tray_top)
+    half = (tray_size[0] / 2, tray_size[1] / 2, TRAY_THICKNESS / 2)
     tray = (
         f'<body name="tray" pos="{robot._fmt(pos)}" quat="{robot._fmt(quat)}" gravcomp="1">'
-        f'<geom name="tray" type="box" size="{robot._fmt(TRAY_HALF)}" mass="0.3" rgba="0.75 0.75 0.8 1" '
+        f'<geom name="tray" type="box" size="{robot._fmt(half)}" mass="0.3" rgba="0.75 0.75 0.8 1" '
         f'contype="1" conaffinity="0" friction="{FRICTION} 0.005 0.0001"/></body>'
     )
     world, act = robot.mjcf_chain(tray, KV)
@@ -178,6 +181,14 @@ def _xml(obj: ObjectSpec, geom_pose=("0 0 0", "1 0 0 0"), tray_top: float = 0.5)
 </mujoco>"""
 
 
+def hull_vertices(model: mujoco.MjModel, mesh: int = 0) -> np.ndarray:
+    """(n, 3) vertices of the collision hull of ``mesh`` (what MuJoCo and MJX collide with)."""
+    adr = model.mesh_graphadr[mesh]
+    numvert = model.mesh_graph[adr]
+    ids = model.mesh_graph[adr + 2 + numvert : adr + 2 + 2 * numvert]  # after vert_edgeadr
+    return model.mesh_vert[model.mesh_vertadr[mesh] + ids]
+
+
 def _compile(xml: str, what: str) -> mujoco.MjModel:
     try:
         return mujoco.MjModel.from_xml_string(xml)
@@ -185,8 +196,10 @@ def _compile(xml: str, what: str) -> mujoco.MjModel:
         raise InvalidInput(f"MuJoCo could not build the scene for {what}: {e}") from e
 
 
-def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, assets=None) -> Scene:
-    """Build the scene for ``obj`` (an :class:`ObjectSpec` or a name/path for :func:`get_object`)."""
+def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, assets=None, tray_size=TRAY_SIZE) -> Scene:
+    """Build the scene for ``obj`` (an :class:`ObjectSpec` or a name/path for :func:`get_object`)
+    on a tray of ``tray_size`` (x, y side lengths, m)."""
+    tray_size = tuple(positive("tray side", v) for v in tray_size)
     if not isinstance(obj, ObjectSpec):
         obj = get_object(obj, mass=mass, assets=assets)
     # Pass 1: where MuJoCo puts the object's inertial frame in its body; pass 2 moves the
@@ -210,12 +223,10 @@ def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, as
     if obj.mesh is None:
         rest = obj.half_size[2]
     else:
-        mesh = m0.mesh("object")
-        verts = m0.mesh_vert[mesh.vertadr[0] : mesh.vertadr[0] + mesh.vertnum[0]]
         # compiled vertices are in the mesh's inertial frame = the body frame after pass 2
-        rest = -np.min((verts @ R_up.reshape(3, 3).T)[:, 2])
+        rest = -np.min((hull_vertices(m0) @ R_up.reshape(3, 3).T)[:, 2])
     tray_top = P_REF[2] - CUBE_SIDE / 2
     p_ref = np.array([P_REF[0], P_REF[1], tray_top + rest])
 
-    plant = _compile(_xml(obj, geom_pose, tray_top), obj.name)
+    plant = _compile(_xml(obj, geom_pose, tray_top, tray_size), obj.name)
     return Scene(obj, plant, mass, inertia, q_up, p_ref, robot.Q_REF.copy(), float(tray_top))

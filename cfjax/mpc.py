@@ -1,0 +1,69 @@
+"""The contact-implicit MPC: plan over the CF model with contacts frozen at the current state."""
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+
+from cfjax import model, robot
+from cfjax.contacts import Contacts
+from cfjax.optimizers import Optimizer, PlanState, Problem, hybrid
+from cfjax.tasks import Task
+
+#: Softplus sharpness of the smooth model used for gradients (in units of 1/β).
+GRADIENT_SMOOTHING = 1e4
+
+
+def horizon_cost(params, body, task: Task, state: model.State, contacts: Contacts, plan, update_phi=False):
+    """Σ_t c(x_t, u_t) + V_T(x_H) of eq. (10) for ``plan`` (H, 7) from ``state``."""
+    traj = model.rollout(params, body, state, plan, contacts, update_phi=update_phi)
+    prev = jax.tree.map(lambda s0, tr: jnp.concatenate([s0[None], tr[:-1]]), state, traj)
+    running = jax.vmap(task.running_cost)(prev, plan).sum()
+    last = jax.tree.map(lambda a: a[-1], traj)
+    return running + task.terminal_cost(last, plan[-1])
+
+
+@dataclasses.dataclass(frozen=True)
+class MPC:
+    """Receding-horizon planner.
+
+    Attributes:
+      params: the planning model. body: the object's inertia. optimizer: see cfjax.optimizers.
+      horizon: H steps of ``params.h``. limit: (7,) command bound (rad/s), the FR3's by default.
+      update_phi: follow contact distances to first order along the horizon (J̃ stays frozen).
+    """
+
+    params: model.Params
+    body: model.Body
+    optimizer: Optimizer = dataclasses.field(default_factory=hybrid)
+    horizon: int = 6
+    limit: tuple = tuple(robot.DQ_MAX)
+    update_phi: bool = False
+
+    def init(self, key) -> PlanState:
+        return self.optimizer.init(key, self.horizon)
+
+    @functools.cached_property
+    def plan(self):
+        """jit-compiled ``plan(plan_state, state, contacts, task) -> (u, plan_state, info)``.
+
+        ``u`` (7,) is the first command, finite and within ``limit`` (zero if the optimizer failed);
+        ``info`` holds the plan's predicted cost and ``ok``.
+        """
+        limit = jnp.asarray(self.limit)
+        smooth = self.params.replace(smoothing=GRADIENT_SMOOTHING)
+
+        def plan(ps: PlanState, state: model.State, contacts: Contacts, task: Task):
+            cost = functools.partial(horizon_cost, self.params, self.body, task, state, contacts,
+                                     update_phi=self.update_phi)
+            smooth_cost = functools.partial(horizon_cost, smooth, self.body, task, state, contacts,
+                                            update_phi=self.update_phi)
+            warm = jnp.concatenate([ps.plan[1:], ps.plan[-1:]])  # shift the last solution by one step
+            ps, c = self.optimizer.update(ps.replace(plan=warm), Problem(cost, smooth_cost, limit))
+            ok = jnp.isfinite(c) & jnp.all(jnp.isfinite(ps.plan))
+            ps = ps.replace(plan=jnp.where(ok, ps.plan, 0.0))
+            u = jnp.clip(ps.plan[0], -limit, limit)
+            return u, ps, {"cost": c, "ok": ok}
+
+        return jax.jit(plan)

@@ -1,0 +1,116 @@
+"""Optimizers over command sequences, in the style of optax: ``init`` and ``update`` over pytrees.
+
+Each optimizer is a pair of pure functions. ``init(key, horizon) -> PlanState``;
+``update(state, problem) -> (state, cost)`` improves ``state.plan`` (H, 7) for ``problem`` and
+carries the PRNG key, so a plan is a pure function of its inputs and jit-compiles once.
+
+* :func:`mppi`: sampling (model predictive path integral), rollouts in parallel with ``vmap``;
+* :func:`gradient`: gradient descent through the smooth model with an optax optimizer;
+* :func:`hybrid`: sampling to find the basin, then gradient steps to refine it.
+"""
+
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from cfjax._pytree import pytree_dataclass
+
+OPTIMIZERS = ("mppi", "gradient", "hybrid")
+
+
+@pytree_dataclass
+class PlanState:
+    """plan: (H, 7) joint-velocity commands (rad/s); key: the PRNG key."""
+
+    plan: jax.Array
+    key: jax.Array
+
+
+class Problem(NamedTuple):
+    """cost(plan) -> scalar (exact model); smooth_cost: the same with the smooth model, for
+    gradients; limit: (7,) |u| bound (rad/s)."""
+
+    cost: Callable
+    smooth_cost: Callable
+    limit: jax.Array
+
+
+class Optimizer(NamedTuple):
+    init: Callable
+    update: Callable
+
+
+def _init(key, horizon, n_u=7):
+    return PlanState(plan=jnp.zeros((horizon, n_u)), key=key)
+
+
+#: Per-joint sampling std (rad/s): small on the arm's joints, large on joint 7, which turns the
+#: tray in its plane (the sliding and twisting motions).
+NOISE = (0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.6)
+
+
+def mppi(n_samples: int = 512, n_iters: int = 2, noise=NOISE, temperature: float = 0.3) -> Optimizer:
+    """MPPI. ``noise``: (7,) per-joint sampling std (rad/s); ``temperature``: relative to the
+    spread of sampled costs (weights exp(−(c − c_min) / (T (c_mean − c_min))))."""
+    sigma = jnp.asarray(noise)
+
+    def update(state: PlanState, problem: Problem):
+        def iteration(plan, key):
+            eps = jax.random.normal(key, (n_samples, *plan.shape)) * sigma
+            eps = eps.at[0].set(0.0)  # keep the current plan among the samples
+            samples = jnp.clip(plan + eps, -problem.limit, problem.limit)
+            costs = jax.vmap(problem.cost)(samples)
+            costs = jnp.where(jnp.isfinite(costs), costs, jnp.inf)
+            c_min = costs.min()
+            scale = temperature * (jnp.mean(jnp.where(jnp.isfinite(costs), costs, c_min)) - c_min) + 1e-12
+            w = jax.nn.softmax(-(costs - c_min) / scale)
+            return jnp.tensordot(w, samples, axes=1), c_min
+
+        key, *keys = jax.random.split(state.key, n_iters + 1)
+        plan, _ = jax.lax.scan(iteration, state.plan, jnp.stack(keys))
+        return PlanState(plan=plan, key=key), problem.cost(plan)
+
+    return Optimizer(_init, update)
+
+
+def gradient(n_steps: int = 10, optimizer: optax.GradientTransformation | None = None) -> Optimizer:
+    """Gradient descent on ``problem.smooth_cost`` (default optax.adam(0.05)), clipped to the limits."""
+    opt = optimizer or optax.adam(0.05)
+
+    def update(state: PlanState, problem: Problem):
+        def step(carry, _):
+            plan, opt_state = carry
+            g = jax.grad(problem.smooth_cost)(plan)
+            g = jnp.where(jnp.isfinite(g), g, 0.0)
+            updates, opt_state = opt.update(g, opt_state, plan)
+            plan = jnp.clip(optax.apply_updates(plan, updates), -problem.limit, problem.limit)
+            return (plan, opt_state), None
+
+        (plan, _), _ = jax.lax.scan(step, (state.plan, opt.init(state.plan)), None, length=n_steps)
+        return state.replace(plan=plan), problem.cost(plan)
+
+    return Optimizer(_init, update)
+
+
+def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None) -> Optimizer:
+    """Sampling, then gradient refinement; keeps the refined plan only where it lowers the exact cost."""
+    sampler = sampler or mppi()
+    refiner = refiner or gradient(n_steps=5)
+
+    def update(state: PlanState, problem: Problem):
+        state, c_sampled = sampler.update(state, problem)
+        refined, c_refined = refiner.update(state, problem)
+        better = c_refined < c_sampled
+        plan = jnp.where(better, refined.plan, state.plan)
+        return state.replace(plan=plan), jnp.minimum(c_refined, c_sampled)
+
+    return Optimizer(_init, update)
+
+
+def by_name(name: str, **kw) -> Optimizer:
+    from cfjax import checks
+
+    checks.one_of("optimizer", name, OPTIMIZERS)
+    return {"mppi": mppi, "gradient": gradient, "hybrid": hybrid}[name](**kw)

@@ -1,0 +1,110 @@
+"""Tasks: what the MPC optimises (eqs. 11–12), as data: references and weights, per task and object.
+
+A :class:`Task` is a pytree, so a batch of tasks (different targets) is a batch of arrays.
+"""
+
+import numpy as np
+import jax.numpy as jnp
+
+from cfjax import checks
+from cfjax._pytree import pytree_dataclass
+from cfjax.model import State
+from cfjax.rotations import axis_angle, quat_distance, quat_mul
+
+#: Named targets: a rotation of the initial orientation about a base-frame axis (axis, degrees).
+TARGETS = {
+    "z+90": ((0, 0, 1), 90.0), "z-90": ((0, 0, 1), -90.0), "z180": ((0, 0, 1), 180.0),
+    "x+90": ((1, 0, 0), 90.0), "x-90": ((1, 0, 0), -90.0), "x180": ((1, 0, 0), 180.0),
+    "y+90": ((0, 1, 0), 90.0), "y-90": ((0, 1, 0), -90.0), "y180": ((0, 1, 0), 180.0),
+}
+SLIDING_TARGETS = ("z+90", "z-90", "z180")
+FLIPPING_TARGETS = ("x+90", "x-90", "x180", "y+90", "y-90", "y180")
+
+#: Weights w1..w6 of eq. (11): position, orientation, joints, ‖v_o‖², ‖ω_o‖², ‖u‖².
+#: Table II's cube weights for sliding, with a stronger joint term: the model knows nothing of the
+#: tray's extent, and a weak joint cost lets it slide the tray out from under the object.
+SLIDING_WEIGHTS = (6.0, 2.0, 2.0, 0.0, 1e-5, 9e-3)
+FLIPPING_WEIGHTS = (6.0, 4.0, 0.8, 0.0, 1e-4, 5e-3)
+TERMINAL_SCALE = 25.0
+
+
+@pytree_dataclass
+class Task:
+    """References and weights of the cost.
+
+    Attributes:
+      p_ref: (3,) object position (m). quat_ref: (4,) object orientation. q_ref: (7,) joints (rad).
+      weights: (6,) w1..w6. terminal_scale: the factor of the terminal cost (25 in the paper).
+    """
+
+    p_ref: jnp.ndarray
+    quat_ref: jnp.ndarray
+    q_ref: jnp.ndarray
+    weights: jnp.ndarray
+    terminal_scale: jnp.ndarray
+
+    def terms(self, x: State, u):
+        """(6,) the cost terms of eq. (11) at state ``x`` with command ``u``."""
+        d = x.q_o[:3] - self.p_ref
+        dq = x.q_r - self.q_ref
+        return jnp.stack([
+            jnp.sqrt(d @ d + 1e-12),                # c_pos: distance (m)
+            quat_distance(x.q_o[3:], self.quat_ref),  # c_quat: 1 − (q·q_ref)²
+            jnp.sqrt(dq @ dq + 1e-12),              # c_joint: distance (rad)
+            x.v_o[:3] @ x.v_o[:3],
+            x.v_o[3:] @ x.v_o[3:],
+            u @ u,
+        ])
+
+    def running_cost(self, x: State, u):
+        """Eq. (11)."""
+        return self.weights @ self.terms(x, u)
+
+    def terminal_cost(self, x: State, u):
+        """Eq. (12): the running terms without the joint term, times ``terminal_scale``."""
+        w = self.weights.at[2].set(0.0)
+        return self.terminal_scale * (w @ self.terms(x, u))
+
+    def to_goal(self, x: State):
+        """(c_pos, c_quat): the success criterion's two quantities."""
+        t = self.terms(x, jnp.zeros(7))
+        return t[0], t[1]
+
+
+def target_quaternion(scene, target) -> np.ndarray:
+    """The reference orientation for ``target``: a name in :data:`TARGETS`, a quaternion
+    ``"w,x,y,z"`` / 4-sequence, or an ``(axis, degrees)`` pair. Named targets rotate the scene's
+    initial orientation about the base frame's axes."""
+    if isinstance(target, str) and target in TARGETS:
+        axis, deg = TARGETS[target]
+        return np.asarray(quat_mul(axis_angle(axis, np.deg2rad(deg)), jnp.asarray(scene.q_up)))
+    if isinstance(target, str):
+        try:
+            values = [float(v) for v in target.split(",")]
+        except ValueError:
+            values = None
+        if values is None or len(values) != 4:
+            checks.one_of("target", target, [*TARGETS, "w,x,y,z"])
+        target = values
+    if len(target) == 2:
+        axis, deg = target
+        return np.asarray(quat_mul(axis_angle(axis, np.deg2rad(float(deg))), jnp.asarray(scene.q_up)))
+    return checks.unit_quaternion("target quaternion", target)
+
+
+def make_task(scene, target, weights=SLIDING_WEIGHTS) -> Task:
+    w = checks.finite("weights", weights, (6,))
+    return Task(
+        p_ref=jnp.asarray(scene.p_ref), quat_ref=jnp.asarray(target_quaternion(scene, target)),
+        q_ref=jnp.asarray(scene.q_ref), weights=jnp.asarray(w), terminal_scale=jnp.asarray(TERMINAL_SCALE),
+    )
+
+
+def sliding(scene, target="z+90", weights=SLIDING_WEIGHTS) -> Task:
+    """The sliding task: rotate the object about the base z axis on the tray."""
+    return make_task(scene, target, weights)
+
+
+def flipping(scene, target="x+90", weights=FLIPPING_WEIGHTS) -> Task:
+    """The flipping task: turn the object over about the base x or y axis."""
+    return make_task(scene, target, weights)

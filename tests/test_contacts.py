@@ -1,0 +1,95 @@
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from cfjax import model
+from cfjax.contacts import PAD_DIST, MujocoContacts, mjx_contacts
+from cfjax.rotations import axis_angle, quat_mul
+
+
+def _tilted(scene, dz=-0.002, angle=0.05, axis=(1.0, 0.3, 0.0)):
+    """The object slightly tilted and pressed into the tray: contacts of different depths."""
+    q = scene.initial_qpos()
+    q[9] += dz
+    q[10:14] = np.asarray(quat_mul(axis_angle(axis, angle), scene.q_up))
+    return q
+
+
+def test_rows_signs_with_unit_velocities(cube):
+    c = MujocoContacts(cube)(_tilted(cube))
+    rows = np.asarray(c.J)[np.repeat(np.asarray(c.active), c.n_d)]
+    assert len(rows) == 4 * c.n_d
+    up = np.zeros(13)
+    up[2] = 1.0  # object moving up (world z)
+    np.testing.assert_allclose(rows @ up, 1.0, atol=1e-9)
+    # the tray moving up: joint velocities whose tray velocity is +z (least squares through the arm)
+    d = mujoco.MjData(cube.plant)
+    d.qpos[:] = cube.initial_qpos()
+    mujoco.mj_forward(cube.plant, d)
+    jacp = np.zeros((3, cube.plant.nv))
+    mujoco.mj_jac(cube.plant, d, jacp, None, d.xpos[cube.tray_body], cube.tray_body)
+    jr = np.zeros((6, 7))
+    jacr = np.zeros((3, cube.plant.nv))
+    mujoco.mj_jacBody(cube.plant, d, jacp, jacr, cube.tray_body)
+    jr[:3], jr[3:] = jacp[:, :7], jacr[:, :7]
+    qdot = np.linalg.lstsq(jr, [0, 0, 1, 0, 0, 0], rcond=None)[0]
+    tray_up = np.r_[np.zeros(6), qdot]
+    np.testing.assert_allclose(rows @ tray_up, -1.0, atol=1e-6)
+
+
+def test_normal_jacobian_matches_finite_differences_of_distance(cube):
+    """J_n · dq = dφ: perturb the arm's joints and the object's position. Contacts are kept in
+    order of depth, which the small perturbation does not change."""
+    query = MujocoContacts(cube)
+    q = _tilted(cube)
+    c = query(q)
+    eps = 1e-6
+    for k, col in [(0, 6), (1, 7), (3, 9), (6, 12), (7, 0), (9, 2)]:  # (qpos index, velocity column)
+        qp, qm = q.copy(), q.copy()
+        qp[k] += eps
+        qm[k] -= eps
+        fd = (query(qp).phi[::4][:4] - query(qm).phi[::4][:4]) / (2 * eps)
+        np.testing.assert_allclose(fd, np.asarray(c.normal)[:4, col], atol=1e-4)
+
+
+def test_padding_and_dropping(cube):
+    c = MujocoContacts(cube, n_contacts=2)(_tilted(cube))
+    assert c.phi.shape == (8,) and c.J.shape == (8, 13)
+    assert int(c.n_found) == 4 and int(c.n_dropped) == 2
+    full = MujocoContacts(cube, n_contacts=8)(_tilted(cube))
+    deepest = np.sort(np.asarray(full.phi[::4]))[:2]
+    np.testing.assert_allclose(np.sort(np.asarray(c.phi[::4])), deepest)
+    assert np.all(np.asarray(full.phi[16:]) == PAD_DIST) and np.all(np.asarray(full.J[16:]) == 0)
+
+
+def test_no_contact_far_from_the_tray(cube):
+    q = cube.initial_qpos(p=cube.p_ref + [0, 0, 0.2])
+    c = MujocoContacts(cube)(q)
+    assert int(c.n_found) == 0 and not np.any(np.asarray(c.active))
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("scene_name, rtol", [("cube", 0.02), ("duck", 0.1)])
+def test_mujoco_and_mjx_agree(scene_name, rtol, request):
+    """Same contacts (count, depths) and the same model prediction from either query. Mesh
+    contact points come from different algorithms (MuJoCo's multi-point CCD, MJX's clipping), so
+    for the duck the predicted velocities agree to 10 %."""
+    scene = request.getfixturevalue(scene_name)
+    ref = MujocoContacts(scene)
+    query = jax.jit(jax.vmap(mjx_contacts(scene)))
+    states = [_tilted(scene, dz, ang) for dz, ang in [(-0.002, 0.05), (0.004, 0.1), (-0.001, -0.08)]]
+    batch = query(jnp.asarray(np.array(states)))
+    params, body = model.Params(), model.Body.of(scene)
+    x = model.State(q_o=None, v_o=jnp.zeros(6), q_r=None, v_r=jnp.zeros(7))
+    u = jnp.asarray([0.1, -0.2, 0.1, 0.2, 0.0, 0.3, 0.0])
+    for i, q in enumerate(states):
+        a = ref(q)
+        b = jax.tree.map(lambda v: v[i], batch)
+        assert int(a.n_found) == int(b.n_found), (a.n_found, b.n_found)
+        np.testing.assert_allclose(np.sort(a.phi), np.sort(b.phi), atol=5e-4)
+        s = x.replace(q_o=jnp.asarray(q[7:]), q_r=jnp.asarray(q[:7]))
+        va = model.step(params, body, s, u, a).v_o
+        vb = model.step(params, body, s, u, b).v_o
+        np.testing.assert_allclose(va, vb, atol=rtol * (1 + float(jnp.abs(va).max())))

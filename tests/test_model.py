@@ -1,0 +1,199 @@
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from cfjax import model
+from cfjax.checks import InvalidInput
+from cfjax.contacts import MujocoContacts
+from cfjax.rotations import quat_angle
+from cfjax.scene import build_scene
+
+
+def _state(scene, p=None, quat=None, v_o=None):
+    q = scene.initial_qpos(p=p, quat=quat)
+    return model.State(
+        q_o=jnp.asarray(q[7:]), v_o=jnp.zeros(6) if v_o is None else jnp.asarray(v_o, float),
+        q_r=jnp.asarray(q[:7]), v_r=jnp.zeros(7),
+    )
+
+
+def _hold(scene):
+    """A joint-velocity policy that holds the arm at q_ref (time constant 0.1 s)."""
+    return lambda k, state: (scene.q_ref - np.asarray(state.q_r)) / 0.1
+
+
+def _simulate(scene, params, body, state, policy, steps):
+    """The CF model as a simulator: contacts re-queried (MuJoCo) at every step;
+    ``policy(k, state) -> u`` gives the joint-velocity command of step k."""
+    query = MujocoContacts(scene)
+    step = jax.jit(model.step)
+    traj = []
+    for k in range(steps):
+        u = jnp.asarray(policy(k, state), float)
+        state = step(params, body, state, u, query(np.asarray(state.qpos())))
+        traj.append(state)
+    return jax.tree.map(lambda *x: jnp.stack(x), *traj)
+
+
+def test_assemble_Q_b_is_eq_3():
+    M = jnp.arange(1.0, 7.0)
+    tau, v, u, h = jnp.ones(6), jnp.full(6, 2.0), jnp.arange(7.0), 0.01
+    Q, b = model.assemble_Q_b(M, tau, v, 0.5, u, h)
+    np.testing.assert_allclose(jnp.diag(Q), jnp.r_[M / h**2, jnp.full(7, 0.5 / h)])
+    assert np.count_nonzero(Q - jnp.diag(jnp.diag(Q))) == 0
+    np.testing.assert_allclose(b, jnp.r_[tau + M * v / h, 0.5 * u])
+
+
+def test_next_velocity_gain_forms_agree():
+    rng = np.random.default_rng(1)
+    Q, _ = model.assemble_Q_b(jnp.full(6, 0.1), jnp.zeros(6), jnp.zeros(6), 0.5, jnp.zeros(7), 0.02)
+    b, J, phi = rng.normal(size=13), rng.normal(size=(8, 13)), rng.normal(size=8) * 0.01
+    kw = dict(h=0.02)
+    scalar = model.next_velocity(Q, b, J, phi, K=0.3, D=0.1, **kw)
+    vector = model.next_velocity(Q, b, J, phi, K=jnp.full(8, 0.3), D=jnp.full(8, 0.1), **kw)
+    matrix = model.next_velocity(Q, b, J, phi, K=0.3 * jnp.eye(8), D=0.1 * jnp.eye(8), **kw)
+    diag_q = model.next_velocity(jnp.diag(Q), b, J, phi, K=0.3, D=0.1, **kw)
+    for v in (vector, matrix, diag_q):
+        np.testing.assert_allclose(v, scalar, rtol=1e-10)
+    # no active row: the free motion Q⁻¹b/h
+    far = model.next_velocity(Q, b, J, jnp.full(8, 1e3), K=0.3, D=0.0, **kw)
+    np.testing.assert_allclose(far, jnp.linalg.solve(Q, b) / 0.02, rtol=1e-12)
+
+
+def test_free_fall_is_exact(cube):
+    params, body = model.Params(), model.Body.of(cube)
+    v0 = np.array([0.3, -0.2, 1.0, 0.0, 0.0, 2.0])  # spinning about a principal axis
+    s = _state(cube, p=[0.5, 0.0, 2.0], v_o=v0)
+    traj = _simulate(cube, params, body, s, lambda k, x: np.zeros(7), 30)
+    n, h, g = np.arange(1, 31)[:, None], params.h, np.array(model.GRAVITY)
+    expected = np.array([0.5, 0.0, 2.0]) + n * h * v0[:3] + g * h**2 * n * (n + 1) / 2  # semi-implicit Euler
+    np.testing.assert_allclose(traj.q_o[:, :3], expected, atol=1e-12)
+    angle = np.asarray(2 * jnp.arctan2(traj.q_o[:, 6], traj.q_o[:, 3]))
+    np.testing.assert_allclose(np.unwrap(angle), 2.0 * h * n[:, 0], atol=1e-9)
+    np.testing.assert_allclose(jnp.linalg.norm(traj.q_o[:, 3:], axis=1), 1.0, atol=1e-12)
+
+
+def test_rest_on_level_tray(cube):
+    """The cube stays (the duck's figures, which are worse, are in benchmarks/incline.py)."""
+    scene = cube
+    s = _state(scene)
+    traj = _simulate(scene, model.Params(), model.Body.of(scene), s, _hold(scene), 100)  # 2 s
+    # in the tray's frame: under load the velocity-controlled arm itself yields slowly
+    rel = [_in_tray_frame(scene, np.asarray(x)) for x in np.asarray(jnp.concatenate([traj.q_r, traj.q_o], 1))]
+    p0, R0 = _in_tray_frame(scene, np.asarray(s.qpos()))
+    drift = np.array([np.linalg.norm(p - p0) for p, _ in rel])
+    angle = np.array([np.rad2deg(np.arccos(np.clip((np.trace(R0.T @ R) - 1) / 2, -1, 1))) for _, R in rel])
+    assert drift.max() < 1e-3, drift.max()
+    assert angle.max() < 1.0, angle.max()
+
+
+@pytest.fixture(scope="module")
+def long_tray():
+    return build_scene("cube", tray_size=(1.6, 0.3))
+
+
+def _in_tray_frame(scene, qpos):
+    """Object position and rotation matrix in the tray's frame."""
+    d = mujoco.MjData(scene.plant)
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(scene.plant, d)
+    Rt = d.xmat[scene.tray_body].reshape(3, 3)
+    Ro = d.xmat[scene.object_body].reshape(3, 3)
+    return Rt.T @ (d.xpos[scene.object_body] - d.xpos[scene.tray_body]), Rt.T @ Ro
+
+
+def _incline_run(scene, tilt_deg, steps, params=model.Params()):
+    """The cube at rest on the level tray with gravity tilted about the tray's y axis by
+    ``tilt_deg`` (the same as tilting the tray); returns its x position at each step."""
+    t = np.deg2rad(tilt_deg)
+    body = model.Body.of(scene, gravity=9.81 * np.array([np.sin(t), 0.0, -np.cos(t)]))
+    s = _state(scene)
+    traj = _simulate(scene, params, body, s, _hold(scene), steps)
+    return np.asarray(traj.q_o[:, 0])
+
+
+@pytest.mark.parametrize("tilt", [40.0, 50.0])
+def test_slides_with_coulomb_acceleration_above_friction_angle(long_tray, tilt):
+    """Along a vertex of the polyhedral cone (here the tray's x axis) its friction is μ exactly;
+    between vertices it is μ cos(π / n_d). The slope runs along tray x. Measured over the second
+    half of 0.6 s: at low speed the model's friction is viscous (see the creep benchmark), and
+    a sliding object hovers h μ |v_t| above the surface, within the contact margin up to ~2.5 m/s."""
+    x = _incline_run(long_tray, tilt, steps=30)
+    h = model.Params().h
+    t = h * np.arange(1, len(x) + 1)
+    acc = 2 * np.polyfit(t[15:], x[15:], 2)[0]
+    th = np.deg2rad(tilt)
+    expected = 9.81 * (np.sin(th) - 0.6 * np.cos(th))
+    assert abs(acc - expected) < 0.1 * expected, (acc, expected)
+
+
+def _tray_jacobian(scene, q_r):
+    """(6, 7) linear and angular velocity Jacobian of the tray at joint angles ``q_r``."""
+    d = mujoco.MjData(scene.plant)
+    d.qpos[:] = scene.initial_qpos()
+    d.qpos[:7] = q_r
+    mujoco.mj_kinematics(scene.plant, d)
+    mujoco.mj_comPos(scene.plant, d)
+    jacp, jacr = np.zeros((3, scene.plant.nv)), np.zeros((3, scene.plant.nv))
+    mujoco.mj_jacBody(scene.plant, d, jacp, jacr, scene.tray_body)
+    return np.vstack([jacp[:, :7], jacr[:, :7]])
+
+
+@pytest.mark.parametrize("accel_g, carried", [(0.2, True), (1.5, False)])
+def test_tray_moved_sideways_carries_object_iff_friction_suffices(cube, accel_g, carried):
+    """Ramp the tray's velocity along y at ``accel_g`` g for 0.2 s, then hold it for 0.3 s (μ = 0.6);
+    the tray keeps its orientation. Carried: the object ends moving with the tray. Not carried:
+    it accelerates at most at μ g."""
+    h, ramp, hold = model.Params().h, 10, 15
+    v_tray = accel_g * 9.81 * h * np.r_[np.arange(1, ramp + 1), np.full(hold, ramp)]
+
+    def policy(k, x):
+        return np.linalg.lstsq(_tray_jacobian(cube, np.asarray(x.q_r)), [0, v_tray[k], 0, 0, 0, 0], rcond=None)[0]
+
+    traj = _simulate(cube, model.Params(), model.Body.of(cube), _state(cube), policy, ramp + hold)
+    v_obj = np.asarray(traj.v_o[:, 1])
+    if carried:
+        assert abs(v_obj[-1] - v_tray[-1]) < 0.05 * v_tray[-1], (v_obj[-1], v_tray[-1])
+    else:
+        a_obj = np.max(np.diff(v_obj[:ramp])) / h
+        assert a_obj < 1.1 * 0.6 * 9.81, a_obj
+        assert v_obj[ramp - 1] < 0.6 * v_tray[ramp - 1]
+
+
+def test_gradient_matches_finite_differences(cube):
+    params = model.Params(smoothing=2000.0)
+    body = model.Body.of(cube)
+    s = _state(cube, p=cube.p_ref - [0, 0, 0.001])
+    contacts = MujocoContacts(cube)(np.asarray(s.qpos()))
+    target = jnp.asarray(cube.p_ref + [0.02, 0.01, 0.0])
+
+    def cost(us):
+        traj = model.rollout(params, body, s, us, contacts)
+        return jnp.sum((traj.q_o[:, :3] - target) ** 2) + jnp.sum(traj.v_o**2) * 1e-3
+
+    us = jnp.asarray(np.random.default_rng(0).normal(scale=0.2, size=(6, 7)))
+    g = jax.grad(cost)(us)
+    assert np.all(np.isfinite(g))
+    eps = 1e-6
+    fd = np.zeros(us.size)
+    for i in range(us.size):
+        e = jnp.zeros(us.size).at[i].set(eps).reshape(us.shape)
+        fd[i] = (cost(us + e) - cost(us - e)) / (2 * eps)
+    rel = np.linalg.norm(np.asarray(g).ravel() - fd) / np.linalg.norm(fd)
+    assert rel <= 1e-3, rel
+
+
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("q_o", [0.1, 0.5, 0.6, 1.0, 0.2, 0.0, 0.0], "unit quaternion"),
+        ("q_o", [np.nan, 0.5, 0.6, 1.0, 0.0, 0.0, 0.0], "non-finite"),
+        ("v_r", np.zeros(6), "shape"),
+    ],
+)
+def test_bad_states_are_refused(cube, field, value, message):
+    s = _state(cube).replace(**{field: np.asarray(value)})
+    with pytest.raises(InvalidInput, match=message):
+        model.check_state(s)

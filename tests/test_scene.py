@@ -1,0 +1,96 @@
+import mujoco
+import numpy as np
+import pytest
+
+from cfjax import robot
+from cfjax.checks import InvalidInput
+from cfjax.scene import CUBE_SIDE, P_REF, build_scene, get_object, hull_vertices
+from conftest import needs_assets
+
+
+def _kin(scene, qpos):
+    d = mujoco.MjData(scene.plant)
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(scene.plant, d)
+    return d
+
+
+def test_mujoco_chain_matches_franka_dh(cube):
+    rng = np.random.default_rng(0)
+    flange = cube.plant.body("flange").id
+    for _ in range(5):
+        q = rng.uniform(robot.Q_MIN, robot.Q_MAX)
+        d = _kin(cube, np.r_[q, P_REF, 1, 0, 0, 0])
+        T = robot.flange_pose(q)
+        np.testing.assert_allclose(d.xpos[flange], T[:3, 3], atol=1e-9)
+        np.testing.assert_allclose(d.xmat[flange].reshape(3, 3), T[:3, :3], atol=1e-9)
+
+
+def test_tray_level_and_centred_at_q_ref(cube):
+    d = _kin(cube, cube.initial_qpos())
+    R = d.xmat[cube.tray_body].reshape(3, 3)
+    np.testing.assert_allclose(R, np.eye(3), atol=1e-9)
+    np.testing.assert_allclose(d.xpos[cube.tray_body][:2], P_REF[:2], atol=1e-9)
+    np.testing.assert_allclose(cube.p_ref, P_REF, atol=1e-12)  # the cube rests exactly at p_ref
+    np.testing.assert_allclose(cube.tray_top, P_REF[2] - CUBE_SIDE / 2)
+
+
+def test_cube_inertia_matches_table_ii(cube):
+    assert cube.mass == pytest.approx(0.1)
+    np.testing.assert_allclose(cube.inertia, 2e-4, rtol=1e-6)
+
+
+def test_only_object_contacts_exist(cube):
+    m = cube.plant
+    for g in range(m.ngeom):
+        if m.geom_bodyid[g] not in (0, cube.tray_body, cube.object_body):
+            assert m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0, m.geom(g).name
+
+
+@needs_assets
+@pytest.mark.parametrize("name, mass", [("duck", 0.2), ("teapot", 0.1)])
+def test_mesh_object_body_frame_is_inertial_frame(name, mass):
+    s = build_scene(name)
+    b = s.object_body
+    assert s.mass == pytest.approx(mass)
+    np.testing.assert_allclose(s.plant.body_ipos[b], 0, atol=1e-8)
+    np.testing.assert_allclose(np.abs(s.plant.body_iquat[b]), [1, 0, 0, 0], atol=1e-8)
+    assert len(hull_vertices(s.plant)) <= 32  # hull within MJX's comfortable size
+    # resting upright at p_ref: the lowest hull vertex touches the tray
+    d = _kin(s, s.initial_qpos())
+    mujoco.mj_collision(s.plant, d)
+    assert d.ncon == 0 or min(c.dist for c in d.contact[: d.ncon]) > -1e-6
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (("banana",), "accepted: cube, duck, teapot"),
+        (("/nonexistent/thing.stl", 0.1), "does not exist"),
+        (("cube", 0.0), "mass must be > 0"),
+        (("cube", -1.0), "mass must be > 0"),
+        (("cube", float("nan")), "non-finite"),
+    ],
+)
+def test_bad_objects_are_refused(args, message):
+    with pytest.raises(InvalidInput, match=message):
+        get_object(*args)
+
+
+def test_missing_asset_folder_names_the_path(tmp_path):
+    with pytest.raises(InvalidInput, match=str(tmp_path)):
+        get_object("duck", assets=tmp_path)
+
+
+def test_mesh_needs_a_mass(tmp_path):
+    f = tmp_path / "thing.stl"
+    f.write_text("solid x\nendsolid x\n")
+    with pytest.raises(InvalidInput, match="needs a mass"):
+        get_object(str(f))
+
+
+def test_unreadable_mesh_is_refused(tmp_path):
+    f = tmp_path / "broken.stl"
+    f.write_bytes(b"\x00garbage")
+    with pytest.raises(InvalidInput, match="could not build"):
+        build_scene(str(f), mass=0.1)
