@@ -70,14 +70,14 @@ def run_trial(scene: Scene, task: Task, mpc: MPC, seed: int = 0, steps: int = 50
     for t in range(steps):
         qpos, qvel = plant.qpos, plant.qvel
         if not (np.all(np.isfinite(qpos)) and np.all(np.isfinite(qvel))):
-            reason = f"non-finite plant state at step {t}"
+            reason = ("success, then " if hit is not None else "") + f"non-finite plant state at step {t}"
             break
         x = model.State.from_mujoco(jnp.asarray(qpos), jnp.asarray(qvel))
         (c_pos, c_quat), c = to_goal(x)
         c_pos, c_quat = float(c_pos), float(c_quat)
         costs.append(float(c))
         if qpos[9] < scene.tray_top - 0.1:
-            reason = f"fell off the tray at step {t}"
+            reason = ("success, then " if hit is not None else "") + f"fell off the tray at step {t}"
             break
         # success bookkeeping (on the state before acting)
         ok = c_pos <= PAPER[0] and c_quat <= PAPER[1]
@@ -112,3 +112,23 @@ def run_trial(scene: Scene, task: Task, mpc: MPC, seed: int = 0, steps: int = 50
         pos_err_std=None if win is None else float(win[:, 0].std()), quat_err_std=None if win is None else float(win[:, 1].std()),
         reason=reason, plan_ms=plan_ms, cost=costs,
     )
+
+
+def simulate_model(scene: Scene, params: model.Params, body: model.Body, state: model.State, policy, steps: int):
+    """The CF model as a simulator, contacts re-queried with MuJoCo at every step.
+
+    ``policy(k, state) -> u`` (7,) gives step k's command. Returns the stacked states after each step.
+    """
+    query = MujocoContacts(scene)
+    step = jax.jit(model.step)
+    traj = []
+    for k in range(steps):
+        u = jnp.asarray(policy(k, state), float)
+        state = step(params, body, state, u, query(np.asarray(state.qpos())))
+        traj.append(state)
+    return jax.tree.map(lambda *x: jnp.stack(x), *traj)
+
+
+def hold_arm(scene: Scene, tau: float = 0.1):
+    """A policy holding the arm at ``scene.q_ref`` (joint-velocity feedback, time constant ``tau`` s)."""
+    return lambda k, state: (scene.q_ref - np.asarray(state.q_r)) / tau

@@ -51,7 +51,7 @@ def _init(key, horizon, n_u=7):
 NOISE = (0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.6)
 
 
-def mppi(n_samples: int = 512, n_iters: int = 2, noise=NOISE, temperature: float = 0.3) -> Optimizer:
+def mppi(n_samples: int = 256, n_iters: int = 2, noise=NOISE, temperature: float = 0.3) -> Optimizer:
     """MPPI. ``noise``: (7,) per-joint sampling std (rad/s); ``temperature``: relative to the
     spread of sampled costs (weights exp(−(c − c_min) / (T (c_mean − c_min))))."""
     sigma = jnp.asarray(noise)
@@ -97,7 +97,7 @@ def gradient(n_steps: int = 10, optimizer: optax.GradientTransformation | None =
 def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None) -> Optimizer:
     """Sampling, then gradient refinement; keeps the refined plan only where it lowers the exact cost."""
     sampler = sampler or mppi()
-    refiner = refiner or gradient(n_steps=5)
+    refiner = refiner or gradient(n_steps=3)
 
     def update(state: PlanState, problem: Problem):
         state, c_sampled = sampler.update(state, problem)

@@ -7,6 +7,7 @@ import pytest
 from cfjax import model
 from cfjax.checks import InvalidInput
 from cfjax.contacts import MujocoContacts
+from cfjax.evaluation import hold_arm, simulate_model
 from cfjax.rotations import quat_angle
 from cfjax.scene import build_scene
 
@@ -19,22 +20,7 @@ def _state(scene, p=None, quat=None, v_o=None):
     )
 
 
-def _hold(scene):
-    """A joint-velocity policy that holds the arm at q_ref (time constant 0.1 s)."""
-    return lambda k, state: (scene.q_ref - np.asarray(state.q_r)) / 0.1
-
-
-def _simulate(scene, params, body, state, policy, steps):
-    """The CF model as a simulator: contacts re-queried (MuJoCo) at every step;
-    ``policy(k, state) -> u`` gives the joint-velocity command of step k."""
-    query = MujocoContacts(scene)
-    step = jax.jit(model.step)
-    traj = []
-    for k in range(steps):
-        u = jnp.asarray(policy(k, state), float)
-        state = step(params, body, state, u, query(np.asarray(state.qpos())))
-        traj.append(state)
-    return jax.tree.map(lambda *x: jnp.stack(x), *traj)
+_hold = hold_arm
 
 
 def test_assemble_Q_b_is_eq_3():
@@ -66,7 +52,7 @@ def test_free_fall_is_exact(cube):
     params, body = model.Params(), model.Body.of(cube)
     v0 = np.array([0.3, -0.2, 1.0, 0.0, 0.0, 2.0])  # spinning about a principal axis
     s = _state(cube, p=[0.5, 0.0, 2.0], v_o=v0)
-    traj = _simulate(cube, params, body, s, lambda k, x: np.zeros(7), 30)
+    traj = simulate_model(cube, params, body, s, lambda k, x: np.zeros(7), 30)
     n, h, g = np.arange(1, 31)[:, None], params.h, np.array(model.GRAVITY)
     expected = np.array([0.5, 0.0, 2.0]) + n * h * v0[:3] + g * h**2 * n * (n + 1) / 2  # semi-implicit Euler
     np.testing.assert_allclose(traj.q_o[:, :3], expected, atol=1e-12)
@@ -79,7 +65,7 @@ def test_rest_on_level_tray(cube):
     """The cube stays (the duck's figures, which are worse, are in benchmarks/incline.py)."""
     scene = cube
     s = _state(scene)
-    traj = _simulate(scene, model.Params(), model.Body.of(scene), s, _hold(scene), 100)  # 2 s
+    traj = simulate_model(scene, model.Params(), model.Body.of(scene), s, _hold(scene), 100)  # 2 s
     # in the tray's frame: under load the velocity-controlled arm itself yields slowly
     rel = [_in_tray_frame(scene, np.asarray(x)) for x in np.asarray(jnp.concatenate([traj.q_r, traj.q_o], 1))]
     p0, R0 = _in_tray_frame(scene, np.asarray(s.qpos()))
@@ -110,7 +96,7 @@ def _incline_run(scene, tilt_deg, steps, params=model.Params()):
     t = np.deg2rad(tilt_deg)
     body = model.Body.of(scene, gravity=9.81 * np.array([np.sin(t), 0.0, -np.cos(t)]))
     s = _state(scene)
-    traj = _simulate(scene, params, body, s, _hold(scene), steps)
+    traj = simulate_model(scene, params, body, s, _hold(scene), steps)
     return np.asarray(traj.q_o[:, 0])
 
 
@@ -152,7 +138,7 @@ def test_tray_moved_sideways_carries_object_iff_friction_suffices(cube, accel_g,
     def policy(k, x):
         return np.linalg.lstsq(_tray_jacobian(cube, np.asarray(x.q_r)), [0, v_tray[k], 0, 0, 0, 0], rcond=None)[0]
 
-    traj = _simulate(cube, model.Params(), model.Body.of(cube), _state(cube), policy, ramp + hold)
+    traj = simulate_model(cube, model.Params(), model.Body.of(cube), _state(cube), policy, ramp + hold)
     v_obj = np.asarray(traj.v_o[:, 1])
     if carried:
         assert abs(v_obj[-1] - v_tray[-1]) < 0.05 * v_tray[-1], (v_obj[-1], v_tray[-1])

@@ -1,0 +1,123 @@
+"""Friction on an incline and rest, the CF model next to MuJoCo.
+
+    python benchmarks/incline.py [--json PATH]
+
+The cube rests on the level tray (1.6 m long, so it can slide) and gravity is tilted about the
+tray's y axis by θ, which is the same as tilting the tray; the arm holds q_ref. Reported per θ:
+the speed after 0.6 s (creep, below atan μ = 31°) or the sliding acceleration over 0.3–0.6 s
+(above), for the CF model (contacts re-queried every step) and for MuJoCo (which sticks below
+atan μ), with Coulomb's g (sin θ − μ cos θ). Then: each object at rest on the level tray for 2 s,
+its drift in the tray's frame.
+"""
+
+import argparse
+
+import cfjax  # noqa: F401  (XLA CPU flags before JAX starts)
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from tqdm import tqdm
+
+from cfjax import model, report
+from cfjax.evaluation import hold_arm, simulate_model
+from cfjax.scene import FRICTION, build_scene
+from cfjax.sim import Plant
+
+TILTS = (0, 5, 10, 15, 20, 25, 35, 40, 50)
+STEPS = 30
+
+
+def _state(scene):
+    q = scene.initial_qpos()
+    return model.State(q_o=jnp.asarray(q[7:]), v_o=jnp.zeros(6), q_r=jnp.asarray(q[:7]), v_r=jnp.zeros(7))
+
+
+def _gravity(tilt_deg):
+    t = np.deg2rad(tilt_deg)
+    return 9.81 * np.array([np.sin(t), 0.0, -np.cos(t)])
+
+
+def _fit(x, h):
+    t = h * np.arange(1, len(x) + 1)
+    half = len(x) // 2
+    return (x[-1] - x[-6]) / (5 * h), 2 * np.polyfit(t[half:], x[half:], 2)[0]
+
+
+def cf_incline(scene, params, tilt):
+    body = model.Body.of(scene, gravity=_gravity(tilt))
+    traj = simulate_model(scene, params, body, _state(scene), hold_arm(scene), STEPS)
+    return _fit(np.asarray(traj.q_o[:, 0]), params.h)
+
+
+def mujoco_incline(scene, tilt, h):
+    plant = Plant(scene)
+    plant.model.opt.gravity[:] = _gravity(tilt)
+    plant.reset(scene.initial_qpos())
+    xs = []
+    for _ in range(STEPS):
+        plant.step((scene.q_ref - plant.qpos[:7]) / 0.1, h)
+        xs.append(plant.qpos[7])
+    plant.model.opt.gravity[:] = (0, 0, -9.81)
+    return _fit(np.array(xs), h)
+
+
+def _tray_frame(scene, qpos):
+    d = mujoco.MjData(scene.plant)
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(scene.plant, d)
+    Rt = d.xmat[scene.tray_body].reshape(3, 3)
+    return Rt.T @ (d.xpos[scene.object_body] - d.xpos[scene.tray_body]), Rt.T @ d.xmat[scene.object_body].reshape(3, 3)
+
+
+def drift(scene, qpos_traj, qpos0):
+    p0, R0 = _tray_frame(scene, qpos0)
+    out = [_tray_frame(scene, q) for q in qpos_traj]
+    dp = max(np.linalg.norm(p - p0) for p, _ in out)
+    da = max(np.rad2deg(np.arccos(np.clip((np.trace(R0.T @ R) - 1) / 2, -1, 1))) for _, R in out)
+    return 1000 * dp, da
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--json", default="benchmarks/out/incline.json")
+    args = ap.parse_args()
+    jax.config.update("jax_enable_x64", True)
+    info = report.machine()
+    print(report.describe(info))
+    params = model.Params()
+    print(f"model: {params}")
+    scene = build_scene("cube", tray_size=(1.6, 0.3))
+    rows, js = [], []
+    for tilt in tqdm(TILTS, desc="incline"):
+        (v_cf, a_cf), (v_mj, a_mj) = cf_incline(scene, params, tilt), mujoco_incline(scene, tilt, params.h)
+        th = np.deg2rad(tilt)
+        coulomb = max(9.81 * (np.sin(th) - FRICTION * np.cos(th)), 0.0)
+        rows.append((tilt, f"{v_cf:.3f}", f"{v_mj:.3f}", f"{a_cf:.2f}", f"{a_mj:.2f}", f"{coulomb:.2f}"))
+        js.append({"tilt_deg": tilt, "cf_speed": v_cf, "mujoco_speed": v_mj, "cf_accel": a_cf, "mujoco_accel": a_mj, "coulomb_accel": coulomb})
+    print(f"\ncube on a tilted tray, μ = {FRICTION} (atan μ = {np.rad2deg(np.arctan(FRICTION)):.1f}°), after {STEPS} steps of {params.h} s")
+    print(report.table(["tilt °", "CF speed m/s", "MuJoCo speed m/s", "CF accel", "MuJoCo accel", "Coulomb accel"], rows))
+
+    rest_rows, rest = [], {}
+    for name in tqdm(("cube", "duck", "teapot"), desc="rest"):
+        s = build_scene(name)
+        x0 = _state(s)
+        traj = simulate_model(s, params, model.Body.of(s), x0, hold_arm(s), 100)
+        cf = drift(s, np.asarray(jnp.concatenate([traj.q_r, traj.q_o], 1)), np.asarray(x0.qpos()))
+        plant = Plant(s)
+        plant.reset(s.initial_qpos())
+        qs = []
+        for _ in range(100):
+            plant.step((s.q_ref - plant.qpos[:7]) / 0.1, params.h)
+            qs.append(plant.qpos)
+        mj = drift(s, qs, s.initial_qpos())
+        rest[name] = {"cf_mm": cf[0], "cf_deg": cf[1], "mujoco_mm": mj[0], "mujoco_deg": mj[1]}
+        rest_rows.append((name, f"{cf[0]:.2f}", f"{cf[1]:.2f}", f"{mj[0]:.2f}", f"{mj[1]:.2f}"))
+    print("\nat rest on the level tray for 2 s, largest drift in the tray's frame")
+    print(report.table(["object", "CF mm", "CF °", "MuJoCo mm", "MuJoCo °"], rest_rows))
+    report.write_json(args.json, {"machine": info, "params": str(params), "incline": js, "rest": rest})
+    print(f"\nwrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,153 @@
+"""The command line: ``cfjax run`` runs closed-loop trials and prints a table.
+
+    cfjax run                                   # sliding, cube, z+90, one trial
+    cfjax run --task flipping --target x+90 --trials 5 --json out.json --plot cost.png
+"""
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+
+def _parser():
+    from cfjax.optimizers import OPTIMIZERS
+
+    ap = argparse.ArgumentParser(prog="cfjax", description="Contact-implicit MPC with the dynamic CF model.")
+    sub = ap.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="closed-loop trials against the MuJoCo plant")
+    run.add_argument("--task", default="sliding", help="sliding | flipping")
+    run.add_argument("--object", default="cube", help="cube | duck | teapot | PATH.stl (with --mass)")
+    run.add_argument("--mass", type=float, default=None, help="object mass (kg); required for a mesh path")
+    run.add_argument("--target", default=None, help="z+90 | z-90 | z180 | x+90 | ... | w,x,y,z (default: z+90 or x+90)")
+    run.add_argument("--trials", type=int, default=1)
+    run.add_argument("--seed", type=int, default=0, help="seed of the first trial (trial i uses seed + i)")
+    run.add_argument("--steps", type=int, default=500, help="control steps per trial")
+    run.add_argument("--optimizer", default="hybrid", help=" | ".join(OPTIMIZERS))
+    run.add_argument("--json", default=None, help="write the results here")
+    run.add_argument("--plot", default=None, help="save the to-goal cost over time (PNG)")
+    run.add_argument("--video", default=None, help="render the first trial offscreen (GIF)")
+    return ap
+
+
+def run(args) -> dict:
+    from tqdm import tqdm
+
+    from cfjax import checks, model, optimizers, report, tasks
+    from cfjax.evaluation import run_trial
+    from cfjax.mpc import MPC
+    from cfjax.scene import build_scene
+
+    checks.one_of("task", args.task, ("sliding", "flipping"))
+    optimizer = optimizers.by_name(args.optimizer)
+    if args.trials <= 0 or args.steps <= 0:
+        raise checks.InvalidInput(f"--trials and --steps must be > 0, got {args.trials} and {args.steps}")
+    if args.video and not args.video.endswith(".gif"):
+        raise checks.InvalidInput(f"--video writes an animated GIF; give a path ending in .gif, got {args.video!r}")
+    scene = build_scene(args.object, mass=args.mass)
+    make = tasks.sliding if args.task == "sliding" else tasks.flipping
+    target = args.target or ("z+90" if args.task == "sliding" else "x+90")
+    task = make(scene, target)
+    mpc = MPC(model.Params(), model.Body.of(scene), optimizer=optimizer)
+    info = report.machine()
+    print(report.describe(info))
+
+    results, t0 = [], time.time()
+    bar = tqdm(range(args.trials), desc=f"{args.task} {scene.obj.name} {target}", unit="trial")
+    for i in bar:
+        recorder = _Recorder(scene) if (args.video and i == 0) else None
+        trial = run_trial(scene, task, mpc, seed=args.seed + i, steps=args.steps, record=recorder)
+        if recorder:
+            recorder.save(args.video)
+        results.append(trial)
+        bar.set_postfix(success=f"{sum(r.success for r in results)}/{len(results)}")
+
+    plan_ms = np.concatenate([r.plan_ms[1:] for r in results if len(r.plan_ms) > 1] or [np.zeros(0)])
+    ok = [r for r in results if r.success]
+    out = {
+        "task": args.task, "object": scene.obj.name, "target": target, "optimizer": args.optimizer,
+        "trials": [r.summary() | {"seed": args.seed + i} for i, r in enumerate(results)],
+        "success_rate": sum(r.success for r in results) / len(results),
+        "success_rate_strict": sum(r.success_strict for r in results) / len(results),
+        "pos_err_mean": float(np.mean([r.pos_err for r in ok])) if ok else None,
+        "quat_err_mean": float(np.mean([r.quat_err for r in ok])) if ok else None,
+        "mpc_ms": report.spread(plan_ms), "mpc_ms_median": report.spread(plan_ms)["median"],
+        "wall_s": time.time() - t0, "machine": info,
+    }
+    print(report.table(
+        ["trial", "seed", "success", "strict", "steps", "‖p−p_ref‖", "1−(q·q_ref)²", "plan ms", "outcome"],
+        [(i, args.seed + i, r.success, r.success_strict, r.steps or "-",
+          "-" if r.pos_err is None else f"{r.pos_err:.3f}", "-" if r.quat_err is None else f"{r.quat_err:.3f}",
+          f"{np.median(r.plan_ms):.2f}" if r.plan_ms else "-", r.reason) for i, r in enumerate(results)],
+    ))
+    print(f"success {100 * out['success_rate']:.1f} % (strict {100 * out['success_rate_strict']:.1f} %), "
+          f"plan {out['mpc_ms']['median']:.2f} ms median [p10 {out['mpc_ms']['p10']:.2f}, p90 {out['mpc_ms']['p90']:.2f}]")
+    if args.plot:
+        _plot(results, args.plot, f"{args.task} {scene.obj.name} {target}", mpc.params.h)
+    if args.json:
+        report.write_json(args.json, out)
+        print(f"wrote {args.json}")
+    return out
+
+
+def _plot(results, path, title, h):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for i, r in enumerate(results):
+        ax.plot(h * np.arange(len(r.cost)), r.cost, lw=1, label=f"trial {i}" if len(results) <= 8 else None)
+    ax.set(xlabel="time (s)", ylabel="to-goal cost (eq. 11)", title=title, yscale="log")
+    if len(results) <= 8:
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    print(f"wrote {path}")
+
+
+class _Recorder:
+    """Offscreen frames of a trial (every 3rd control step), saved as an animated GIF."""
+
+    def __init__(self, scene, every=3):
+        import mujoco
+
+        self.renderer = mujoco.Renderer(scene.plant, 360, 480)
+        self.every, self.k, self.frames = every, 0, []
+
+    def __call__(self, plant):
+        if self.k % self.every == 0:
+            self.renderer.update_scene(plant.data, camera="side")
+            self.frames.append(self.renderer.render().copy())
+        self.k += 1
+
+    def save(self, path):
+        from PIL import Image
+
+        imgs = [Image.fromarray(f) for f in self.frames]
+        imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=60, loop=0)
+        print(f"wrote {path} ({len(imgs)} frames)")
+
+
+def main(argv=None):
+    import cfjax  # noqa: F401  (XLA CPU flags before JAX starts)
+    from cfjax.checks import InvalidInput
+
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "run":
+            run(args)
+    except InvalidInput as e:
+        print(f"cfjax: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("cfjax: interrupted; no partial JSON was written", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,127 @@
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from cfjax import cli, model, optimizers, robot, tasks
+from cfjax.checks import InvalidInput
+from cfjax.contacts import MujocoContacts
+from cfjax.evaluation import initial_qpos, run_trial
+from cfjax.mpc import MPC, horizon_cost
+from cfjax.sim import Plant
+
+
+@pytest.fixture(scope="module")
+def setup(cube):
+    task = tasks.sliding(cube, "z+90")
+    x = model.State.from_mujoco(jnp.asarray(cube.initial_qpos()), jnp.zeros(13))
+    contacts = MujocoContacts(cube)(cube.initial_qpos())
+    return cube, task, x, contacts
+
+
+@pytest.mark.parametrize("name", optimizers.OPTIMIZERS)
+def test_each_optimizer_lowers_the_horizon_cost(setup, name):
+    scene, task, x, contacts = setup
+    mpc = MPC(model.Params(), model.Body.of(scene), optimizer=optimizers.by_name(name))
+    ps = mpc.init(jax.random.PRNGKey(0))
+    before = horizon_cost(mpc.params, mpc.body, task, x, contacts, ps.plan)
+    for _ in range(5):
+        u, ps, info = mpc.plan(ps, x, contacts, task)
+    after = horizon_cost(mpc.params, mpc.body, task, x, contacts, ps.plan)
+    assert bool(info["ok"]) and float(after) < float(before), (before, after)
+    assert np.all(np.abs(np.asarray(u)) <= robot.DQ_MAX + 1e-12)
+
+
+def test_control_loop_never_recompiles_and_stays_within_limits(setup):
+    scene, task, _, _ = setup
+    mpc = MPC(model.Params(), model.Body.of(scene))
+    plant, query = Plant(scene), MujocoContacts(scene)
+    plant.reset(initial_qpos(scene, np.random.default_rng(0)))
+    ps = mpc.init(jax.random.PRNGKey(0))
+    for t in range(200):
+        x = model.State.from_mujoco(jnp.asarray(plant.qpos), jnp.asarray(plant.qvel))
+        u, ps, _ = mpc.plan(ps, x, query(plant.qpos), task)
+        u = np.asarray(u)
+        assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= robot.DQ_MAX + 1e-12)
+        plant.step(u, mpc.params.h)
+    assert mpc.plan._cache_size() == 1
+
+
+def test_non_finite_state_gives_a_safe_command(setup):
+    scene, task, x, contacts = setup
+    mpc = MPC(model.Params(), model.Body.of(scene))
+    bad = x.replace(v_o=x.v_o.at[0].set(jnp.nan))
+    u, ps, info = mpc.plan(mpc.init(jax.random.PRNGKey(0)), bad, contacts, task)
+    assert not bool(info["ok"]) and np.all(np.asarray(u) == 0.0) and np.all(np.isfinite(np.asarray(ps.plan)))
+
+
+def test_short_sliding_trial_succeeds(cube):
+    mpc = MPC(model.Params(), model.Body.of(cube))
+    r = run_trial(cube, tasks.sliding(cube, "z+90"), mpc, seed=0, steps=120)
+    assert r.success, r.reason
+    assert r.pos_err <= 0.1 and r.quat_err <= 0.05
+
+
+def test_short_flipping_run_improves_the_cost(cube):
+    mpc = MPC(model.Params(), model.Body.of(cube))
+    r = run_trial(cube, tasks.flipping(cube, "x+90"), mpc, seed=0, steps=40)
+    assert np.all(np.isfinite(r.cost))
+    assert min(r.cost) < r.cost[0]
+
+
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda s: optimizers.by_name("newton"), "accepted: mppi, gradient, hybrid"),
+        (lambda s: tasks.target_quaternion(s, "z+45"), "accepted: z\\+90"),
+        (lambda s: tasks.target_quaternion(s, "1,0,0"), "accepted"),
+        (lambda s: tasks.target_quaternion(s, "1,1,0,0"), "unit quaternion"),
+    ],
+)
+def test_bad_names_are_refused_with_what_is_accepted(cube, call, message):
+    with pytest.raises(InvalidInput, match=message):
+        call(cube)
+
+
+def test_custom_targets(cube):
+    by_axis = tasks.target_quaternion(cube, ((0, 0, 1), 90))
+    np.testing.assert_allclose(by_axis, tasks.target_quaternion(cube, "z+90"), atol=1e-12)
+    np.testing.assert_allclose(tasks.target_quaternion(cube, "0,1,0,0"), [0, 1, 0, 0])
+
+
+def test_cli_writes_json_and_equal_seeds_give_equal_results(tmp_path):
+    paths = [tmp_path / "a.json", tmp_path / "b.json"]
+    for p in paths:
+        assert cli.main(["run", "--steps", "25", "--trials", "2", "--seed", "3", "--optimizer", "mppi", "--json", str(p)]) == 0
+    a, b = (json.loads(p.read_text()) for p in paths)
+    for key in ("success_rate", "success_rate_strict", "mpc_ms_median", "trials"):
+        assert key in a
+    assert [t["seed"] for t in a["trials"]] == [3, 4]
+    strip = lambda d: [{k: v for k, v in t.items() if k != "plan_ms_median"} for t in d["trials"]]
+    assert strip(a) == strip(b)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["run", "--object", "banana"], "accepted: cube, duck, teapot"),
+        (["run", "--object", "/no/such.stl", "--mass", "0.1"], "does not exist"),
+        (["run", "--mass", "-1"], "mass must be > 0"),
+        (["run", "--optimizer", "adam"], "accepted: mppi"),
+        (["run", "--task", "juggling"], "accepted: sliding, flipping"),
+        (["run", "--target", "1,2"], "accepted"),
+        (["run", "--trials", "0"], "must be > 0"),
+    ],
+)
+def test_cli_refuses_bad_input(argv, message, capsys):
+    assert cli.main(argv) == 2
+    assert message.replace("\\", "") in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_default_run_succeeds(tmp_path):
+    out = tmp_path / "run.json"
+    assert cli.main(["run", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["success_rate"] == 1.0
