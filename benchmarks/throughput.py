@@ -1,0 +1,119 @@
+"""Raw speed: CF model steps per second against ``mjx.step`` of the same scene, and the planning
+time of one MPC step as the sample count and the horizon grow.
+
+    python benchmarks/throughput.py [--batches 1,64,4096] [--samples 64,256,1024] [--horizons 4,6,16] [--json PATH] [--plot PATH]
+
+Model: ``vmap(model.step)`` over a batch of states of the cube resting on the tray (4 contacts,
+8 padded slots), each with its own contacts. MJX: ``vmap(mjx.step)`` over the same states of the
+plant (timestep 0.002 s; a CF step covers h = 0.02 s, so per simulated second MJX needs 10 of its
+steps: both rates are reported). Planning: one ``MPC.plan`` call of the MPPI optimizer
+(2 iterations) from a sliding state. Medians of repeated calls after warm-up, in one process.
+"""
+
+import argparse
+import time
+
+import cfjax  # noqa: F401  (XLA CPU flags before JAX starts)
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm import tqdm
+
+from cfjax import model, optimizers, report, tasks
+from cfjax.contacts import mjx_contacts
+from cfjax.mpc import MPC
+from cfjax.scene import build_scene
+
+
+def _time(fn, *args, repeat=10):
+    out = fn(*args)
+    jax.block_until_ready(out)
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts)), float(np.percentile(ts, 10)), float(np.percentile(ts, 90))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--batches", default="1,16,256,4096")
+    ap.add_argument("--mjx-max", type=int, default=None, help="largest MJX batch (default: all; 256 on CPU, where larger MJX batches have deadlocked)")
+    ap.add_argument("--samples", default="64,256,1024")
+    ap.add_argument("--horizons", default="4,6,10,16")
+    ap.add_argument("--json", default="benchmarks/out/throughput.json")
+    ap.add_argument("--plot", default=None)
+    args = ap.parse_args()
+    from mujoco import mjx
+
+    info = report.machine()
+    print(report.describe(info))
+    scene = build_scene("cube")
+    params, body = model.Params(), model.Body.of(scene)
+    qpos0 = jnp.asarray(scene.initial_qpos())
+    query = jax.jit(jax.vmap(mjx_contacts(scene)))
+    mjx_cap = args.mjx_max or (256 if info["platform"] == "cpu" else 1 << 30)
+
+    mm = mjx.put_model(scene.plant)
+    cf_step = jax.jit(jax.vmap(lambda x, c: model.step(params, body, x, jnp.zeros(7), c)))
+    mjx_step = jax.jit(jax.vmap(lambda d: mjx.step(mm, d)))
+    rows, js = [], []
+    for n in tqdm([int(b) for b in args.batches.split(",")], desc="batch"):
+        key = jax.random.PRNGKey(n)
+        qpos = qpos0 + jnp.zeros((n, 14)).at[:, 7:9].set(0.01 * jax.random.uniform(key, (n, 2), minval=-1, maxval=1))
+        contacts = query(qpos)
+        x = model.State.from_mujoco(qpos, jnp.zeros((n, 13)))
+        cf = _time(cf_step, x, contacts)
+        rec = {"batch": n, "cf_s": cf, "cf_steps_per_s": n / cf[0]}
+        if n <= mjx_cap:
+            d = jax.vmap(lambda q: mjx.make_data(mm).replace(qpos=q))(qpos)
+            mj = _time(mjx_step, d)
+            rec |= {"mjx_s": mj, "mjx_steps_per_s": n / mj[0]}
+        js.append(rec)
+        ratio = rec["cf_steps_per_s"] / rec["mjx_steps_per_s"] if "mjx_s" in rec else None
+        rows.append((n, f"{rec['cf_steps_per_s']:.3g}", f"{rec['mjx_steps_per_s']:.3g}" if "mjx_s" in rec else "-",
+                     f"{ratio:.0f}x" if ratio else "-", f"{10 * ratio:.0f}x" if ratio else "-"))
+    print("\nsteps per second (median of 10 calls)")
+    print(report.table(["batch", "CF model", "mjx.step", "CF / MJX per step", "per simulated second"], rows))
+
+    task = tasks.sliding(scene, "z+90")
+    x1 = model.State.from_mujoco(qpos0, jnp.zeros(13))
+    c1 = jax.tree.map(lambda a: a[0], query(qpos0[None]))
+    plan_rows, plan_js = [], []
+    grid = [(s, 6) for s in map(int, args.samples.split(","))] + [(1024, hh) for hh in map(int, args.horizons.split(",")) if hh != 6]
+    for n_samples, horizon in tqdm(grid, desc="planning"):
+        mpc = MPC(params, body, optimizer=optimizers.mppi(n_samples=n_samples), horizon=horizon)
+        ps = mpc.init(jax.random.PRNGKey(0))
+        t = _time(lambda p: mpc.plan(p, x1, c1, task)[0], ps, repeat=30)
+        plan_js.append({"samples": n_samples, "horizon": horizon, "plan_s": t})
+        plan_rows.append((n_samples, horizon, f"{1000 * t[0]:.3f}", f"{1000 * t[1]:.3f}", f"{1000 * t[2]:.3f}"))
+    print("\none MPC step, MPPI 2 iterations (ms)")
+    print(report.table(["samples", "H", "median", "p10", "p90"], plan_rows))
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(1, 2, figsize=(9, 3.5))
+        ns = [r["batch"] for r in js]
+        ax[0].loglog(ns, [r["cf_steps_per_s"] for r in js], "o-", label="CF model")
+        mj = [(r["batch"], r["mjx_steps_per_s"]) for r in js if "mjx_s" in r]
+        ax[0].loglog(*zip(*mj), "s-", label="mjx.step")
+        ax[0].set(xlabel="batch", ylabel="steps / s", title=info["device"])
+        ax[0].legend()
+        for hh in sorted({p["horizon"] for p in plan_js}):
+            pts = [(p["samples"], 1000 * p["plan_s"][0]) for p in plan_js if p["horizon"] == hh]
+            ax[1].plot(*zip(*sorted(pts)), "o-", label=f"H = {hh}")
+        ax[1].set(xlabel="samples", ylabel="plan ms", xscale="log", title="one MPC step")
+        ax[1].legend()
+        fig.tight_layout()
+        fig.savefig(args.plot, dpi=120)
+        print(f"wrote {args.plot}")
+    report.write_json(args.json, {"machine": info, "model": js, "planning": plan_js})
+    print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()
