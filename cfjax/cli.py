@@ -34,22 +34,21 @@ def _parser():
 def run(args) -> dict:
     from tqdm import tqdm
 
-    from cfjax import checks, model, optimizers, report, tasks
+    from cfjax import checks, optimizers, report, tasks
     from cfjax.evaluation import run_trial
-    from cfjax.mpc import MPC
+    from cfjax.mpc import make_mpc
     from cfjax.scene import build_scene
 
     checks.one_of("task", args.task, ("sliding", "flipping"))
-    optimizer = optimizers.by_name(args.optimizer)
+    checks.one_of("optimizer", args.optimizer, optimizers.OPTIMIZERS)
     if args.trials <= 0 or args.steps <= 0:
         raise checks.InvalidInput(f"--trials and --steps must be > 0, got {args.trials} and {args.steps}")
     if args.video and not args.video.endswith(".gif"):
         raise checks.InvalidInput(f"--video writes an animated GIF; give a path ending in .gif, got {args.video!r}")
     scene = build_scene(args.object, mass=args.mass)
-    make = tasks.sliding if args.task == "sliding" else tasks.flipping
+    task = tasks.by_name(args.task, scene, args.target)
     target = args.target or ("z+90" if args.task == "sliding" else "x+90")
-    task = make(scene, target)
-    mpc = MPC(model.Params(), model.Body.of(scene), optimizer=optimizer)
+    mpc = make_mpc(scene, args.task, args.optimizer)
     info = report.machine()
     print(report.describe(info))
 

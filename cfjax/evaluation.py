@@ -1,4 +1,8 @@
-"""Closed-loop trials: MuJoCo as the plant, the MPC in the loop, the paper's success criterion."""
+"""Closed-loop trials: MuJoCo as the plant, the MPC in the loop, the paper's success criterion.
+
+The success bookkeeping is one pure function, :func:`track`, shared by the trial loop here and the
+batched sweep (:mod:`cfjax.sweep`).
+"""
 
 import dataclasses
 import time
@@ -8,6 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from cfjax import model
+from cfjax._pytree import pytree_dataclass
 from cfjax.contacts import MujocoContacts
 from cfjax.mpc import MPC
 from cfjax.rotations import axis_angle, quat_angle, quat_mul
@@ -17,22 +22,97 @@ from cfjax.tasks import Task
 
 #: The paper's criterion: c_pos ≤ 0.1 and c_quat ≤ 0.05 for 15 consecutive steps.
 PAPER = (0.1, 0.05)
-#: A stricter one: ≤ 2 cm and ≤ 10°.
+#: A stricter one: ≤ 2 cm and ≤ 10°, also for 15 steps.
 STRICT_POS, STRICT_DEG = 0.02, 10.0
 HOLD_STEPS = 15
+#: An object this far below the tray's surface (m) has fallen off.
+FELL = 0.1
+RUNNING, FELL_OFF, NON_FINITE = 0, 1, 2
+
+
+@pytree_dataclass
+class Tracker:
+    """Success bookkeeping of one trial (a pytree; batch it with vmap).
+
+    Attributes:
+      run, run_strict: consecutive steps meeting each criterion. hit, hit_strict: the step at which
+      the 15-step window completed (−1: not yet). window: (15, 2) the last (c_pos, c_quat) values.
+      precision: (4,) mean and std of ‖p − p_ref‖ and of 1 − (q·q_ref)² over the first window.
+      status: RUNNING, FELL_OFF or NON_FINITE; status_step: when it changed.
+    """
+
+    run: jax.Array
+    run_strict: jax.Array
+    hit: jax.Array
+    hit_strict: jax.Array
+    window: jax.Array
+    precision: jax.Array
+    status: jax.Array
+    status_step: jax.Array
+
+    @staticmethod
+    def new() -> "Tracker":
+        i = lambda v: jnp.asarray(v, jnp.int32)
+        return Tracker(i(0), i(0), i(-1), i(-1), jnp.zeros((HOLD_STEPS, 2)), jnp.zeros(4), i(RUNNING), i(-1))
+
+    @property
+    def done(self):
+        return (self.status != RUNNING) | ((self.hit >= 0) & (self.hit_strict >= 0))
+
+
+def track(tr: Tracker, t, task: Task, x: model.State, tray_top) -> Tracker:
+    """Update ``tr`` with the state ``x`` observed at control step ``t`` (before acting)."""
+    c_pos, c_quat = task.to_goal(x)
+    angle = jnp.rad2deg(quat_angle(x.q_o[3:], task.quat_ref))
+    finite = jnp.all(jnp.isfinite(x.q_o)) & jnp.all(jnp.isfinite(x.v_o)) & jnp.all(jnp.isfinite(x.q_r))
+    fell = x.q_o[2] < tray_top - FELL
+    active = tr.status == RUNNING
+    ok = (c_pos <= PAPER[0]) & (c_quat <= PAPER[1])
+    ok_strict = (c_pos <= STRICT_POS) & (angle <= STRICT_DEG)
+    run = jnp.where(ok, tr.run + 1, 0)
+    run_strict = jnp.where(ok_strict, tr.run_strict + 1, 0)
+    window = jnp.where(tr.hit < 0, jnp.roll(tr.window, -1, axis=0).at[-1].set(jnp.stack([c_pos, c_quat])), tr.window)
+    first = (tr.hit < 0) & (run >= HOLD_STEPS)
+    hit = jnp.where(first, t, tr.hit)
+    precision = jnp.where(first, jnp.concatenate([window.mean(0), window.std(0)])[jnp.array([0, 2, 1, 3])], tr.precision)
+    hit_strict = jnp.where((tr.hit_strict < 0) & (run_strict >= HOLD_STEPS), t, tr.hit_strict)
+    status = jnp.where(~finite, NON_FINITE, jnp.where(fell, FELL_OFF, RUNNING))
+    new = Tracker(run, run_strict, hit, hit_strict, window, precision, status.astype(jnp.int32),
+                  jnp.where(status != RUNNING, t, -1).astype(jnp.int32))
+    keep_old = ~active | tr.done
+    return jax.tree.map(lambda a, b: jnp.where(keep_old, a, b), tr, new)
+
+
+def outcome(tr: Tracker) -> dict:
+    """A trial's outcome from its (host) tracker: success flags, steps, Table I precision, reason."""
+    tr = jax.tree.map(np.asarray, tr)
+    hit, hit_s = int(tr.hit), int(tr.hit_strict)
+    if int(tr.status) == RUNNING:
+        reason = "success" if hit >= 0 and hit_s >= 0 else ("success (paper criterion only)" if hit >= 0 else "timeout")
+    else:
+        what = "fell off the tray" if int(tr.status) == FELL_OFF else "non-finite state"
+        reason = ("success, then " if hit >= 0 else "") + f"{what} at step {int(tr.status_step)}"
+    p = [float(v) for v in tr.precision]
+    return {
+        "success": hit >= 0, "success_strict": hit_s >= 0,
+        "steps": hit + 1 if hit >= 0 else None, "steps_strict": hit_s + 1 if hit_s >= 0 else None,
+        "pos_err": p[0] if hit >= 0 else None, "pos_err_std": p[1] if hit >= 0 else None,
+        "quat_err": p[2] if hit >= 0 else None, "quat_err_std": p[3] if hit >= 0 else None,
+        "reason": reason,
+    }
 
 
 @dataclasses.dataclass
 class Trial:
-    """One trial's outcome. Errors are over the first 15 successful steps (Table I's columns)."""
+    """One trial's outcome. Errors are over the first 15-step success window (Table I's columns)."""
 
     success: bool
     success_strict: bool
     steps: int | None  # control steps until the success window completed
     steps_strict: int | None
     pos_err: float | None  # mean ‖p_o − p_ref‖ over the window (m)
-    quat_err: float | None  # mean 1 − (q·q_ref)² over the window
     pos_err_std: float | None
+    quat_err: float | None  # mean 1 − (q·q_ref)² over the window
     quat_err_std: float | None
     reason: str
     plan_ms: list
@@ -53,65 +133,34 @@ def initial_qpos(scene: Scene, rng: np.random.Generator, pos_noise=0.01, yaw_noi
     return scene.initial_qpos(p=p, quat=quat)
 
 
-def run_trial(scene: Scene, task: Task, mpc: MPC, seed: int = 0, steps: int = 500, record=None) -> Trial:
-    """Run one trial of ``steps`` control steps of length ``mpc.params.h``.
+@jax.jit
+def _observe(tr, t, task, x, tray_top):
+    return track(tr, t, task, x, tray_top), task.running_cost(x, jnp.zeros(7))
 
-    ``record``, if given, is called as ``record(plant)`` after every step (for videos).
-    """
+
+def run_trial(scene: Scene, task: Task, mpc: MPC, seed: int = 0, steps: int = 500, record=None) -> Trial:
+    """Run one trial of ``steps`` control steps of length ``mpc.params.h``; it ends early once both
+    criteria are met or the object is lost. ``record(plant)``, if given, runs after every step."""
     rng = np.random.default_rng(seed)
     plant, query = Plant(scene), MujocoContacts(scene)
     plant.reset(initial_qpos(scene, rng))
     ps = mpc.init(jax.random.PRNGKey(seed))
-    h = mpc.params.h
-    run, run_strict = 0, 0
-    window, hit, hit_strict = [], None, None
-    plan_ms, costs, reason = [], [], "timeout"
-    to_goal = jax.jit(lambda x: (task.to_goal(x), task.running_cost(x, jnp.zeros(7))))
+    tr, plan_ms, costs = Tracker.new(), [], []
     for t in range(steps):
         qpos, qvel = plant.qpos, plant.qvel
-        if not (np.all(np.isfinite(qpos)) and np.all(np.isfinite(qvel))):
-            reason = ("success, then " if hit is not None else "") + f"non-finite plant state at step {t}"
-            break
         x = model.State.from_mujoco(jnp.asarray(qpos), jnp.asarray(qvel))
-        (c_pos, c_quat), c = to_goal(x)
-        c_pos, c_quat = float(c_pos), float(c_quat)
+        tr, c = _observe(tr, t, task, x, scene.tray_top)
         costs.append(float(c))
-        if qpos[9] < scene.tray_top - 0.1:
-            reason = ("success, then " if hit is not None else "") + f"fell off the tray at step {t}"
-            break
-        # success bookkeeping (on the state before acting)
-        ok = c_pos <= PAPER[0] and c_quat <= PAPER[1]
-        run = run + 1 if ok else 0
-        if ok and hit is None:
-            window.append((c_pos, c_quat))
-            window = window[-HOLD_STEPS:]
-        if run == HOLD_STEPS and hit is None:
-            hit = t
-        angle = np.rad2deg(float(quat_angle(x.q_o[3:], task.quat_ref)))
-        run_strict = run_strict + 1 if (c_pos <= STRICT_POS and angle <= STRICT_DEG) else 0
-        if run_strict == HOLD_STEPS and hit_strict is None:
-            hit_strict = t
-        if hit is not None and hit_strict is not None:
-            reason = "success"
+        if bool(tr.done):
             break
         t0 = time.perf_counter()
-        contacts = query(qpos)
-        u, ps, info = mpc.plan(ps, x, contacts, task)
+        u, ps, _ = mpc.plan(ps, x, query(qpos), task)
         u = np.asarray(u)
         plan_ms.append(1000 * (time.perf_counter() - t0))
-        plant.step(u, h)
+        plant.step(u, mpc.params.h)
         if record is not None:
             record(plant)
-    if hit is not None and reason == "timeout":
-        reason = "success (paper criterion only)"
-    win = np.array(window) if hit is not None else None
-    return Trial(
-        success=hit is not None, success_strict=hit_strict is not None,
-        steps=None if hit is None else hit + 1, steps_strict=None if hit_strict is None else hit_strict + 1,
-        pos_err=None if win is None else float(win[:, 0].mean()), quat_err=None if win is None else float(win[:, 1].mean()),
-        pos_err_std=None if win is None else float(win[:, 0].std()), quat_err_std=None if win is None else float(win[:, 1].std()),
-        reason=reason, plan_ms=plan_ms, cost=costs,
-    )
+    return Trial(**outcome(tr), plan_ms=plan_ms, cost=costs)
 
 
 def simulate_model(scene: Scene, params: model.Params, body: model.Body, state: model.State, policy, steps: int):
@@ -132,3 +181,27 @@ def simulate_model(scene: Scene, params: model.Params, body: model.Body, state: 
 def hold_arm(scene: Scene, tau: float = 0.1):
     """A policy holding the arm at ``scene.q_ref`` (joint-velocity feedback, time constant ``tau`` s)."""
     return lambda k, state: (scene.q_ref - np.asarray(state.q_r)) / tau
+
+
+def summarize(outcomes: list[dict]) -> dict:
+    """One row of the paper's table from trial outcomes (dicts with :func:`outcome`'s keys)."""
+    ok = [o for o in outcomes if o["success"]]
+    mean = lambda key: float(np.mean([o[key] for o in ok])) if ok else None
+    return {
+        "trials": len(outcomes),
+        "success_rate": float(np.mean([o["success"] for o in outcomes])),
+        "success_rate_strict": float(np.mean([o["success_strict"] for o in outcomes])),
+        "pos_err_mean": mean("pos_err"), "pos_err_std": mean("pos_err_std"),
+        "quat_err_mean": mean("quat_err"), "quat_err_std": mean("quat_err_std"),
+        "steps_mean": mean("steps"),
+    }
+
+
+def table_row(label: tuple, s: dict) -> tuple:
+    pm = lambda m, sd: "-" if m is None else f"{m:.3f} ± {sd:.3f}"
+    return (*label, s["trials"], f"{100 * s['success_rate']:.1f} %", f"{100 * s['success_rate_strict']:.1f} %",
+            pm(s["pos_err_mean"], s["pos_err_std"]), pm(s["quat_err_mean"], s["quat_err_std"]),
+            "-" if s["steps_mean"] is None else f"{s['steps_mean']:.0f}")
+
+
+TABLE_HEADERS = ("trials", "success", "strict", "‖p−p_ref‖", "1−(q·q_ref)²", "steps")

@@ -8,6 +8,7 @@ import jax.numpy as jnp
 
 from cfjax import model, robot
 from cfjax.contacts import Contacts
+from cfjax import optimizers, tasks
 from cfjax.optimizers import Optimizer, PlanState, Problem, hybrid
 from cfjax.tasks import Task
 
@@ -46,7 +47,12 @@ class MPC:
 
     @functools.cached_property
     def plan(self):
-        """jit-compiled ``plan(plan_state, state, contacts, task) -> (u, plan_state, info)``.
+        """jit-compiled :attr:`plan_fn`."""
+        return jax.jit(self.plan_fn)
+
+    @functools.cached_property
+    def plan_fn(self):
+        """``plan_fn(plan_state, state, contacts, task) -> (u, plan_state, info)``, pure.
 
         ``u`` (7,) is the first command, finite and within ``limit`` (zero if the optimizer failed);
         ``info`` holds the plan's predicted cost and ``ok``.
@@ -66,4 +72,10 @@ class MPC:
             u = jnp.clip(ps.plan[0], -limit, limit)
             return u, ps, {"cost": c, "ok": ok}
 
-        return jax.jit(plan)
+        return plan
+
+
+def make_mpc(scene, task_name: str = "sliding", optimizer: str = "hybrid", **overrides) -> MPC:
+    """The MPC for ``scene`` and a task, with the tuned planner options of ``tasks.TUNED``."""
+    opts = {k: v for k, v in tasks.tuned(task_name, scene.obj.name).items() if k != "weights"} | overrides
+    return MPC(model.Params(), model.Body.of(scene), optimizer=optimizers.by_name(optimizer), **opts)

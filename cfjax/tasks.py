@@ -26,6 +26,15 @@ FLIPPING_TARGETS = ("x+90", "x-90", "x180", "y+90", "y-90", "y180")
 SLIDING_WEIGHTS = (6.0, 2.0, 2.0, 0.0, 1e-5, 9e-3)
 FLIPPING_WEIGHTS = (6.0, 4.0, 0.8, 0.0, 1e-4, 5e-3)
 TERMINAL_SCALE = 25.0
+#: Per (task, object) settings that beat the defaults in the sweeps of benchmarks/RESULTS.md:
+#: cost weights here, planner options in cfjax.mpc.make_mpc. The duck's are Table II's.
+TUNED = {
+    ("sliding", "duck"): {"weights": (12.0, 4.0, 6.0, 1e-4, 3e-3, 1.2e-2), "update_phi": True},
+}
+
+
+def tuned(task_name: str, object_name: str) -> dict:
+    return TUNED.get((task_name, object_name), {})
 
 
 @pytree_dataclass
@@ -100,11 +109,18 @@ def make_task(scene, target, weights=SLIDING_WEIGHTS) -> Task:
     )
 
 
-def sliding(scene, target="z+90", weights=SLIDING_WEIGHTS) -> Task:
+def sliding(scene, target="z+90", weights=None) -> Task:
     """The sliding task: rotate the object about the base z axis on the tray."""
-    return make_task(scene, target, weights)
+    return make_task(scene, target, weights or tuned("sliding", scene.obj.name).get("weights", SLIDING_WEIGHTS))
 
 
-def flipping(scene, target="x+90", weights=FLIPPING_WEIGHTS) -> Task:
+def flipping(scene, target="x+90", weights=None) -> Task:
     """The flipping task: turn the object over about the base x or y axis."""
-    return make_task(scene, target, weights)
+    return make_task(scene, target, weights or tuned("flipping", scene.obj.name).get("weights", FLIPPING_WEIGHTS))
+
+
+def by_name(task_name: str, scene, target=None) -> Task:
+    """``sliding`` or ``flipping`` for ``scene``; ``target`` defaults to z+90 / x+90."""
+    checks.one_of("task", task_name, ("sliding", "flipping"))
+    make = sliding if task_name == "sliding" else flipping
+    return make(scene, target or ("z+90" if task_name == "sliding" else "x+90"))

@@ -1,0 +1,148 @@
+"""Batched success-rate sweeps: many trials (targets × seeds) of one object advance together.
+
+Backends:
+
+* ``mjx``: one jit-compiled ``lax.scan`` over control steps holds, for the whole batch, the MJX
+  plant (``mjx.step``, ``substeps`` per control step), the MJX contact query, the MPC plan and the
+  success bookkeeping, vmapped over trials. Runs on CPU or GPU; with several devices the batch is
+  sharded over them (``jax.sharding``), with no change to the call.
+* ``mujoco``: a CPU MuJoCo plant per trial, stepped in turn; the plans of all trials in one
+  vmapped call. The same seeds as ``mjx``, for comparing the two.
+
+The scan is run in chunks of steps so that a progress bar can move between them.
+"""
+
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from cfjax import model
+from cfjax.contacts import MujocoContacts, mjx_contacts
+from cfjax.evaluation import Tracker, initial_qpos, outcome, track
+from cfjax.mpc import MPC
+from cfjax.scene import Scene
+from cfjax.sim import Plant
+
+BACKENDS = ("mjx", "mujoco")
+
+
+def _initial(scene, seeds):
+    return np.stack([initial_qpos(scene, np.random.default_rng(s)) for s in seeds])
+
+
+def _stack(trees):
+    return jax.tree.map(lambda *x: jnp.stack(x), *trees)
+
+
+def _shard(tree, n):
+    """Put a batch (leading axis ``n``) across all devices when there are several."""
+    devices = jax.devices()
+    if len(devices) == 1 or n % len(devices):
+        return tree
+    mesh = jax.sharding.Mesh(np.array(devices), ("trials",))
+    sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("trials"))
+    return jax.device_put(tree, sharding)
+
+
+def run_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 25, progress=None):
+    """Trials of ``scene`` for ``tasks`` (a batched Task, one per trial) and ``seeds``, on MJX.
+
+    Returns (outcomes, timing) where timing has ``compile_s`` and ``run_s``.
+    """
+    from mujoco import mjx
+
+    m = mjx.put_model(scene.plant)
+    query = mjx_contacts(scene)
+    substeps = max(1, round(mpc.params.h / scene.plant.opt.timestep))
+    limit = jnp.asarray(mpc.limit)
+    n = len(seeds)
+    n_dev = len(jax.devices())
+    pad = (-n) % n_dev  # repeat the last trial so the batch splits evenly over the devices
+    idx = np.r_[np.arange(n), np.full(pad, n - 1)]
+    qpos0 = jnp.asarray(_initial(scene, np.asarray(seeds)[idx]))
+    tasks = jax.tree.map(lambda a: a[idx], tasks)
+
+    def init(q, seed):
+        d = mjx.forward(m, mjx.make_data(m).replace(qpos=q))
+        return d, mpc.init(jax.random.PRNGKey(seed)), Tracker.new()
+
+    def control_step(carry, task, t):
+        d, ps, tr = carry
+        x = model.State.from_mujoco(d.qpos, d.qvel)
+        tr = track(tr, t, task, x, scene.tray_top)
+        u, ps, _ = mpc.plan_fn(ps, x, query(d.qpos), task)
+        u = jnp.where(tr.done, 0.0, jnp.clip(u, -limit, limit))
+
+        def sub(d, _):
+            return mjx.step(m, d.replace(ctrl=u)), None
+
+        d, _ = jax.lax.scan(sub, d, None, length=substeps)
+        return d, ps, tr
+
+    @jax.jit
+    def advance(carry, tasks, t0):
+        def body(carry, t):
+            return jax.vmap(control_step, in_axes=(0, 0, None))(carry, tasks, t), None
+
+        carry, _ = jax.lax.scan(body, carry, t0 + jnp.arange(chunk))
+        return carry
+
+    carry = jax.jit(jax.vmap(init))(qpos0, jnp.asarray(np.asarray(seeds)[idx]))
+    carry, tasks = _shard(carry, len(idx)), _shard(tasks, len(idx))
+    t0 = time.perf_counter()
+    carry = jax.block_until_ready(advance(carry, tasks, 0))  # compiles, and runs the first chunk
+    compile_s = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    done = min(chunk, steps)
+    if progress:
+        progress(done)
+    while done < steps:
+        carry = advance(carry, tasks, done)
+        jax.block_until_ready(carry)
+        step = min(chunk, steps - done)
+        done += step
+        if progress:
+            progress(step)
+    run_s = time.perf_counter() - t1
+    trackers = jax.device_get(carry[2])
+    outcomes = [outcome(jax.tree.map(lambda a: a[i], trackers)) for i in range(n)]
+    return outcomes, {"compile_s": compile_s, "run_s": run_s}
+
+
+def run_mujoco(scene: Scene, mpc: MPC, tasks, seeds, steps: int, progress=None):
+    """The same trials with a CPU MuJoCo plant per trial and one vmapped plan call per step."""
+    n = len(seeds)
+    plants = [Plant(scene) for _ in range(n)]
+    query = MujocoContacts(scene)
+    for p, q in zip(plants, _initial(scene, seeds)):
+        p.reset(q)
+    ps = jax.vmap(mpc.init)(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
+    tr = jax.vmap(lambda _: Tracker.new())(jnp.arange(n))
+    plan = jax.jit(jax.vmap(mpc.plan_fn))
+    observe = jax.jit(jax.vmap(track, in_axes=(0, None, 0, 0, None)))
+    t0 = time.perf_counter()
+    compile_s = None
+    for t in range(steps):
+        qpos = np.stack([p.qpos for p in plants])
+        x = model.State.from_mujoco(jnp.asarray(qpos), jnp.asarray(np.stack([p.qvel for p in plants])))
+        tr = observe(tr, t, tasks, x, scene.tray_top)
+        done = np.asarray(tr.done)
+        if done.all():
+            if progress:
+                progress(steps - t)
+            break
+        contacts = _stack([query(q) for q in qpos])
+        u, ps, _ = plan(ps, x, contacts, tasks)
+        u = np.asarray(u)
+        if compile_s is None:
+            compile_s = time.perf_counter() - t0
+            t0 = time.perf_counter()
+        for i, p in enumerate(plants):
+            p.step(np.zeros(7) if done[i] else u[i], mpc.params.h)
+        if progress:
+            progress(1)
+    trackers = jax.device_get(tr)
+    outcomes = [outcome(jax.tree.map(lambda a: a[i], trackers)) for i in range(n)]
+    return outcomes, {"compile_s": compile_s or 0.0, "run_s": time.perf_counter() - t0}
