@@ -1,7 +1,9 @@
-"""The command line: ``cfjax run`` runs closed-loop trials and prints a table.
+"""The command line: ``cfjax run`` runs closed-loop trials one after another; ``cfjax sweep`` runs
+a whole protocol as one batch (MJX plant) or with a vmapped planner (MuJoCo plants).
 
     cfjax run                                   # sliding, cube, z+90, one trial
     cfjax run --task flipping --target x+90 --trials 5 --json out.json --plot cost.png
+    cfjax sweep --task all --trials 20 --json sweep.json --plot sweep.png
 """
 
 import argparse
@@ -28,6 +30,18 @@ def _parser():
     run.add_argument("--json", default=None, help="write the results here")
     run.add_argument("--plot", default=None, help="save the to-goal cost over time (PNG)")
     run.add_argument("--video", default=None, help="render the first trial offscreen (GIF)")
+
+    sw = sub.add_parser("sweep", help="the paper's protocol, many trials at once (MJX or MuJoCo plant)")
+    sw.add_argument("--task", default="sliding", help="sliding | flipping | all")
+    sw.add_argument("--objects", default=None, help="comma-separated (default: cube,duck,teapot; flipping: cube)")
+    sw.add_argument("--targets", default=None, help="comma-separated (default: the task's targets)")
+    sw.add_argument("--trials", type=int, default=20, help="trials per row (seeds 0..N-1)")
+    sw.add_argument("--steps", type=int, default=500)
+    sw.add_argument("--backend", default="mjx", help="mjx | mujoco")
+    sw.add_argument("--batch-size", type=int, default=None, help="most trials advanced at once (default: a whole row group)")
+    sw.add_argument("--optimizer", default="hybrid", help=" | ".join(OPTIMIZERS))
+    sw.add_argument("--json", default=None)
+    sw.add_argument("--plot", default=None, help="save success rates per row and the final errors (PNG)")
     return ap
 
 
@@ -108,6 +122,53 @@ def _plot(results, path, title, h):
     print(f"wrote {path}")
 
 
+def sweep(args) -> dict:
+    from cfjax import report, sweep as engine
+    from cfjax.evaluation import TABLE_HEADERS, table_row
+
+    split = lambda v: None if v is None else [x for x in v.split(",") if x]
+    info = report.machine()
+    print(report.describe(info) + f" | {len(__import__('jax').devices())} device(s)")
+    out = engine.run(args.task, split(args.objects), split(args.targets), args.trials, args.steps, args.backend,
+                     args.batch_size, args.optimizer)
+    print(report.table(["task", "object", "target", *TABLE_HEADERS], [table_row((r["task"], r["object"], r["target"]), r) for r in out["rows"]]))
+    print(f"{sum(r['trials'] for r in out['rows'])} trials x {args.steps} steps on {out['device']} ({args.backend}): "
+          f"{out['wall_s']:.1f} s wall, of which compile {out['compile_s']:.1f} s; {out['trials_per_s']:.2f} trials/s after compilation")
+    if args.plot:
+        _plot_sweep(out, args.plot)
+    if args.json:
+        report.write_json(args.json, out)
+        print(f"wrote {args.json}")
+    return out
+
+
+def _plot_sweep(out, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = out["rows"]
+    labels = [f"{r['object']} {r['target']}" for r in rows]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
+    x = np.arange(len(rows))
+    ax[0].bar(x - 0.2, [100 * r["success_rate"] for r in rows], 0.4, label="paper criterion")
+    ax[0].bar(x + 0.2, [100 * r["success_rate_strict"] for r in rows], 0.4, label="strict")
+    ax[0].set_xticks(x, labels, rotation=60, ha="right", fontsize=7)
+    ax[0].set(ylabel="success %", ylim=(0, 105))
+    ax[0].legend(fontsize=7)
+    for r in rows:
+        ax[1].scatter([o["final_pos_err"] for o in r["outcomes"]], [o["final_quat_err"] for o in r["outcomes"]], s=8,
+                      label=f"{r['object']} {r['target']}")
+    ax[1].axvline(0.1, ls=":", c="k"), ax[1].axhline(0.05, ls=":", c="k")
+    ax[1].set(xlabel="final ‖p − p_ref‖ (m)", ylabel="final 1 − (q·q_ref)²", xscale="log", yscale="log")
+    ax[1].legend(fontsize=6, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    print(f"wrote {path}")
+
+
 class _Recorder:
     """Offscreen frames of a trial (every 3rd control step), saved as an animated GIF."""
 
@@ -139,6 +200,8 @@ def main(argv=None):
     try:
         if args.command == "run":
             run(args)
+        elif args.command == "sweep":
+            sweep(args)
     except InvalidInput as e:
         print(f"cfjax: error: {e}", file=sys.stderr)
         return 2

@@ -39,6 +39,7 @@ class Tracker:
       the 15-step window completed (−1: not yet). window: (15, 2) the last (c_pos, c_quat) values.
       precision: (4,) mean and std of ‖p − p_ref‖ and of 1 − (q·q_ref)² over the first window.
       status: RUNNING, FELL_OFF or NON_FINITE; status_step: when it changed.
+      final: (2,) the last (c_pos, c_quat) observed while running.
     """
 
     run: jax.Array
@@ -49,11 +50,12 @@ class Tracker:
     precision: jax.Array
     status: jax.Array
     status_step: jax.Array
+    final: jax.Array
 
     @staticmethod
     def new() -> "Tracker":
         i = lambda v: jnp.asarray(v, jnp.int32)
-        return Tracker(i(0), i(0), i(-1), i(-1), jnp.zeros((HOLD_STEPS, 2)), jnp.zeros(4), i(RUNNING), i(-1))
+        return Tracker(i(0), i(0), i(-1), i(-1), jnp.zeros((HOLD_STEPS, 2)), jnp.zeros(4), i(RUNNING), i(-1), jnp.zeros(2))
 
     @property
     def done(self):
@@ -62,6 +64,7 @@ class Tracker:
 
 def track(tr: Tracker, t, task: Task, x: model.State, tray_top) -> Tracker:
     """Update ``tr`` with the state ``x`` observed at control step ``t`` (before acting)."""
+    t = jnp.asarray(t, jnp.int32)
     c_pos, c_quat = task.to_goal(x)
     angle = jnp.rad2deg(quat_angle(x.q_o[3:], task.quat_ref))
     finite = jnp.all(jnp.isfinite(x.q_o)) & jnp.all(jnp.isfinite(x.v_o)) & jnp.all(jnp.isfinite(x.q_r))
@@ -78,7 +81,7 @@ def track(tr: Tracker, t, task: Task, x: model.State, tray_top) -> Tracker:
     hit_strict = jnp.where((tr.hit_strict < 0) & (run_strict >= HOLD_STEPS), t, tr.hit_strict)
     status = jnp.where(~finite, NON_FINITE, jnp.where(fell, FELL_OFF, RUNNING))
     new = Tracker(run, run_strict, hit, hit_strict, window, precision, status.astype(jnp.int32),
-                  jnp.where(status != RUNNING, t, -1).astype(jnp.int32))
+                  jnp.where(status != RUNNING, t, -1).astype(jnp.int32), jnp.stack([c_pos, c_quat]))
     keep_old = ~active | tr.done
     return jax.tree.map(lambda a, b: jnp.where(keep_old, a, b), tr, new)
 
@@ -98,6 +101,7 @@ def outcome(tr: Tracker) -> dict:
         "steps": hit + 1 if hit >= 0 else None, "steps_strict": hit_s + 1 if hit_s >= 0 else None,
         "pos_err": p[0] if hit >= 0 else None, "pos_err_std": p[1] if hit >= 0 else None,
         "quat_err": p[2] if hit >= 0 else None, "quat_err_std": p[3] if hit >= 0 else None,
+        "final_pos_err": float(tr.final[0]), "final_quat_err": float(tr.final[1]),
         "reason": reason,
     }
 
@@ -114,6 +118,8 @@ class Trial:
     pos_err_std: float | None
     quat_err: float | None  # mean 1 − (q·q_ref)² over the window
     quat_err_std: float | None
+    final_pos_err: float  # c_pos and c_quat at the trial's end (or when it was lost)
+    final_quat_err: float
     reason: str
     plan_ms: list
     cost: list  # to-goal cost (eq. 11 without the command term) per step

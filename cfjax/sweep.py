@@ -146,3 +146,81 @@ def run_mujoco(scene: Scene, mpc: MPC, tasks, seeds, steps: int, progress=None):
     trackers = jax.device_get(tr)
     outcomes = [outcome(jax.tree.map(lambda a: a[i], trackers)) for i in range(n)]
     return outcomes, {"compile_s": compile_s or 0.0, "run_s": time.perf_counter() - t0}
+
+
+def selection(task: str, objects=None, targets=None) -> list[tuple[str, str, str]]:
+    """The (task, object, target) rows of a sweep; defaults follow the paper's protocol."""
+    from cfjax import checks, tasks
+    from cfjax.scene import OBJECTS
+
+    checks.one_of("task", task, ("sliding", "flipping", "all"))
+    rows = []
+    for name in ("sliding", "flipping") if task == "all" else (task,):
+        objs = objects if objects is not None else (list(OBJECTS) if name == "sliding" else ["cube"])
+        tgts = targets if targets is not None else list(tasks.SLIDING_TARGETS if name == "sliding" else tasks.FLIPPING_TARGETS)
+        for t in tgts:
+            tasks.parse_target(t)
+        rows += [(name, o, t) for o in objs for t in tgts]
+    if not rows:
+        raise checks.InvalidInput("the selection is empty: give at least one object and one target")
+    return rows
+
+
+def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backend="mjx", batch_size=None,
+        optimizer="hybrid", chunk=25, assets=None, progress=True) -> dict:
+    """Run a sweep; returns the result dict (``rows``, ``wall_s``, ``compile_s``, ``device``, ...).
+
+    Trials of one (task, object) group run as one batch (at most ``batch_size`` trials at a time);
+    trial i of a row uses seed i.
+    """
+    from tqdm import tqdm
+
+    from cfjax import checks, report, tasks
+    from cfjax.evaluation import summarize
+    from cfjax.mpc import make_mpc
+    from cfjax.scene import build_scene
+
+    checks.one_of("backend", backend, BACKENDS)
+    if trials <= 0 or steps <= 0:
+        raise checks.InvalidInput(f"trials and steps must be > 0, got {trials} and {steps}")
+    if batch_size is not None and batch_size <= 0:
+        raise checks.InvalidInput(f"batch size must be > 0, got {batch_size}")
+    rows = selection(task, objects, targets)
+    groups = {}
+    for name, obj, tgt in rows:
+        groups.setdefault((name, obj), []).append(tgt)
+    scenes = {obj: build_scene(obj, assets=assets) for _, obj in groups}
+    info = report.machine()
+    total = len(rows) * trials * steps
+    bar = tqdm(total=total, desc=f"sweep ({backend})", unit="step", unit_scale=True, disable=not progress)
+    t_start, compile_s, results = time.perf_counter(), 0.0, {}
+    for (name, obj), tgts in groups.items():
+        scene = scenes[obj]
+        mpc = make_mpc(scene, name, optimizer)
+        jobs = [(t, s) for t in tgts for s in range(trials)]
+        size = batch_size or len(jobs)
+        for b in range(0, len(jobs), size):
+            batch = jobs[b : b + size]
+            task_batch = jax.tree.map(lambda *x: jnp.stack(x), *[tasks.by_name(name, scene, t) for t, _ in batch])
+            seeds = [s for _, s in batch]
+            tick = lambda k, n=len(batch): bar.update(k * n)
+            try:
+                if backend == "mjx":
+                    outs, timing = run_mjx(scene, mpc, task_batch, seeds, steps, chunk=chunk, progress=tick)
+                else:
+                    outs, timing = run_mujoco(scene, mpc, task_batch, seeds, steps, progress=tick)
+            except Exception as e:  # XLA reports device memory exhaustion as a runtime error
+                if "RESOURCE_EXHAUSTED" in str(e) or "out of memory" in str(e).lower():
+                    raise checks.InvalidInput(
+                        f"a batch of {len(batch)} trials does not fit in device memory; "
+                        f"try batch_size={max(1, len(batch) // 2)} (--batch-size)") from e
+                raise
+            compile_s += timing["compile_s"]
+            for (t, s), o in zip(batch, outs):
+                results.setdefault((name, obj, t), []).append(o | {"seed": s})
+    bar.close()
+    wall_s = time.perf_counter() - t_start
+    out_rows = [{"task": n, "object": o, "target": t, **summarize(v), "outcomes": v} for (n, o, t), v in results.items()]
+    return {"rows": out_rows, "wall_s": wall_s, "compile_s": compile_s, "run_s": wall_s - compile_s,
+            "trials_per_s": len(rows) * trials / max(wall_s - compile_s, 1e-9), "device": info["device"],
+            "devices": len(jax.devices()), "backend": backend, "steps": steps, "machine": info}

@@ -80,25 +80,32 @@ class Task:
         return t[0], t[1]
 
 
-def target_quaternion(scene, target) -> np.ndarray:
-    """The reference orientation for ``target``: a name in :data:`TARGETS`, a quaternion
-    ``"w,x,y,z"`` / 4-sequence, or an ``(axis, degrees)`` pair. Named targets rotate the scene's
-    initial orientation about the base frame's axes."""
+def parse_target(target):
+    """A target as ``(axis, degrees)`` (a name in :data:`TARGETS` or such a pair) or as a unit
+    quaternion (4,) (a ``"w,x,y,z"`` string or a 4-sequence). Anything else is refused."""
     if isinstance(target, str) and target in TARGETS:
-        axis, deg = TARGETS[target]
-        return np.asarray(quat_mul(axis_angle(axis, np.deg2rad(deg)), jnp.asarray(scene.q_up)))
+        return TARGETS[target]
     if isinstance(target, str):
         try:
             values = [float(v) for v in target.split(",")]
         except ValueError:
-            values = None
-        if values is None or len(values) != 4:
+            values = []
+        if len(values) != 4:
             checks.one_of("target", target, [*TARGETS, "w,x,y,z"])
         target = values
     if len(target) == 2:
-        axis, deg = target
-        return np.asarray(quat_mul(axis_angle(axis, np.deg2rad(float(deg))), jnp.asarray(scene.q_up)))
+        return target
     return checks.unit_quaternion("target quaternion", target)
+
+
+def target_quaternion(scene, target) -> np.ndarray:
+    """The reference orientation for ``target`` (see :func:`parse_target`). Rotations rotate the
+    scene's initial orientation about the base frame's axes; quaternions are used as given."""
+    t = parse_target(target)
+    if isinstance(t, np.ndarray):
+        return t
+    axis, deg = t
+    return np.asarray(quat_mul(axis_angle(axis, np.deg2rad(float(deg))), jnp.asarray(scene.q_up)))
 
 
 def make_task(scene, target, weights=SLIDING_WEIGHTS) -> Task:

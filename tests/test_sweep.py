@@ -1,0 +1,68 @@
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from cfjax import sweep
+from cfjax.checks import InvalidInput
+
+SMALL = dict(task="sliding", objects=["cube"], targets=["z+90", "z-90"], trials=2, steps=60, progress=False)
+
+
+@pytest.mark.timeout(900)
+def test_mjx_and_mujoco_backends_agree():
+    """Same seeds, both plants: success rates within 10 points per row (the bar of the sweep)."""
+    a = sweep.run(backend="mjx", **SMALL)
+    b = sweep.run(backend="mujoco", **SMALL)
+    for ra, rb in zip(a["rows"], b["rows"]):
+        assert (ra["object"], ra["target"]) == (rb["object"], rb["target"])
+        assert abs(ra["success_rate"] - rb["success_rate"]) <= 0.1, (ra, rb)
+    assert a["rows"][0]["success_rate"] > 0  # the short run does succeed
+    for key in ("rows", "wall_s", "compile_s", "device"):
+        assert key in a
+    for key in ("task", "object", "target", "trials", "success_rate", "success_rate_strict", "pos_err_mean", "quat_err_mean"):
+        assert key in a["rows"][0]
+
+
+_SHARDED = """
+import json, sys
+import cfjax
+from cfjax import sweep
+out = sweep.run(task="sliding", objects=["cube"], targets=["z+90", "z180"], trials=2, steps=30, backend="mjx", progress=False)
+print(json.dumps({"devices": out["devices"], "outcomes": [o for r in out["rows"] for o in r["outcomes"]]}))
+"""
+
+
+@pytest.mark.timeout(900)
+def test_sharded_sweep_gives_the_same_outcomes_on_4_virtual_devices():
+    """Per-trial outcomes (success by both criteria, steps, reason) are identical on 1 and 4
+    devices. Trajectories are not bitwise equal: XLA compiles a different program per shard size,
+    and contact dynamics amplify last-bit differences (precision figures differ by ~10 %)."""
+    runs = []
+    for n in (1, 4):
+        env = os.environ | {"XLA_FLAGS": f"--xla_force_host_platform_device_count={n} --xla_cpu_use_fusion_emitters=false"}
+        res = subprocess.run([sys.executable, "-c", _SHARDED], env=env, capture_output=True, text=True, timeout=800)
+        assert res.returncode == 0, res.stderr[-2000:]
+        runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
+    assert [r["devices"] for r in runs] == [1, 4]
+    keys = ("seed", "success", "success_strict", "steps", "steps_strict", "reason")
+    strip = lambda r: [{k: o[k] for k in keys} for o in r["outcomes"]]
+    assert strip(runs[0]) == strip(runs[1])
+
+
+@pytest.mark.parametrize(
+    "kw, message",
+    [
+        (dict(objects=[]), "empty"),
+        (dict(objects=["banana"]), "accepted: cube"),
+        (dict(targets=["z+45"]), "accepted: z\\+90"),
+        (dict(trials=0), "must be > 0"),
+        (dict(backend="gpu"), "accepted: mjx, mujoco"),
+        (dict(task="juggle"), "accepted: sliding, flipping, all"),
+    ],
+)
+def test_bad_selections_are_refused(kw, message):
+    with pytest.raises(InvalidInput, match=message):
+        sweep.run(**(dict(SMALL, targets=["z+90"]) | kw))
