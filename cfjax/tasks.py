@@ -21,15 +21,14 @@ SLIDING_TARGETS = ("z+90", "z-90", "z180")
 FLIPPING_TARGETS = ("x+90", "x-90", "x180", "y+90", "y-90", "y180")
 
 #: Weights w1..w6 of eq. (11): position, orientation, joints, ‖v_o‖², ‖ω_o‖², ‖u‖².
-#: Table II's cube weights for sliding, with a stronger joint term: the model knows nothing of the
-#: tray's extent, and a weak joint cost lets it slide the tray out from under the object.
-SLIDING_WEIGHTS = (6.0, 2.0, 2.0, 0.0, 1e-5, 9e-3)
+#: Sliding: Table II's cube weights.
+SLIDING_WEIGHTS = (6.0, 2.0, 0.8, 0.0, 1e-5, 9e-3)
 FLIPPING_WEIGHTS = (6.0, 4.0, 0.8, 0.0, 1e-4, 5e-3)
 TERMINAL_SCALE = 25.0
 #: Per (task, object) settings that beat the defaults in the sweeps of benchmarks/RESULTS.md:
 #: cost weights here, planner options in cfjax.mpc.make_mpc. The duck's are Table II's.
 TUNED = {
-    ("sliding", "duck"): {"weights": (12.0, 4.0, 6.0, 1e-4, 3e-3, 1.2e-2), "update_phi": True},
+    ("sliding", "duck"): {"weights": (12.0, 4.0, 6.0, 1e-4, 3e-3, 1.2e-2)},
 }
 
 
