@@ -23,6 +23,7 @@ implementation's units; here the gains are built from the rows' coupling A = J̃
 import jax
 import jax.numpy as jnp
 
+from cfjax import checks
 from cfjax._pytree import pytree_dataclass, static
 from cfjax.contacts import Contacts
 from cfjax.rotations import quat_integrate

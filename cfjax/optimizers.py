@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from cfjax import checks
 from cfjax._pytree import pytree_dataclass
 
 OPTIMIZERS = ("mppi", "gradient", "hybrid")
@@ -110,7 +111,6 @@ def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None) -
 
 
 def by_name(name: str, **kw) -> Optimizer:
-    from cfjax import checks
-
+    """The optimizer ``name`` (one of :data:`OPTIMIZERS`) with its defaults, or ``kw``."""
     checks.one_of("optimizer", name, OPTIMIZERS)
     return {"mppi": mppi, "gradient": gradient, "hybrid": hybrid}[name](**kw)

@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 
 from cfjax import robot
-from cfjax.checks import InvalidInput, finite, one_of, positive
+from cfjax.checks import InvalidInput, positive
 
 #: The paper's reference object position (m): the cube's centre when resting at the tray's centre.
 P_REF = np.array([0.1, 0.55, 0.623])
@@ -90,8 +90,7 @@ def get_object(name: str, mass: float | None = None, assets: str | os.PathLike |
         if mass is None:
             raise InvalidInput(f"a mesh object ({path}) needs a mass in kg (--mass)")
         return ObjectSpec(path.stem, mass, mesh=path.resolve())
-    one_of("object", name, [*OBJECTS, "PATH.stl|.obj"])
-    raise AssertionError  # unreachable
+    raise InvalidInput(f"unknown object {name!r}; accepted: {', '.join(OBJECTS)}, or a mesh PATH.stl|.obj|.msh with --mass")
 
 
 @dataclasses.dataclass(frozen=True)
