@@ -176,11 +176,14 @@ class _Recorder:
         import mujoco
 
         self.renderer = mujoco.Renderer(scene.plant, 360, 480)
+        self.camera = mujoco.MjvCamera()  # looking at the tray from the front, above
+        self.camera.lookat[:] = scene.p_ref
+        self.camera.distance, self.camera.azimuth, self.camera.elevation = 0.75, -60.0, -35.0
         self.every, self.k, self.frames = every, 0, []
 
     def __call__(self, plant):
         if self.k % self.every == 0:
-            self.renderer.update_scene(plant.data, camera="side")
+            self.renderer.update_scene(plant.data, camera=self.camera)
             self.frames.append(self.renderer.render().copy())
         self.k += 1
 

@@ -168,7 +168,6 @@ def _xml(obj: ObjectSpec, geom_pose=("0 0 0", "1 0 0 0"), tray_top: float = 0.5,
   <worldbody>
     <light pos="0.5 0.5 2" dir="0 0 -1"/>
     <geom name="floor" type="plane" size="2 2 0.1" rgba="0.3 0.35 0.4 1" contype="1" conaffinity="0" friction="{FRICTION} 0.005 0.0001"/>
-    <camera name="side" pos="1.2 0.05 1.0" xyaxes="-0.38 0.92 0 -0.35 -0.15 0.92"/>
     {world}
     <body name="object" pos="0.1 0.55 1.0">
       <freejoint name="object"/>

@@ -98,13 +98,15 @@ def run_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 25, p
     done = min(chunk, steps)
     if progress:
         progress(done)
-    while done < steps:
+    while done < steps and not bool(jnp.all(carry[2].done)):
         carry = advance(carry, tasks, done)
         jax.block_until_ready(carry)
         step = min(chunk, steps - done)
         done += step
         if progress:
             progress(step)
+    if progress and done < steps:  # every trial finished early
+        progress(steps - done)
     run_s = time.perf_counter() - t1
     trackers = jax.device_get(carry[2])
     outcomes = [outcome(jax.tree.map(lambda a: a[i], trackers)) for i in range(n)]

@@ -125,3 +125,32 @@ def test_default_run_succeeds(tmp_path):
     out = tmp_path / "run.json"
     assert cli.main(["run", "--json", str(out)]) == 0
     assert json.loads(out.read_text())["success_rate"] == 1.0
+
+
+def _can_render(scene):
+    import mujoco
+
+    try:
+        mujoco.Renderer(scene.plant, 64, 64).close()
+        return True
+    except Exception:  # no OpenGL backend here (MUJOCO_GL unset or its library missing)
+        return False
+
+
+def test_cli_video_and_plot(cube, tmp_path):
+    plot = tmp_path / "cost.png"
+    argv = ["run", "--steps", "12", "--optimizer", "mppi", "--plot", str(plot)]
+    video = tmp_path / "run.gif"
+    if _can_render(cube):
+        argv += ["--video", str(video)]
+    assert cli.main(argv) == 0
+    assert plot.stat().st_size > 1000
+    if not _can_render(cube):
+        pytest.skip("no OpenGL backend for MuJoCo's renderer (set MUJOCO_GL=osmesa with libosmesa6)")
+    from PIL import Image
+
+    assert Image.open(video).n_frames >= 3
+
+
+def test_cli_video_needs_a_gif_path():
+    assert cli.main(["run", "--steps", "5", "--video", "out.mp4"]) == 2
