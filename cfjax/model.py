@@ -214,8 +214,6 @@ def rollout(params: Params, body: Body, state: State, us, contacts: Contacts, up
 def check_state(state: State) -> State:
     """Validate a concrete (host) state: shapes, finite values, a unit quaternion (renormalised
     when within 1e-3). Raises :class:`cfjax.checks.InvalidInput` naming the bad value."""
-    from cfjax import checks
-
     q_o = checks.finite("object pose q_o", state.q_o, (7,))
     quat = checks.unit_quaternion("object quaternion", q_o[3:])
     return State(

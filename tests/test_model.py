@@ -8,7 +8,6 @@ from cfjax import model
 from cfjax.checks import InvalidInput
 from cfjax.contacts import MujocoContacts
 from cfjax.evaluation import hold_arm, simulate_model
-from cfjax.rotations import quat_angle
 from cfjax.scene import build_scene
 
 
