@@ -28,6 +28,7 @@ TERMINAL_SCALE = 25.0
 #: Per (task, object) settings that beat the defaults in the sweeps of benchmarks/RESULTS.md:
 #: cost weights here, planner options in cfjax.mpc.make_mpc. The duck's are Table II's.
 TUNED = {
+    ("sliding", "cube"): {"weights": (6.0, 2.0, 0.8, 0.05, 1e-3, 9e-3)},  # Table II's, damping v_o and ω_o
     ("sliding", "duck"): {"weights": (12.0, 4.0, 6.0, 1e-4, 3e-3, 1.2e-2)},
 }
 
