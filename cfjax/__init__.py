@@ -12,4 +12,20 @@ import os
 if "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_use_fusion_emitters=false").strip()
 
+import jax  # noqa: E402  (after the flags above)
+
+
+def _enable_compilation_cache():
+    """JAX's persistent compilation cache, on by default: planners and sweeps compile once per
+    machine instead of once per process. ``CFJAX_COMPILATION_CACHE=0`` turns it off;
+    ``CFJAX_CACHE_DIR`` moves it (default ``~/.cache/cfjax/jax``)."""
+    if os.environ.get("CFJAX_COMPILATION_CACHE", "1") == "0" or jax.config.jax_compilation_cache_dir:
+        return
+    path = os.environ.get("CFJAX_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "cfjax", "jax")
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
+
+
+_enable_compilation_cache()
+
 __version__ = "0.1.0"
