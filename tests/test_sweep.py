@@ -38,11 +38,13 @@ print(json.dumps({"devices": out["devices"], "outcomes": [o for r in out["rows"]
 @pytest.mark.timeout(900)
 def test_sharded_sweep_gives_the_same_outcomes_on_4_virtual_devices():
     """Per-trial outcomes (success by both criteria, steps, reason) are identical on 1 and 4
-    devices. Trajectories are not bitwise equal: XLA compiles a different program per shard size,
-    and contact dynamics amplify last-bit differences (precision figures differ by ~10 %)."""
+    devices, in float64. Trajectories are not bitwise equal: XLA compiles a different program per
+    shard size, and contact dynamics amplify last-bit differences; in float32 that moved one
+    trial's strict-success step by one."""
     runs = []
     for n in (1, 4):
-        env = os.environ | {"XLA_FLAGS": f"--xla_force_host_platform_device_count={n} --xla_cpu_use_fusion_emitters=false"}
+        env = os.environ | {"XLA_FLAGS": f"--xla_force_host_platform_device_count={n} --xla_cpu_use_fusion_emitters=false",
+                            "JAX_ENABLE_X64": "1"}
         res = subprocess.run([sys.executable, "-c", _SHARDED], env=env, capture_output=True, text=True, timeout=800)
         assert res.returncode == 0, res.stderr[-2000:]
         runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
