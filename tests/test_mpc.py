@@ -154,3 +154,14 @@ def test_cli_video_and_plot(cube, tmp_path):
 
 def test_cli_video_needs_a_gif_path():
     assert cli.main(["run", "--steps", "5", "--video", "out.mp4"]) == 2
+
+
+def test_tracker_marks_a_non_finite_state_failed_and_says_why(setup):
+    from cfjax.evaluation import Tracker, outcome, track
+
+    scene, task, x, _ = setup
+    tr = track(Tracker.new(), 0, task, x, scene.tray_top)
+    tr = track(tr, 1, task, x.replace(q_o=x.q_o.at[0].set(jnp.nan)), scene.tray_top)
+    tr = track(tr, 2, task, x, scene.tray_top)  # nothing after the failure counts
+    o = outcome(tr)
+    assert not o["success"] and o["reason"] == "non-finite state at step 1"
