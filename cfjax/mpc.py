@@ -1,4 +1,4 @@
-"""The contact-implicit MPC: plan over the CF model with contacts frozen at the current state."""
+"""The contact-implicit MPC: plan over the CF model with J̃ frozen at the current state."""
 
 import dataclasses
 import functools
@@ -6,9 +6,8 @@ import functools
 import jax
 import jax.numpy as jnp
 
-from cfjax import model, robot
+from cfjax import model, optimizers, robot, tasks
 from cfjax.contacts import Contacts
-from cfjax import optimizers, tasks
 from cfjax.optimizers import Optimizer, PlanState, Problem, hybrid
 from cfjax.tasks import Task
 
@@ -33,9 +32,8 @@ class MPC:
       params: the planning model. body: the object's inertia. optimizer: see cfjax.optimizers.
       horizon: H steps of ``params.h``. limit: (7,) command bound (rad/s), the FR3's by default.
       update_phi: follow contact distances to first order along the horizon, φ̃ += h J_n v⁺
-        (J̃ stays frozen). On by default: with it the cube's sliding succeeded by the strict
-        criterion too (z±90: 100 %, z180: 90 % on 16 trials, against 8 % strict with φ̃ frozen);
-        ``False`` is the paper's frozen φ̃.
+        (J̃ stays frozen). On by default: with it the cube's sliding succeeds by the strict
+        criterion too (benchmarks/RESULTS.md §3); ``False`` is the paper's frozen φ̃.
     """
 
     params: model.Params
