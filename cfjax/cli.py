@@ -7,6 +7,7 @@ a whole protocol as one batch (MJX plant) or with a vmapped planner (MuJoCo plan
 """
 
 import argparse
+import os
 import sys
 import time
 
@@ -59,6 +60,9 @@ def run(args) -> dict:
         raise checks.InvalidInput(f"--trials and --steps must be > 0, got {args.trials} and {args.steps}")
     if args.video and not args.video.endswith(".gif"):
         raise checks.InvalidInput(f"--video writes an animated GIF; give a path ending in .gif, got {args.video!r}")
+    if args.video and os.environ.get("MUJOCO_GL") not in ("egl", "osmesa") and not os.environ.get("DISPLAY"):
+        raise checks.InvalidInput("--video renders offscreen and this machine has no display: set MUJOCO_GL=egl "
+                                  "(GPU) or MUJOCO_GL=osmesa (CPU, with Debian's libosmesa6)")
     scene = build_scene(args.object, mass=args.mass)
     task = tasks.by_name(args.task, scene, args.target)
     target = args.target or ("z+90" if args.task == "sliding" else "x+90")

@@ -127,25 +127,26 @@ def test_default_run_succeeds(tmp_path):
     assert json.loads(out.read_text())["success_rate"] == 1.0
 
 
-def _can_render(scene):
-    import mujoco
+def _can_render():
+    """Whether MuJoCo's offscreen renderer works here. Probed in a subprocess: without a usable
+    OpenGL backend, creating a renderer aborts the process rather than raising."""
+    import subprocess
+    import sys
 
-    try:
-        mujoco.Renderer(scene.plant, 64, 64).close()
-        return True
-    except Exception:  # no OpenGL backend here (MUJOCO_GL unset or its library missing)
-        return False
+    probe = "import mujoco; mujoco.Renderer(mujoco.MjModel.from_xml_string('<mujoco/>'), 8, 8)"
+    return subprocess.run([sys.executable, "-c", probe], capture_output=True, timeout=120).returncode == 0
 
 
 def test_cli_video_and_plot(cube, tmp_path):
     plot = tmp_path / "cost.png"
     argv = ["run", "--steps", "12", "--optimizer", "mppi", "--plot", str(plot)]
     video = tmp_path / "run.gif"
-    if _can_render(cube):
+    can_render = _can_render()
+    if can_render:
         argv += ["--video", str(video)]
     assert cli.main(argv) == 0
     assert plot.stat().st_size > 1000
-    if not _can_render(cube):
+    if not can_render:
         pytest.skip("no OpenGL backend for MuJoCo's renderer (set MUJOCO_GL=osmesa with libosmesa6)")
     from PIL import Image
 
@@ -165,3 +166,10 @@ def test_tracker_marks_a_non_finite_state_failed_and_says_why(setup):
     tr = track(tr, 2, task, x, scene.tray_top)  # nothing after the failure counts
     o = outcome(tr)
     assert not o["success"] and o["reason"] == "non-finite state at step 1"
+
+
+def test_cli_video_without_a_display_says_how_to_render(monkeypatch, capsys):
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    assert cli.main(["run", "--steps", "5", "--video", "out.gif"]) == 2
+    assert "MUJOCO_GL=osmesa" in capsys.readouterr().err
