@@ -81,15 +81,18 @@ def main():
     x1 = model.State.from_mujoco(qpos0, jnp.zeros(13))
     c1 = jax.tree.map(lambda a: a[0], query(qpos0[None]))
     plan_rows, plan_js = [], []
-    grid = [(s, 6) for s in map(int, args.samples.split(","))] + [(1024, hh) for hh in map(int, args.horizons.split(",")) if hh != 6]
-    for n_samples, horizon in tqdm(grid, desc="planning"):
-        mpc = MPC(params, body, optimizer=optimizers.mppi(n_samples=n_samples), horizon=horizon)
+    samples = [int(s) for s in args.samples.split(",")]
+    grid = [("mppi", s, 6) for s in samples] + [("mppi", 1024, hh) for hh in map(int, args.horizons.split(",")) if hh != 6]
+    grid += [("hybrid", s, 6) for s in samples if s >= 1024]
+    for name, n_samples, horizon in tqdm(grid, desc="planning"):
+        opt = optimizers.hybrid(optimizers.mppi(n_samples=n_samples)) if name == "hybrid" else optimizers.mppi(n_samples=n_samples)
+        mpc = MPC(params, body, optimizer=opt, horizon=horizon)
         ps = mpc.init(jax.random.PRNGKey(0))
         t = _time(lambda p: mpc.plan(p, x1, c1, task)[0], ps, repeat=30)
-        plan_js.append({"samples": n_samples, "horizon": horizon, "plan_s": t})
-        plan_rows.append((n_samples, horizon, f"{1000 * t[0]:.3f}", f"{1000 * t[1]:.3f}", f"{1000 * t[2]:.3f}"))
-    print("\none MPC step, MPPI 2 iterations (ms)")
-    print(report.table(["samples", "H", "median", "p10", "p90"], plan_rows))
+        plan_js.append({"optimizer": name, "samples": n_samples, "horizon": horizon, "plan_s": t})
+        plan_rows.append((name, n_samples, horizon, f"{1000 * t[0]:.3f}", f"{1000 * t[1]:.3f}", f"{1000 * t[2]:.3f}"))
+    print("\none MPC step (ms): MPPI 2 iterations; hybrid = MPPI + 3 gradient steps")
+    print(report.table(["optimizer", "samples", "H", "median", "p10", "p90"], plan_rows))
     if args.plot:
         import matplotlib
 
@@ -104,7 +107,7 @@ def main():
         ax[0].set(xlabel="batch", ylabel="steps / s", title=info["device"])
         ax[0].legend()
         for hh in sorted({p["horizon"] for p in plan_js}):
-            pts = [(p["samples"], 1000 * p["plan_s"][0]) for p in plan_js if p["horizon"] == hh]
+            pts = [(p["samples"], 1000 * p["plan_s"][0]) for p in plan_js if p["horizon"] == hh and p["optimizer"] == "mppi"]
             ax[1].plot(*zip(*sorted(pts)), "o-", label=f"H = {hh}")
         ax[1].set(xlabel="samples", ylabel="plan ms", xscale="log", title="one MPC step")
         ax[1].legend()

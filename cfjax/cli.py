@@ -138,6 +138,8 @@ def sweep(args) -> dict:
     print(report.table(["task", "object", "target", *TABLE_HEADERS], [table_row((r["task"], r["object"], r["target"]), r) for r in out["rows"]]))
     print(f"{sum(r['trials'] for r in out['rows'])} trials x {args.steps} steps on {out['device']} ({args.backend}): "
           f"{out['wall_s']:.1f} s wall, of which compile {out['compile_s']:.1f} s; {out['trials_per_s']:.2f} trials/s after compilation")
+    if out["peak_memory_bytes"] is not None:
+        print(f"peak device memory: {out['peak_memory_bytes'] / 2**30:.2f} GiB")
     if args.plot:
         _plot_sweep(out, args.plot)
     if args.json:

@@ -18,6 +18,11 @@ GRADIENT_SMOOTHING = 1e4
 def horizon_cost(params, body, task: Task, state: model.State, contacts: Contacts, plan, update_phi=False):
     """Σ_t c(x_t, u_t) + V_T(x_H) of eq. (10) for ``plan`` (H, 7) from ``state``."""
     traj = model.rollout(params, body, state, plan, contacts, update_phi=update_phi)
+    return trajectory_cost(task, state, traj, plan)
+
+
+def trajectory_cost(task: Task, state: model.State, traj: model.State, plan):
+    """Eq. (10) for the states ``traj`` (stacked, H) reached from ``state`` under ``plan`` (H, 7)."""
     prev = jax.tree.map(lambda s0, tr: jnp.concatenate([s0[None], tr[:-1]]), state, traj)
     running = jax.vmap(task.running_cost)(prev, plan).sum()
     last = jax.tree.map(lambda a: a[-1], traj)

@@ -222,7 +222,9 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
                 results.setdefault((name, obj, t), []).append(o | {"seed": s})
     bar.close()
     wall_s = time.perf_counter() - t_start
+    stats = jax.devices()[0].memory_stats() or {}  # None on CPU
     out_rows = [{"task": n, "object": o, "target": t, **summarize(v), "outcomes": v} for (n, o, t), v in results.items()]
     return {"rows": out_rows, "wall_s": wall_s, "compile_s": compile_s, "run_s": wall_s - compile_s,
             "trials_per_s": len(rows) * trials / max(wall_s - compile_s, 1e-9), "device": info["device"],
-            "devices": len(jax.devices()), "backend": backend, "steps": steps, "machine": info}
+            "devices": len(jax.devices()), "backend": backend,
+            "peak_memory_bytes": stats.get("peak_bytes_in_use"), "steps": steps, "machine": info}
