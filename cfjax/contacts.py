@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from cfjax import robot
 from cfjax._pytree import pytree_dataclass, static
 from cfjax.rotations import quat_to_mat
 from cfjax.scene import TRAY_THICKNESS, Scene, hull_vertices
@@ -138,8 +139,11 @@ def _assemble(f: _Frames, verts, tray_half_xy, n_contacts, mu, n_d) -> Contacts:
     on_tray = jnp.concatenate([jnp.ones(len(verts), bool), f.det_on_tray])
 
     k = min(n_contacts, dist.shape[0])
-    _, idx = jax.lax.top_k(jnp.where(ok, -dist, -jnp.inf), k)
-    idx = jnp.concatenate([idx, jnp.repeat(idx[:1], n_contacts - k)])
+    if k == dist.shape[0]:  # room for every candidate: no need to rank them
+        idx = jnp.concatenate([jnp.arange(k), jnp.zeros(n_contacts - k, int)])
+    else:
+        _, idx = jax.lax.top_k(jnp.where(ok, -dist, -jnp.inf), k)
+        idx = jnp.concatenate([idx, jnp.repeat(idx[:1], n_contacts - k)])
     valid = ok[idx] & (jnp.arange(n_contacts) < k)
 
     def jac_rel(p, tray):
@@ -238,3 +242,91 @@ def mjx_contacts(scene: Scene, n_contacts: int = 8, n_d: int = 4, mu: float = 0.
         return _assemble(f, verts, half, n_contacts, mu, n_d)
 
     return query
+
+
+def tray_kinematics(scene: Scene):
+    """A pure ``kin(q) -> (T (4, 4), jacp (3, 7), jacr (3, 7))``: the tray's pose in the world at
+    joint angles ``q`` (7,), the linear velocity Jacobian of its origin and its angular one."""
+    m = scene.plant
+    d = mujoco.MjData(m)
+    d.qpos[:] = scene.initial_qpos()
+    mujoco.mj_kinematics(m, d)
+    pose = lambda b: np.block([[d.xmat[b].reshape(3, 3), d.xpos[b][:, None]], [np.zeros((1, 3)), np.ones((1, 1))]])
+    flange = pose(m.body("flange").id)
+    W = jnp.asarray(flange @ np.linalg.inv(robot.flange_pose(scene.q_ref)))  # base → world
+    flange_to_tray = jnp.asarray(np.linalg.inv(flange) @ pose(scene.tray_body))
+
+    def kin(q):
+        z, o, flange = robot.joint_axes(q, jnp)
+        T = W @ flange @ flange_to_tray
+        z, o = z @ W[:3, :3].T, o @ W[:3, :3].T + W[:3, 3]
+        return T, jnp.cross(z, T[:3, 3] - o).T, z.T  # revolute joints: ω_k = z_k
+
+    return kin
+
+
+def _mm(a, b):
+    """a @ b for small matrices as a broadcast product: under vmap, XLA's CPU backend runs tiny
+    batched dots an order of magnitude slower than this."""
+    return (a[..., :, None] * b).sum(-2)
+
+
+def _rodrigues(w):
+    """exp(skew(w)) (3, 3), smooth at w = 0."""
+    th2 = w @ w
+    th = jnp.sqrt(th2 + 1e-24)
+    small = th2 < 1e-12
+    a = jnp.where(small, 1.0 - th2 / 6, jnp.sin(th) / th)
+    b = jnp.where(small, 0.5 - th2 / 24, (1 - jnp.cos(th)) / (th2 + 1e-24))
+    K = _skew(w)
+    return jnp.eye(3) + a * K + b * _mm(K, K)
+
+
+def face_contacts(scene: Scene, n_contacts: int = 8, n_d: int = 4, mu: float = 0.6):
+    """Contacts of the tray's top face alone, cheap enough for every step of a planning rollout.
+
+    Returns ``around(qpos0) -> query``: ``query(qpos) -> Contacts`` (pure, differentiable) places
+    the tray by the arm's kinematics linearised at ``qpos0`` (pose and Jacobians there, moved to
+    first order in the joints) and takes the object's hull vertices over the face within
+    :data:`MARGIN` as contacts, as :class:`MujocoContacts` does, the ``n_contacts`` deepest kept. No
+    collision detector runs: the floor and the tray's sides are not seen, and past the face's
+    edges the object has no support. See ``cfjax.model.rollout``.
+    """
+    kin = tray_kinematics(scene)
+    verts = jnp.asarray(object_vertices(scene))
+    half = jnp.asarray(scene.plant.geom_size[scene.plant.geom("tray").id][:2])
+    ang = 2 * np.pi * np.arange(n_d) / n_d
+    k = min(n_contacts, len(verts))
+
+    def around(qpos0):
+        T0, jacp, jacr = kin(qpos0[:7])
+
+        def query(qpos):
+            dq = qpos[:7] - qpos0[:7]
+            p_t, R_t = T0[:3, 3] + (jacp * dq).sum(1), _mm(_rodrigues((jacr * dq).sum(1)), T0[:3, :3])
+            p_o = qpos[7:10]
+            R_o = quat_to_mat(qpos[10:14] / jnp.linalg.norm(qpos[10:14]))
+            w = p_o + _mm(verts, R_o.T)
+            local = _mm(w - p_t, R_t)
+            dist = local[:, 2] - TRAY_THICKNESS / 2
+            ok = (dist <= MARGIN) & jnp.all(jnp.abs(local[:, :2]) <= half, axis=1)
+            if k < len(verts):
+                _, idx = jax.lax.top_k(jnp.where(ok, -dist, -jnp.inf), k)
+                w, dist, ok = w[idx], dist[idx], ok[idx]
+            n = R_t[:, 2]
+            d = np.cos(ang)[:, None] * R_t[:, 0] + np.sin(ang)[:, None] * R_t[:, 1]
+            E = jnp.concatenate([n - mu * d, n[None]])  # (n_d + 1, 3): cone rows, then the normal
+            point = w - dist[:, None] * n
+            r, delta = point - p_o, point - p_t
+            ang_o = _mm(jnp.cross(r[:, None], E[None]), R_o)  # R_oᵀ (r × e): body-frame angular part
+            tray = -_mm(E, jacp)[None] + _mm(jnp.cross(E[None], delta[:, None]), jacr)
+            rows = jnp.concatenate([jnp.broadcast_to(E, (k, *E.shape)), ang_o, tray], axis=-1)  # (k, n_d + 1, 13)
+            rows = jnp.where(ok[:, None, None], rows, 0.0)
+            return Contacts(
+                phi=jnp.where(ok[:, None], dist[:, None], PAD_DIST).repeat(n_d, axis=1).reshape(-1),
+                J=rows[:, :n_d].reshape(-1, NV), normal=rows[:, n_d], active=ok, n_found=jnp.sum(ok), n_d=n_d,
+            )
+
+        return query
+
+    return around

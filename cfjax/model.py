@@ -189,22 +189,35 @@ def _step(params, body, Qd, K, D, state, u, J, phi):
     return State(q_o=q_o, v_o=v_o, q_r=state.q_r + h * v_r, v_r=v_r)
 
 
-def rollout(params: Params, body: Body, state: State, us, contacts: Contacts, update_phi: bool = False):
-    """Roll out commands ``us`` (H, 7) with contacts frozen at ``state`` (the paper's planning model).
+def rollout(params: Params, body: Body, state: State, us, contacts: Contacts, update_phi: bool = False,
+            requery=None):
+    """Roll out commands ``us`` (H, 7) from ``state`` with ``contacts`` queried there.
 
-    With ``update_phi`` the distances follow the predicted motion to first order,
-    φ_i ← φ_i + h J_n,i v⁺, while J̃ stays frozen. Returns the states after each step (stacked, H).
+    By default the contacts stay frozen (the paper's planning model). With ``update_phi`` the
+    distances follow the predicted motion to first order, φ_i ← φ_i + h J_n,i v⁺, while J̃ stays
+    frozen. With ``requery`` (a pure ``qpos -> Contacts``, e.g. from
+    ``cfjax.contacts.face_contacts``) the contacts of every later step are queried again at the
+    predicted state. Returns the states after each step (stacked, H).
     """
     Qd = q_diag(params, body)
     K, D = contact_gains(params, contacts.J, Qd)
-    n_d = contacts.n_d
+    if requery is not None:
+        def f(s, u):
+            c = requery(s.qpos())
+            K, D = contact_gains(params, c.J, Qd)
+            s2 = _step(params, body, Qd, K, D, s, u, c.J, c.phi)
+            return s2, s2
+
+        first = _step(params, body, Qd, K, D, state, us[0], contacts.J, contacts.phi)
+        _, rest = jax.lax.scan(f, first, us[1:])
+        return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
 
     def f(carry, u):
         s, phi = carry
         s2 = _step(params, body, Qd, K, D, s, u, contacts.J, phi)
         if update_phi:
             v = jnp.concatenate([s2.v_o, s2.v_r])
-            phi = phi + jnp.repeat(params.h * (contacts.normal @ v), n_d)
+            phi = phi + jnp.repeat(params.h * (contacts.normal @ v), contacts.n_d)
         return (s2, phi), s2
 
     _, traj = jax.lax.scan(f, (state, contacts.phi), us)

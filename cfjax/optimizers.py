@@ -13,6 +13,7 @@ from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from cfjax import checks
@@ -31,11 +32,14 @@ class PlanState:
 
 class Problem(NamedTuple):
     """cost(plan) -> scalar (exact model); smooth_cost: the same with the smooth model, for
-    gradients; limit: (7,) |u| bound (rad/s)."""
+    gradients; limit: (7,) |u| bound (rad/s); basis: (7, k) directions of the sampled
+    perturbations (basis @ (σ ξ) with ξ ~ N(0, I_k), σ the sampler's ``noise`` (k,)), or None for
+    the joints themselves (k = 7)."""
 
     cost: Callable
     smooth_cost: Callable
     limit: jax.Array
+    basis: jax.Array | None = None
 
 
 class Optimizer(NamedTuple):
@@ -52,14 +56,28 @@ def _init(key, horizon, n_u=7):
 NOISE = (0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.6)
 
 
-def mppi(n_samples: int = 256, n_iters: int = 2, noise=NOISE, temperature: float = 0.3) -> Optimizer:
-    """MPPI. ``noise``: (7,) per-joint sampling std (rad/s); ``temperature``: relative to the
-    spread of sampled costs (weights exp(−(c − c_min) / (T (c_mean − c_min))))."""
+def mppi(n_samples: int = 256, n_iters: int = 2, noise=NOISE, temperature: float = 0.3, knots: int | None = None) -> Optimizer:
+    """MPPI. ``noise``: (k,) sampling std along the problem's basis (per joint by default, rad/s);
+    ``temperature``: relative to the spread of sampled costs
+    (weights exp(−(c − c_min) / (T (c_mean − c_min)))); ``knots``: sample the perturbations at
+    this many evenly spaced steps of the horizon and interpolate linearly between them (smooth,
+    sustained motions); None samples every step independently."""
     sigma = jnp.asarray(noise)
+
+    def perturbations(key, horizon):
+        if knots is None:
+            return jax.random.normal(key, (n_samples, horizon, sigma.shape[0])) * sigma
+        xi = jax.random.normal(key, (n_samples, knots, sigma.shape[0])) * sigma
+        at = np.linspace(0, knots - 1, horizon)
+        lo = np.minimum(np.floor(at).astype(int), knots - 2)
+        frac = (at - lo)[None, :, None]
+        return xi[:, lo] * (1 - frac) + xi[:, lo + 1] * frac
 
     def update(state: PlanState, problem: Problem):
         def iteration(plan, key):
-            eps = jax.random.normal(key, (n_samples, *plan.shape)) * sigma
+            eps = perturbations(key, plan.shape[0])
+            if problem.basis is not None:
+                eps = eps @ problem.basis.T
             eps = eps.at[0].set(0.0)  # keep the current plan among the samples
             samples = jnp.clip(plan + eps, -problem.limit, problem.limit)
             costs = jax.vmap(problem.cost)(samples)
@@ -110,7 +128,10 @@ def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None) -
     return Optimizer(_init, update)
 
 
-def by_name(name: str, **kw) -> Optimizer:
-    """The optimizer ``name`` (one of :data:`OPTIMIZERS`) with its defaults, or ``kw``."""
+def by_name(name: str, **sampling) -> Optimizer:
+    """The optimizer ``name`` (one of :data:`OPTIMIZERS`) with its defaults; ``sampling`` (e.g.
+    ``noise``, ``knots``, ``n_samples``) configures the sampler of ``mppi`` and ``hybrid``."""
     checks.one_of("optimizer", name, OPTIMIZERS)
-    return {"mppi": mppi, "gradient": gradient, "hybrid": hybrid}[name](**kw)
+    if name == "gradient":
+        return gradient()
+    return mppi(**sampling) if name == "mppi" else hybrid(mppi(**sampling))

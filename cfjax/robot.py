@@ -31,24 +31,31 @@ LINK_MASS = (2.74, 2.74, 2.38, 2.38, 2.74, 1.55, 0.54)
 Q_REF = np.array([0.11, 1.37, 1.69, -2.02, 1.82, 1.57, 0.24])
 
 
-def _dh(a, d, alpha, theta):
-    ca, sa, ct, st = np.cos(alpha), np.sin(alpha), np.cos(theta), np.sin(theta)
-    return np.array(
-        [
-            [ct, -st, 0, a],
-            [st * ca, ct * ca, -sa, -d * sa],
-            [st * sa, ct * sa, ca, d * ca],
-            [0, 0, 0, 1],
-        ]
-    )
+def joint_axes(q, xp=np):
+    """Joint axes and origins in the base frame at ``q`` (7,): (z (7, 3), o (7, 3)), and the
+    flange pose (4, 4). Joint k turns the frames after it about z[k] through o[k]. ``xp=jax.numpy``
+    gives a traceable version.
+
+    Each modified-DH link is RotX(α) TransX(a) RotZ(θ) TransZ(d); RotZ(θ) only mixes the first two
+    columns of the rotation, which keeps this cheap under ``vmap``.
+    """
+    R, p, z, o = xp.eye(3), xp.zeros(3), [], []
+    for i, (a, d, alpha) in enumerate(DH):
+        p = p + a * R[:, 0]
+        ca, sa = np.cos(alpha), np.sin(alpha)
+        R = R @ np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]])
+        c, s = xp.cos(q[i]), xp.sin(q[i])
+        R = xp.stack([c * R[:, 0] + s * R[:, 1], c * R[:, 1] - s * R[:, 0], R[:, 2]], axis=1)
+        p = p + d * R[:, 2]
+        z.append(R[:, 2]), o.append(p)
+    p = p + FLANGE_D * R[:, 2]
+    T = xp.concatenate([xp.concatenate([R, p[:, None]], axis=1), xp.array([[0.0, 0.0, 0.0, 1.0]])])
+    return xp.stack(z), xp.stack(o), T
 
 
-def flange_pose(q) -> np.ndarray:
+def flange_pose(q, xp=np) -> np.ndarray:
     """(4, 4) pose of the flange in the base frame at joint angles ``q`` (7,)."""
-    T = np.eye(4)
-    for (a, d, alpha), th in zip(DH, q):
-        T = T @ _dh(a, d, alpha, th)
-    return T @ _dh(0.0, FLANGE_D, 0.0, 0.0)
+    return joint_axes(q, xp)[2]
 
 
 def _fmt(v):

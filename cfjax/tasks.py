@@ -25,12 +25,22 @@ FLIPPING_TARGETS = ("x+90", "x-90", "x180", "y+90", "y-90", "y180")
 SLIDING_WEIGHTS = (6.0, 2.0, 0.8, 0.0, 1e-5, 9e-3)
 FLIPPING_WEIGHTS = (6.0, 4.0, 0.8, 0.0, 1e-4, 5e-3)
 TERMINAL_SCALE = 25.0
+#: Flipping: tray-space sampling std (see cfjax.mpc.tray_space_basis): the tray's point under the
+#: object (m/s, x y z), its tilt and yaw rates (rad/s, x y z), then each joint (rad/s).
+FLIP_NOISE = (0.2, 0.2, 0.2, 2.0, 2.0, 0.6) + (0.05,) * 7
 #: Per (task, object) settings that beat the defaults in the sweeps of benchmarks/RESULTS.md:
-#: cost weights here, planner options in cfjax.mpc.make_mpc. The duck's are Table II's.
+#: cost weights (and ``half_angle`` for 180° targets) here, planner options in cfjax.mpc.make_mpc.
+#: The duck's sliding weights are Table II's. Flipping plans over 15 steps (0.3 s: a flip's
+#: launch and landing), re-queries the tray's face contacts along the horizon, and samples smooth
+#: (4 knots) tray motions; it needs a firm joint term (w3 = 5) so the tray comes back level.
 TUNED = {
     ("sliding", "cube"): {"weights": (6.0, 2.0, 0.8, 0.05, 1e-3, 9e-3)},  # Table II's, damping v_o and ω_o
     ("sliding", "duck"): {"weights": (12.0, 4.0, 6.0, 1e-4, 3e-3, 1.2e-2)},
+    ("flipping", "cube"): {"weights": (6.0, 4.0, 5.0, 0.0, 1e-4, 5e-3), "half_angle_180": True, "horizon": 15,
+                           "horizon_contacts": "face", "sampling": "tray", "noise": FLIP_NOISE, "knots": 4},
 }
+#: The keys of TUNED that are task settings; the others are planner options.
+TASK_KEYS = ("weights", "half_angle_180")
 
 
 def tuned(task_name: str, object_name: str) -> dict:
@@ -44,6 +54,10 @@ class Task:
     Attributes:
       p_ref: (3,) object position (m). quat_ref: (4,) object orientation. q_ref: (7,) joints (rad).
       weights: (6,) w1..w6. terminal_scale: the factor of the terminal cost (25 in the paper).
+      half_angle: 0 or 1, which c_quat the planner uses: the paper's 1 − (q·q_ref)² = sin²(θ/2)
+        (0), or 1 − |q·q_ref| = 1 − cos(θ/2) (1), whose slope does not vanish at 180°, so that a
+        partial turn from upside down is rewarded as much as one near the goal. The success
+        criterion (:meth:`to_goal`) always uses the paper's.
     """
 
     p_ref: jnp.ndarray
@@ -51,14 +65,16 @@ class Task:
     q_ref: jnp.ndarray
     weights: jnp.ndarray
     terminal_scale: jnp.ndarray
+    half_angle: jnp.ndarray = 0.0
 
     def terms(self, x: State, u):
         """(6,) the cost terms of eq. (11) at state ``x`` with command ``u``."""
         d = x.q_o[:3] - self.p_ref
         dq = x.q_r - self.q_ref
+        dot = jnp.abs(jnp.sum(x.q_o[3:] * self.quat_ref))
         return jnp.stack([
             jnp.sqrt(d @ d + 1e-12),                # c_pos: distance (m)
-            quat_distance(x.q_o[3:], self.quat_ref),  # c_quat: 1 − (q·q_ref)²
+            jnp.where(self.half_angle > 0, 1.0 - dot, 1.0 - dot**2),  # c_quat
             jnp.sqrt(dq @ dq + 1e-12),              # c_joint: distance (rad)
             x.v_o[:3] @ x.v_o[:3],
             x.v_o[3:] @ x.v_o[3:],
@@ -75,9 +91,9 @@ class Task:
         return self.terminal_scale * (w @ self.terms(x, u))
 
     def to_goal(self, x: State):
-        """(c_pos, c_quat): the success criterion's two quantities."""
-        t = self.terms(x, jnp.zeros(7))
-        return t[0], t[1]
+        """(c_pos, c_quat): the success criterion's two quantities (the paper's c_quat)."""
+        d = x.q_o[:3] - self.p_ref
+        return jnp.sqrt(d @ d + 1e-12), quat_distance(x.q_o[3:], self.quat_ref)
 
 
 def parse_target(target):
@@ -108,11 +124,12 @@ def target_quaternion(scene, target) -> np.ndarray:
     return np.asarray(quat_mul(axis_angle(axis, np.deg2rad(float(deg))), jnp.asarray(scene.q_up)))
 
 
-def make_task(scene, target, weights=SLIDING_WEIGHTS) -> Task:
+def make_task(scene, target, weights=SLIDING_WEIGHTS, half_angle=False) -> Task:
     w = checks.finite("weights", weights, (6,))
     return Task(
         p_ref=jnp.asarray(scene.p_ref), quat_ref=jnp.asarray(target_quaternion(scene, target)),
         q_ref=jnp.asarray(scene.q_ref), weights=jnp.asarray(w), terminal_scale=jnp.asarray(TERMINAL_SCALE),
+        half_angle=jnp.asarray(float(half_angle)),
     )
 
 
@@ -123,7 +140,11 @@ def sliding(scene, target="z+90", weights=None) -> Task:
 
 def flipping(scene, target="x+90", weights=None) -> Task:
     """The flipping task: turn the object over about the base x or y axis."""
-    return make_task(scene, target, weights or tuned("flipping", scene.obj.name).get("weights", FLIPPING_WEIGHTS))
+    t = tuned("flipping", scene.obj.name)
+    turn = parse_target(target)
+    upside_down = not isinstance(turn, np.ndarray) and abs(abs(float(turn[1])) - 180.0) < 1e-9
+    return make_task(scene, target, weights or t.get("weights", FLIPPING_WEIGHTS),
+                     half_angle=upside_down and t.get("half_angle_180", False))
 
 
 def by_name(task_name: str, scene, target=None) -> Task:
