@@ -93,3 +93,46 @@ def test_mujoco_and_mjx_agree(scene_name, rtol, request):
         va = model.step(params, body, s, u, a).v_o
         vb = model.step(params, body, s, u, b).v_o
         np.testing.assert_allclose(va, vb, atol=rtol * (1 + float(jnp.abs(va).max())))
+
+
+def _sorted_rows(c):
+    """(phi, J) of the active rows, in an order independent of the slot order."""
+    rows = np.repeat(np.asarray(c.active), c.n_d)
+    phi, J = np.asarray(c.phi)[rows], np.asarray(c.J)[rows]
+    order = np.lexsort((J @ np.arange(1.0, 14.0), phi))
+    return phi[order], J[order]
+
+
+def test_tray_kinematics_match_mujoco(cube):
+    from cfjax.contacts import tray_kinematics
+
+    kin, d = jax.jit(tray_kinematics(cube)), mujoco.MjData(cube.plant)
+    jacp, jacr = np.zeros((3, cube.plant.nv)), np.zeros((3, cube.plant.nv))
+    for seed in range(3):
+        d.qpos[:] = cube.initial_qpos()
+        d.qpos[:7] += np.random.default_rng(seed).normal(0, 0.3, 7)
+        mujoco.mj_forward(cube.plant, d)
+        mujoco.mj_jacBody(cube.plant, d, jacp, jacr, cube.tray_body)
+        T, jp, jr = kin(jnp.asarray(d.qpos[:7]))
+        np.testing.assert_allclose(T[:3, 3], d.xpos[cube.tray_body], atol=1e-9)
+        np.testing.assert_allclose(T[:3, :3], d.xmat[cube.tray_body].reshape(3, 3), atol=1e-9)
+        np.testing.assert_allclose(jp, jacp[:, :7], atol=1e-9)
+        np.testing.assert_allclose(jr, jacr[:, :7], atol=1e-9)
+
+
+def test_face_contacts_equal_mujoco_at_the_linearisation_point_and_follow_motion(cube):
+    from cfjax.contacts import face_contacts, tray_kinematics
+
+    around = face_contacts(cube)
+    q = _tilted(cube)
+    q[:7] += np.random.default_rng(0).normal(0, 0.05, 7)
+    for got, want in zip(_sorted_rows(around(jnp.asarray(q))(jnp.asarray(q))), _sorted_rows(MujocoContacts(cube)(q))):
+        np.testing.assert_allclose(got, want, atol=1e-9)
+    # the object lifted by 1 cm along the tray's normal (the arm still): every distance grows by
+    # 1 cm and the rows are MuJoCo's there
+    lifted = q.copy()
+    lifted[7:10] += 0.01 * np.asarray(tray_kinematics(cube)(jnp.asarray(q[:7]))[0][:3, 2])
+    phi0, _ = _sorted_rows(around(jnp.asarray(q))(jnp.asarray(q)))
+    phi1, J1 = _sorted_rows(around(jnp.asarray(q))(jnp.asarray(lifted)))
+    np.testing.assert_allclose(phi1 - phi0, 0.01, atol=1e-9)
+    np.testing.assert_allclose(J1, _sorted_rows(MujocoContacts(cube)(lifted))[1], atol=1e-9)

@@ -173,3 +173,40 @@ def test_cli_video_without_a_display_says_how_to_render(monkeypatch, capsys):
     monkeypatch.delenv("DISPLAY", raising=False)
     assert cli.main(["run", "--steps", "5", "--video", "out.gif"]) == 2
     assert "MUJOCO_GL=osmesa" in capsys.readouterr().err
+
+
+def test_knot_sampling_is_piecewise_linear_and_tray_basis_inverts_the_jacobian(cube):
+    from cfjax.contacts import tray_kinematics
+    from cfjax.mpc import tray_space_basis
+
+    # with knots the sampled plan moves in straight segments: second differences vanish within them
+    opt = optimizers.mppi(n_samples=8, n_iters=1, knots=3, temperature=1e9)
+    problem = optimizers.Problem(lambda p: jnp.sum(p), lambda p: jnp.sum(p), jnp.full(7, 10.0))
+    ps, _ = opt.update(opt.init(jax.random.PRNGKey(0), 9), problem)
+    d2 = np.diff(np.asarray(ps.plan), 2, axis=0)
+    np.testing.assert_allclose(np.delete(d2, 3, axis=0), 0.0, atol=1e-9)
+    assert np.abs(d2[3]).max() > 1e-6  # the kink at the middle knot
+    # the basis's first six columns turn a twist at the object into joint velocities
+    x = model.State.from_mujoco(jnp.asarray(cube.initial_qpos()), jnp.zeros(13))
+    B = np.asarray(tray_space_basis(cube)(x))
+    T, jacp, jacr = (np.asarray(a) for a in tray_kinematics(cube)(x.q_r))
+    r = np.asarray(x.q_o[:3]) - T[:3, 3]
+    for k in range(6):
+        w = jacr @ B[:, k]
+        v = jacp @ B[:, k] + np.cross(w, r)  # the velocity of the tray's point under the object
+        np.testing.assert_allclose(np.r_[v, w], np.eye(6)[k], atol=1e-9)
+
+
+def test_half_angle_cost_keeps_its_slope_at_180_degrees(cube):
+    from cfjax.rotations import axis_angle, quat_mul
+
+    task = tasks.flipping(cube, "x180")
+    assert float(task.half_angle) == 1.0 and float(tasks.flipping(cube, "x+90").half_angle) == 0.0
+    quat = lambda deg: quat_mul(axis_angle((1.0, 0, 0), np.deg2rad(deg)), jnp.asarray(cube.q_up))
+    x = lambda deg: model.State.from_mujoco(jnp.asarray(cube.initial_qpos()).at[10:14].set(quat(deg)), jnp.zeros(13))
+    c_quat = lambda t, deg: float(t.terms(x(deg), jnp.zeros(7))[1])
+    paper = task.replace(half_angle=jnp.asarray(0.0))
+    # a 30° turn from upside down: the paper's cost barely moves, the half-angle one 4x more
+    assert c_quat(paper, 0) - c_quat(paper, 30) < 0.07 < 0.25 < c_quat(task, 0) - c_quat(task, 30)
+    # the success criterion is the paper's either way
+    np.testing.assert_allclose(task.to_goal(x(60))[1], paper.to_goal(x(60))[1])

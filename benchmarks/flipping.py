@@ -1,0 +1,153 @@
+"""Why flips fail: logged trials, failure modes and their shares, plots of failed trials.
+
+    python benchmarks/flipping.py [--planners paper,default] [--trials 3] [--targets x+90,...] [--out DIR]
+
+Planners: ``paper`` is the paper's planning model and the sliding planner (H = 6, J̃ and φ̃ frozen
+at the current state, per-joint white sampling noise, the paper-style flipping weights
+w = [6, 4, 0.8, 0, 1e-4, 5e-3]); ``default`` is cfjax's flipping planner (``tasks.TUNED``).
+Every control step logs the object's pose in the tray's frame, the tray's tilt, the plant's
+object contacts, and the object pose the plan predicts H steps ahead (compared with where the
+object really is H steps later). Failure modes, from the log of each failed trial:
+
+* thrown off: the object left the tray's face (no contact, above its resting height) and fell;
+* slid off: it fell off while in contact (slid or tipped over the edge of a tilted tray);
+* never flipped: timeout, still more than 45° from the target;
+* off target: timeout within 45° of the target but outside the success criterion.
+
+Writes a table, a JSON and, per planner, a figure of up to 4 failed trials.
+"""
+
+import argparse
+import collections
+import time
+from pathlib import Path
+
+import cfjax  # noqa: F401  (XLA CPU flags before JAX starts)
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm import tqdm
+
+from cfjax import model, report, tasks
+from cfjax.contacts import MujocoContacts
+from cfjax.evaluation import Tracker, initial_qpos, outcome, track
+from cfjax.mpc import make_mpc
+from cfjax.rotations import quat_angle
+from cfjax.scene import build_scene
+from cfjax.sim import Plant
+
+PAPER_WEIGHTS = (6.0, 4.0, 0.8, 0.0, 1e-4, 5e-3)
+MODES = ("success", "thrown off", "slid off", "never flipped", "off target")
+
+
+def planner(scene, name):
+    if name == "paper":
+        mpc = make_mpc(scene, "flipping", horizon=6, horizon_contacts="frozen", sampling="joint",
+                       noise=(0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.6), knots=None)
+        return mpc, lambda target: tasks.make_task(scene, target, PAPER_WEIGHTS)
+    return make_mpc(scene, "flipping"), lambda target: tasks.flipping(scene, target)
+
+
+def logged_trial(scene, mpc, task, seed, steps):
+    """A closed-loop trial that logs, per step: tray-frame object position (3), tray tilt (deg),
+    angle to target (deg), object contacts, and the plan's predicted angle to target H steps on."""
+    plant, query = Plant(scene), MujocoContacts(scene)
+    plant.reset(initial_qpos(scene, np.random.default_rng(seed)))
+    ps, tr, log = mpc.init(jax.random.PRNGKey(seed)), Tracker.new(), []
+    predict = jax.jit(lambda x, c, plan: model.rollout(mpc.params, mpc.body, x, plan, c, update_phi=mpc.update_phi,
+                                                       requery=None if mpc.requery is None else mpc.requery(x.qpos())))
+    d, tray, obj = plant.data, scene.tray_body, scene.object_body
+    for t in range(steps):
+        x = plant.state()
+        tr = track(tr, t, task, x, scene.tray_top)
+        if bool(tr.done):
+            break
+        c = query(plant.qpos)
+        u, ps, _ = mpc.plan(ps, x, c, task)
+        pred = predict(x, c, ps.plan)
+        R = d.xmat[tray].reshape(3, 3)
+        n_con = sum(obj in (scene.plant.geom_bodyid[k.geom1], scene.plant.geom_bodyid[k.geom2]) for k in d.contact[: d.ncon])
+        log.append([*(R.T @ (d.xpos[obj] - d.xpos[tray])), np.degrees(np.arccos(np.clip(R[2, 2], -1, 1))),
+                    float(np.degrees(quat_angle(x.q_o[3:], task.quat_ref))), n_con,
+                    float(np.degrees(quat_angle(pred.q_o[-1, 3:], task.quat_ref)))])
+        plant.step(np.asarray(u), mpc.params.h)
+    return outcome(tr), np.array(log)
+
+
+def failure_mode(o, log, rest_height):
+    if o["success"]:
+        return "success"
+    if "fell" in o["reason"]:
+        k = int(o["reason"].rsplit("step", 1)[1]) if "step" in o["reason"] else len(log)
+        air = (log[:k, 5] == 0) & (log[:k, 2] > rest_height + 0.01)
+        return "thrown off" if air[-10:].any() else "slid off"
+    return "never flipped" if log[-1, 4] > 45 else "off target"
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--planners", default="paper,default")
+    ap.add_argument("--targets", default=",".join(tasks.FLIPPING_TARGETS))
+    ap.add_argument("--trials", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=500)
+    ap.add_argument("--out", default="benchmarks/out/flipping")
+    args = ap.parse_args()
+    info = report.machine()
+    print(report.describe(info))
+    scene = build_scene("cube")
+    rest = scene.p_ref[2] - scene.tray_top + 0.005  # centre above the tray's top, plus the tray's half thickness
+    out, rows, t0 = {"machine": info, "planners": {}}, [], time.time()
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    for name in args.planners.split(","):
+        mpc, make_task = planner(scene, name)
+        trials = []
+        for target in tqdm(args.targets.split(","), desc=name):
+            for seed in range(args.trials):
+                o, log = logged_trial(scene, mpc, make_task(target), seed, args.steps)
+                mode = failure_mode(o, log, rest)
+                # prediction error: predicted angle to target H steps ahead vs the angle reached then
+                H = mpc.horizon
+                err = np.abs(log[:-H, 6] - log[H:, 4]) if len(log) > H else np.zeros(0)
+                trials.append({"target": target, "seed": seed, "mode": mode, "reason": o["reason"],
+                               "pred_err_deg_median": float(np.median(err)) if err.size else None, "log": log})
+        counts = collections.Counter(t["mode"] for t in trials)
+        errs = [t["pred_err_deg_median"] for t in trials if t["pred_err_deg_median"] is not None]
+        rows.append((name, len(trials), *[f"{100 * counts[m] / len(trials):.0f} %" for m in MODES], f"{np.median(errs):.1f}"))
+        out["planners"][name] = [{k: v for k, v in t.items() if k != "log"} for t in trials]
+        _plot([t for t in trials if t["mode"] != "success"][:4], H, f"{args.out}/failed_{name}.png", name)
+    print(f"\nflipping failure modes, cube, {args.trials} trials per target, {time.time() - t0:.0f} s")
+    print(report.table(["planner", "trials", *MODES, "pred. err (deg)"], rows))
+    report.write_json(f"{args.out}/flipping.json", out)
+    print(f"wrote {args.out}/flipping.json and failed_*.png")
+
+
+def _plot(failed, H, path, name):
+    if not failed:
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(len(failed), 3, figsize=(12, 2.6 * len(failed)), squeeze=False)
+    for i, t in enumerate(failed):
+        log, s = t["log"], 0.02 * np.arange(len(t["log"]))
+        ax[i, 0].plot(s, log[:, 4], label="angle to target (deg)")
+        ax[i, 0].plot(s + 0.02 * H, log[:, 6], "--", label=f"predicted {H} steps before")
+        ax[i, 0].plot(s, log[:, 3], label="tray tilt (deg)")
+        ax[i, 0].set_title(f"{name}: {t['target']} seed {t['seed']}: {t['mode']}", fontsize=8)
+        ax[i, 1].plot(s, 100 * log[:, 2], label="height in tray frame (cm)")
+        ax[i, 1].plot(s, log[:, 5], label="object contacts")
+        ax[i, 2].plot(100 * log[:, 0], 100 * log[:, 1])
+        ax[i, 2].add_patch(plt.Rectangle((-15, -15), 30, 30, fill=False, ls=":"))
+        ax[i, 2].set(xlabel="x on tray (cm)", ylabel="y (cm)", aspect="equal")
+        for a in ax[i, :2]:
+            a.legend(fontsize=6)
+            a.set_xlabel("time (s)", fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()

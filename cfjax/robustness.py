@@ -1,0 +1,160 @@
+"""The controller in a simulated real loop: a pose tracker with noise, latency and dropped frames,
+objects knocked or pushed during a run, and plants whose physics differ from the model's.
+
+The plant is MuJoCo; the controller (:class:`cfjax.controller.Controller`) sees only what a robot
+would give it: joint readings every period and the camera's poses.
+"""
+
+import copy
+import dataclasses
+
+import mujoco
+import numpy as np
+
+from cfjax.controller import Controller, Observation
+from cfjax.evaluation import Tracker, initial_qpos, outcome, track
+from cfjax.rotations import axis_angle, quat_mul
+from cfjax.scene import Scene
+from cfjax.sim import Plant
+
+
+@dataclasses.dataclass
+class Camera:
+    """A simulated pose tracker.
+
+    Frames are taken at ``rate`` Hz (at the first control step at or after each frame time, stamped
+    with that step's time), with Gaussian noise of std ``pos_noise`` (m) per axis and a rotation of
+    ``rot_noise_deg`` (deg, std per axis), delivered ``latency`` s later; each frame is lost with
+    probability ``drop``.
+    """
+
+    rate: float = 40.0
+    pos_noise: float = 0.0
+    rot_noise_deg: float = 0.0
+    latency: float = 0.0
+    drop: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self):
+        self.reset(self.seed)
+
+    def reset(self, seed: int):
+        """Start a new run at t = 0 with the noise stream of ``seed``."""
+        self.rng = np.random.default_rng(seed)
+        self._next, self._queue = 0.0, []
+
+    def capture(self, t, p, quat):
+        """Offer the true pose at time ``t``; a frame is taken when one is due."""
+        if t + 1e-9 < self._next:
+            return
+        self._next += 1.0 / self.rate * max(1, int((t - self._next) * self.rate) + 1)
+        if self.rng.random() < self.drop:
+            return
+        noise = np.deg2rad(self.rot_noise_deg) * self.rng.standard_normal(3)
+        angle = np.linalg.norm(noise)
+        q = quat if angle == 0 else np.asarray(quat_mul(axis_angle(noise / angle, angle), quat))
+        self._queue.append((t, p + self.pos_noise * self.rng.standard_normal(3), q))
+
+    def latest(self, t):
+        """The newest frame delivered by time ``t`` (``(t_capture, p, quat)``), or None."""
+        ready = [f for f in self._queue if f[0] + self.latency <= t + 1e-9]
+        if not ready:
+            return None
+        self._queue = [f for f in self._queue if f[0] + self.latency > t + 1e-9]
+        return ready[-1]
+
+
+def mismatched(scene: Scene, friction=1.0, mass=1.0, inertia=1.0) -> Scene:
+    """A copy of ``scene`` whose plant has the object's friction, mass and inertia scaled (the
+    controller keeps the nominal model)."""
+    m = copy.deepcopy(scene.plant)
+    g, b = scene.object_geom, scene.object_body
+    m.geom_friction[g, 0] *= friction
+    m.body_mass[b] *= mass
+    m.body_inertia[b] *= inertia
+    return dataclasses.replace(scene, plant=m)
+
+
+def _observe(plant: Plant, camera: Camera, t):
+    qpos, qvel = plant.qpos, plant.qvel
+    camera.capture(t, qpos[7:10], qpos[10:14])
+    return Observation(t=t, q=qpos[:7], dq=qvel[:7], pose=camera.latest(t))
+
+
+def run_trial(scene: Scene, controller: Controller, camera: Camera, target, seed=0, steps=500, plant_scene=None) -> dict:
+    """One trial of the paper's protocol with the controller behind ``camera``; the success
+    bookkeeping sees the true state. ``plant_scene`` (default ``scene``) may differ from the model."""
+    plant = Plant(plant_scene or scene)
+    plant.reset(initial_qpos(scene, np.random.default_rng(seed)))
+    controller.reset(target, seed)
+    camera.reset(seed)
+    tr, ms, refused = Tracker.new(), [], 0
+    for k in range(steps):
+        t = k * controller.period
+        tr = track(tr, k, controller.task, plant.state(), scene.tray_top)
+        if bool(tr.done):
+            break
+        cmd = controller(_observe(plant, camera, t))
+        refused += not cmd.ok
+        if cmd.ok:
+            ms.append(cmd.plan_ms)
+        plant.step(cmd.u, controller.period)
+    return outcome(tr) | {"plan_ms": ms, "zero_commands": refused}
+
+
+def random_pose_on_tray(scene: Scene, rng, offset=0.04):
+    """qpos (14,) of the object upright at a random yaw and within ``offset`` (m) of the centre."""
+    p = scene.p_ref + np.r_[rng.uniform(-offset, offset, 2), 0.0]
+    quat = np.asarray(quat_mul(axis_angle([0, 0, 1.0], rng.uniform(-np.pi, np.pi)), scene.q_up))
+    return p, quat
+
+
+def perturbation_run(scene: Scene, controller: Controller, camera: Camera, kind="knock", duration=180.0,
+                     every=6.0, seed=0, target=None, progress=None) -> dict:
+    """A long run in which, every ``every`` seconds, the object is knocked into a random pose on
+    the tray (``kind="knock"``) or pushed by a random impulse (``"push"``: 0.2–0.4 m/s in the plane
+    and up to ±4 rad/s of yaw). A perturbation is recovered when the paper's criterion then holds
+    for 15 steps before the next one; an object that falls off is put back at the next.
+
+    Returns the to-goal cost per step, the times of the perturbations and, per perturbation,
+    whether and how fast (s) it was recovered.
+    """
+    rng = np.random.default_rng(seed)
+    plant = Plant(scene)
+    plant.reset(scene.initial_qpos())
+    controller.reset(target, seed)
+    camera.reset(seed)
+    h, n = controller.period, int(round(duration / controller.period))
+    per = int(round(every / h))
+    cost, events, tr, start = np.zeros(n), [], Tracker.new(), 0
+    for k in range(n):
+        if k % per == 0:
+            if k > 0:
+                events.append(_event(tr, h))
+            qpos, qvel = plant.qpos, plant.qvel
+            if kind == "knock" or int(tr.status) != 0:
+                qpos[7:10], qpos[10:14] = random_pose_on_tray(scene, rng)
+                qvel[7:] = 0.0
+            if kind == "push" and int(tr.status) == 0:
+                a = rng.uniform(0, 2 * np.pi)
+                qvel[7:9] += rng.uniform(0.2, 0.4) * np.array([np.cos(a), np.sin(a)])
+                qvel[12] += rng.uniform(-4.0, 4.0)
+            plant.reset(qpos, qvel)
+            tr, start = Tracker.new(), k
+        x = plant.state()
+        cost[k] = float(controller.task.running_cost(x, np.zeros(7)))
+        tr = track(tr, k - start, controller.task, x, scene.tray_top)
+        cmd = controller(_observe(plant, camera, k * h))
+        plant.step(cmd.u, h)
+        if progress:
+            progress(1)
+    events.append(_event(tr, h))
+    return {"cost": cost, "h": h, "every": every, "kind": kind,
+            "events": [e | {"t": i * every} for i, e in enumerate(events)]}
+
+
+def _event(tr: Tracker, h):
+    """Outcome of the perturbation that started at step ``start``: recovered, seconds to recover."""
+    o = outcome(tr)
+    return {"recovered": bool(o["success"]), "recover_s": o["steps"] * h if o["success"] else None,
+            "reason": o["reason"]}
