@@ -7,7 +7,6 @@ reading the cache the first one wrote, ``off`` with ``CFJAX_COMPILATION_CACHE=0`
 """
 
 import argparse
-import json
 import os
 import subprocess
 import sys

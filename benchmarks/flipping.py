@@ -24,7 +24,6 @@ from pathlib import Path
 
 import cfjax  # noqa: F401  (XLA CPU flags before JAX starts)
 import jax
-import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 

@@ -91,7 +91,6 @@ def main():
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--json", default="benchmarks/out/mjx_planner.json")
     args = ap.parse_args()
-    from mujoco import mjx
 
     info = report.machine()
     print(report.describe(info))

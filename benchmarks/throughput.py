@@ -21,7 +21,7 @@ from tqdm import tqdm
 
 from cfjax import model, optimizers, report, tasks
 from cfjax.contacts import mjx_contacts
-from cfjax.mpc import MPC
+from cfjax.mpc import MPC, make_mpc
 from cfjax.scene import build_scene
 
 
@@ -91,7 +91,15 @@ def main():
         t = _time(lambda p: mpc.plan(p, x1, c1, task)[0], ps, repeat=30)
         plan_js.append({"optimizer": name, "samples": n_samples, "horizon": horizon, "plan_s": t})
         plan_rows.append((name, n_samples, horizon, f"{1000 * t[0]:.3f}", f"{1000 * t[1]:.3f}", f"{1000 * t[2]:.3f}"))
-    print("\none MPC step (ms): MPPI 2 iterations; hybrid = MPPI + 3 gradient steps")
+    # the tuned planners of cfjax.tasks.TUNED, as `cfjax run` uses them
+    for name, task_name, target in (("sliding default", "sliding", "z+90"), ("flipping default", "flipping", "x+90")):
+        mpc = make_mpc(scene, task_name)
+        ps = mpc.init(jax.random.PRNGKey(0))
+        tk = tasks.by_name(task_name, scene, target)
+        t = _time(lambda p: mpc.plan(p, x1, c1, tk)[0], ps, repeat=30)
+        plan_js.append({"optimizer": name, "samples": 256, "horizon": mpc.horizon, "plan_s": t})
+        plan_rows.append((name, 256, mpc.horizon, f"{1000 * t[0]:.3f}", f"{1000 * t[1]:.3f}", f"{1000 * t[2]:.3f}"))
+    print("\none MPC step (ms): MPPI 2 iterations; hybrid = MPPI + 3 gradient steps; defaults: cfjax.mpc.make_mpc")
     print(report.table(["optimizer", "samples", "H", "median", "p10", "p90"], plan_rows))
     if args.plot:
         import matplotlib

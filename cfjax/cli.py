@@ -7,7 +7,6 @@ a whole protocol as one batch (MJX plant) or with a vmapped planner (MuJoCo plan
 """
 
 import argparse
-import os
 import sys
 import time
 
@@ -49,7 +48,7 @@ def _parser():
 def run(args) -> dict:
     from tqdm import tqdm
 
-    from cfjax import checks, optimizers, report, tasks
+    from cfjax import checks, optimizers, render, report, tasks
     from cfjax.evaluation import run_trial
     from cfjax.mpc import make_mpc
     from cfjax.scene import build_scene
@@ -60,9 +59,8 @@ def run(args) -> dict:
         raise checks.InvalidInput(f"--trials and --steps must be > 0, got {args.trials} and {args.steps}")
     if args.video and not args.video.endswith(".gif"):
         raise checks.InvalidInput(f"--video writes an animated GIF; give a path ending in .gif, got {args.video!r}")
-    if args.video and os.environ.get("MUJOCO_GL") not in ("egl", "osmesa") and not os.environ.get("DISPLAY"):
-        raise checks.InvalidInput("--video renders offscreen and this machine has no display: set MUJOCO_GL=egl "
-                                  "(GPU) or MUJOCO_GL=osmesa (CPU, with Debian's libosmesa6)")
+    if args.video and not render.available():
+        raise checks.InvalidInput(f"--video: {render.UNAVAILABLE}")
     scene = build_scene(args.object, mass=args.mass)
     task = tasks.by_name(args.task, scene, args.target)
     target = args.target or ("z+90" if args.task == "sliding" else "x+90")
@@ -73,7 +71,7 @@ def run(args) -> dict:
     results, t0 = [], time.time()
     bar = tqdm(range(args.trials), desc=f"{args.task} {scene.obj.name} {target}", unit="trial")
     for i in bar:
-        recorder = _Recorder(scene) if (args.video and i == 0) else None
+        recorder = render.Recorder(scene) if (args.video and i == 0) else None
         trial = run_trial(scene, task, mpc, seed=args.seed + i, steps=args.steps, record=recorder)
         if recorder:
             recorder.save(args.video)
@@ -127,7 +125,8 @@ def _plot(results, path, title, h):
 
 
 def sweep(args) -> dict:
-    from cfjax import report, sweep as engine
+    from cfjax import report
+    from cfjax import sweep as engine
     from cfjax.evaluation import TABLE_HEADERS, table_row
 
     split = lambda v: None if v is None else [x for x in v.split(",") if x]
@@ -173,32 +172,6 @@ def _plot_sweep(out, path):
     fig.savefig(path, dpi=120)
     plt.close(fig)
     print(f"wrote {path}")
-
-
-class _Recorder:
-    """Offscreen frames of a trial (every 3rd control step), saved as an animated GIF."""
-
-    def __init__(self, scene, every=3):
-        import mujoco
-
-        self.renderer = mujoco.Renderer(scene.plant, 360, 480)
-        self.camera = mujoco.MjvCamera()  # looking at the tray from the front, above
-        self.camera.lookat[:] = scene.p_ref
-        self.camera.distance, self.camera.azimuth, self.camera.elevation = 0.75, -60.0, -35.0
-        self.every, self.k, self.frames = every, 0, []
-
-    def __call__(self, plant):
-        if self.k % self.every == 0:
-            self.renderer.update_scene(plant.data, camera=self.camera)
-            self.frames.append(self.renderer.render().copy())
-        self.k += 1
-
-    def save(self, path):
-        from PIL import Image
-
-        imgs = [Image.fromarray(f) for f in self.frames]
-        imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=60, loop=0)
-        print(f"wrote {path} ({len(imgs)} frames)")
 
 
 def main(argv=None):

@@ -9,7 +9,8 @@ carries the PRNG key, so a plan is a pure function of its inputs and jit-compile
 * :func:`hybrid`: sampling to find the basin, then gradient steps to refine it.
 """
 
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp

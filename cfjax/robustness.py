@@ -8,7 +8,6 @@ would give it: joint readings every period and the camera's poses.
 import copy
 import dataclasses
 
-import mujoco
 import numpy as np
 
 from cfjax.controller import Controller, Observation
@@ -124,8 +123,8 @@ def perturbation_run(scene: Scene, controller: Controller, camera: Camera, kind=
     plant.reset(scene.initial_qpos())
     controller.reset(target, seed)
     camera.reset(seed)
-    h, n = controller.period, int(round(duration / controller.period))
-    per = int(round(every / h))
+    h, n = controller.period, round(duration / controller.period)
+    per = round(every / h)
     cost, events, tr, start = np.zeros(n), [], Tracker.new(), 0
     for k in range(n):
         if k % per == 0:

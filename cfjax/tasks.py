@@ -3,8 +3,8 @@
 A :class:`Task` is a pytree, so a batch of tasks (different targets) is a batch of arrays.
 """
 
-import numpy as np
 import jax.numpy as jnp
+import numpy as np
 
 from cfjax import checks
 from cfjax._pytree import pytree_dataclass
