@@ -4,13 +4,17 @@
 
 Planners: ``paper`` is the paper's planning model and the sliding planner (H = 6, J̃ and φ̃ frozen
 at the current state, per-joint white sampling noise, the paper-style flipping weights
-w = [6, 4, 0.8, 0, 1e-4, 5e-3]); ``default`` is cfjax's flipping planner (``tasks.TUNED``).
+w = [6, 4, 0.8, 0, 1e-4, 5e-3]); ``default`` is cfjax's flipping planner (``tasks.TUNED``); the
+others (:data:`VARIANTS`) each undo one of its choices, for an ablation.
 Every control step logs the object's pose in the tray's frame, the tray's tilt, the plant's
 object contacts, and the object pose the plan predicts H steps ahead (compared with where the
 object really is H steps later). Failure modes, from the log of each failed trial:
 
-* thrown off: the object left the tray's face (no contact, above its resting height) and fell;
-* slid off: it fell off while in contact (slid or tipped over the edge of a tilted tray);
+* tilted off: the planner turned the tray past 30° with the object on it (which lowers the
+  orientation cost while the object turns with the tray) until the object slid or fell off;
+* thrown off: the tray stayed below 30°; the object left the face (no contact, above its resting
+  height) and fell;
+* slid off: the tray stayed below 30°; it fell off while in contact;
 * never flipped: timeout, still more than 45° from the target;
 * off target: timeout within 45° of the target but outside the success criterion.
 
@@ -36,15 +40,29 @@ from cfjax.scene import build_scene
 from cfjax.sim import Plant
 
 PAPER_WEIGHTS = (6.0, 4.0, 0.8, 0.0, 1e-4, 5e-3)
-MODES = ("success", "thrown off", "slid off", "never flipped", "off target")
+MODES = ("success", "tilted off", "thrown off", "slid off", "never flipped", "off target")
+
+
+#: Planners, each one change away from cfjax's default flipping planner (the ablation), and the paper's.
+VARIANTS = {
+    "default": {},
+    "frozen": {"horizon_contacts": "first_order"},  # J̃ frozen along the horizon, φ̃ to first order
+    "h6": {"horizon": 6},
+    "white": {"knots": None},  # independent noise at every step
+    "joint": {"sampling": "joint", "noise": (0.1, 0.1, 0.1, 0.1, 0.6, 0.6, 0.6)},  # per-joint noise
+    "w3=0.8": {},  # the paper's joint weight
+}
 
 
 def planner(scene, name):
+    """(MPC, make_task) of planner ``name`` (``paper`` or a key of :data:`VARIANTS`)."""
     if name == "paper":
         mpc = make_mpc(scene, "flipping", horizon=6, horizon_contacts="frozen", sampling="joint",
                        noise=(0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.6), knots=None)
         return mpc, lambda target: tasks.make_task(scene, target, PAPER_WEIGHTS)
-    return make_mpc(scene, "flipping"), lambda target: tasks.flipping(scene, target)
+    w = tasks.TUNED[("flipping", "cube")]["weights"]
+    weights = (*w[:2], 0.8, *w[3:]) if name == "w3=0.8" else None
+    return make_mpc(scene, "flipping", **VARIANTS[name]), lambda target: tasks.flipping(scene, target, weights=weights)
 
 
 def logged_trial(scene, mpc, task, seed, steps):
@@ -78,6 +96,8 @@ def failure_mode(o, log, rest_height):
         return "success"
     if "fell" in o["reason"]:
         k = int(o["reason"].rsplit("step", 1)[1]) if "step" in o["reason"] else len(log)
+        if log[:k, 3].max() > 30:
+            return "tilted off"
         air = (log[:k, 5] == 0) & (log[:k, 2] > rest_height + 0.01)
         return "thrown off" if air[-10:].any() else "slid off"
     return "never flipped" if log[-1, 4] > 45 else "off target"

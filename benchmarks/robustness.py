@@ -81,7 +81,7 @@ def main():
         rows, js["perturbation"] = [], []
         runs = {}
         for kind in ("knock", "push"):
-            bar = tqdm(total=round(args.duration / 0.02), desc=f"{kind}s", unit="step", unit_scale=True)
+            bar = tqdm(total=round(args.duration / 0.02), desc={"knock": "knocks", "push": "pushes"}[kind], unit="step", unit_scale=True)
             r = perturbation_run(scenes["cube"], ctrls["cube"], Camera(), kind=kind, duration=args.duration, progress=bar.update)
             bar.close()
             ev = r["events"][1:] if kind == "knock" else r["events"]  # a knock's first event is the start
