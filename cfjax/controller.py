@@ -10,9 +10,13 @@ Driving a robot with it::
         robot.send_joint_velocity(cmd.u)              # hold it until the next period
 
 Poses may come slower than the controller plans (a 40 Hz camera) and late (latency): give each its
-capture time. Between poses the controller extrapolates the object from the last pose at the
-velocity it estimated from the last two poses (finite differences), up to ``max_extrapolation``
-seconds; a pose older than ``pose_timeout`` stops the robot (zero command) until a fresh one comes.
+capture time. The controller keeps an estimate of the object's state and, every period, steps it
+through the CF model with the command it sent (the model predicts what the tray does to the object
+between poses, velocity included). A new pose corrects the estimate where it was at the pose's
+capture time: the position and orientation by ``gain`` of the difference, the velocity by
+``velocity_gain`` of the difference per second since the last pose; the correction is carried
+forward to now. A pose older than ``pose_timeout`` stops the robot (zero command) until a fresh
+one comes.
 
 Bad input never reaches the planner. The command is zero, ``cmd.ok`` is False and ``cmd.reason``
 names the problem, and the controller's memory (warm start, pose history, clock) is left as it was
@@ -31,7 +35,7 @@ import numpy as np
 from cfjax import model, robot, tasks
 from cfjax.contacts import MujocoContacts
 from cfjax.mpc import make_mpc
-from cfjax.rotations import quat_conj, quat_integrate, quat_mul
+from cfjax.rotations import axis_angle, quat_conj, quat_mul, quat_to_mat
 from cfjax.scene import Scene
 
 
@@ -73,17 +77,20 @@ class Controller:
       scene: the scene (object, tray, arm). task: ``"sliding"`` or ``"flipping"``.
       target: the task's target (a name in ``cfjax.tasks.TARGETS`` or a quaternion).
       optimizer: ``"hybrid"``, ``"mppi"`` or ``"gradient"``. seed: the sampler's PRNG seed.
-      pose_timeout: stop when the pose is older than this (s). max_extrapolation: extrapolate a
-        pose at most this far (s). quat_tol: the largest |‖q‖ − 1| renormalised rather than refused.
+      pose_timeout: stop when the pose is older than this (s). gain, velocity_gain: the observer's
+        corrections (see above; 1 trusts the camera fully). quat_tol: the largest |‖q‖ − 1|
+        renormalised rather than refused.
       mpc_options: passed to :func:`cfjax.mpc.make_mpc` (horizon, optimizer settings, ...).
     """
 
     def __init__(self, scene: Scene, task: str = "sliding", target=None, optimizer: str = "hybrid", seed: int = 0,
-                 pose_timeout: float = 0.25, max_extrapolation: float = 0.1, quat_tol: float = 0.05, **mpc_options):
+                 pose_timeout: float = 0.25, gain: float = 1.0, velocity_gain: float = 0.5, quat_tol: float = 0.05,
+                 **mpc_options):
         self.scene, self.task_name = scene, task
         self.mpc = make_mpc(scene, task, optimizer, **mpc_options)
         self.period = self.mpc.params.h
-        self.pose_timeout, self.max_extrapolation, self.quat_tol = pose_timeout, max_extrapolation, quat_tol
+        self.pose_timeout, self.gain, self.velocity_gain, self.quat_tol = pose_timeout, gain, velocity_gain, quat_tol
+        self._predict = jax.jit(model.step)
         self.limit = np.asarray(self.mpc.limit)
         self._query = MujocoContacts(scene)
         self.renormalised = 0
@@ -95,7 +102,13 @@ class Controller:
         self.task = tasks.by_name(self.task_name, self.scene, target)
         self._plan_state = self.mpc.init(jax.random.PRNGKey(seed))
         self._t = -np.inf
-        self._poses = []  # the last two (t, p, quat)
+        self._pose_t = None  # capture time of the last pose used
+        self._buf = []  # (t, State estimate, contacts there, command sent) of the last calls
+
+    @property
+    def estimate(self) -> model.State | None:
+        """The state the last plan started from (the observer's estimate), or None."""
+        return self._buf[-1][1] if self._buf else None
 
     def _warm_up(self):
         """Compile the planner now, so that the first call in the loop is as fast as the others."""
@@ -109,24 +122,30 @@ class Controller:
             q, dq, pose = self._check(obs)
         except ValueError as e:
             return Command(np.zeros(7), False, f"observation refused: {e}")
-        if pose is not None and (not self._poses or pose[0] > self._poses[-1][0]):
-            self._poses = (self._poses + [pose])[-2:]
         self._t = obs.t
-        if not self._poses:
-            return Command(np.zeros(7), False, "no object pose yet")
-        age = obs.t - self._poses[-1][0]
+        latest = max([tp for tp in (self._pose_t, None if pose is None else pose[0]) if tp is not None], default=None)
+        age = np.nan if latest is None else obs.t - latest
         if age > self.pose_timeout:
+            self._buf = []  # start again from the next pose
             return Command(np.zeros(7), False, f"object pose is {age:.3f} s old (pose_timeout {self.pose_timeout} s)", pose_age=age)
-        p, quat, v = self._estimate(min(max(age, 0.0), self.max_extrapolation))
-        x = model.State(q_o=jnp.asarray(np.r_[p, quat]), v_o=jnp.asarray(v), q_r=jnp.asarray(q), v_r=jnp.asarray(dq))
-        contacts = self._query(np.r_[q, p, quat])
+        x = self._observe(obs.t, q, dq, pose)
+        if x is None:
+            return Command(np.zeros(7), False, "no object pose yet")
+        age = obs.t - self._pose_t
+        contacts = self._query(np.asarray(x.qpos()))
         u, ps, info = self.mpc.plan(self._plan_state, x, contacts, self.task)
         u, ok, cost = np.asarray(u), bool(info["ok"]), float(info["cost"])
         ms = 1000 * (time.perf_counter() - t0)
         if not ok or not np.all(np.isfinite(u)):
+            self._remember(obs.t, x, contacts, np.zeros(7))
             return Command(np.zeros(7), False, "the optimizer failed (non-finite cost or plan)", cost, ms, age)
         self._plan_state = ps
-        return Command(np.clip(u, -self.limit, self.limit), True, "", cost, ms, age)
+        u = np.clip(u, -self.limit, self.limit)
+        self._remember(obs.t, x, contacts, u)
+        return Command(u, True, "", cost, ms, age)
+
+    def _remember(self, t, x, contacts, u):
+        self._buf = (self._buf + [(t, x, contacts, u)])[-10:]
 
     def _check(self, obs: Observation):
         """Validated (q, dq, pose); raises ValueError naming the bad value."""
@@ -157,16 +176,56 @@ class Controller:
             self.renormalised += 1
         return q, dq, (tp, p, quat / n)
 
-    def _estimate(self, dt):
-        """The object's pose extrapolated ``dt`` s past the last pose, and its velocity (6,) (linear
-        world, angular body) by finite differences of the last two poses (zero with one pose)."""
-        t1, p1, q1 = self._poses[-1]
-        if len(self._poses) < 2:
-            return p1, q1, np.zeros(6)
-        t0, p0, q0 = self._poses[0]
-        dq = np.asarray(quat_mul(quat_conj(jnp.asarray(q0)), jnp.asarray(q1)))
-        dq = dq if dq[0] >= 0 else -dq
-        w = 2 * dq[1:] / (t1 - t0)  # body-frame angular velocity (small rotations)
-        v = (p1 - p0) / (t1 - t0)
-        quat = np.asarray(quat_integrate(jnp.asarray(q1), jnp.asarray(w), dt))
-        return p1 + v * dt, quat, np.r_[v, w]
+    def _observe(self, t, q, dq, pose) -> model.State | None:
+        """The state estimate at time ``t``.
+
+        The estimates of the last calls are kept with the contacts and commands of those calls.
+        The newest is stepped through the model to ``t``; a new pose corrects the estimate of the
+        call nearest its capture time (position and orientation by ``gain`` of the difference,
+        velocity by ``velocity_gain`` of it per second since the previous pose), and the model
+        replays the commands sent since then.
+        """
+        new = pose is not None and (self._pose_t is None or pose[0] > self._pose_t)
+        if not self._buf or not 0.0 < t - self._buf[-1][0] < 5 * self.period:  # (re)start from a pose
+            self._buf = []
+            if not new:
+                return None
+            self._pose_t = pose[0]
+            return model.State(q_o=jnp.asarray(np.r_[pose[1], pose[2]]), v_o=jnp.zeros(6), q_r=jnp.asarray(q), v_r=jnp.asarray(dq))
+        if not new:
+            return self._replay(len(self._buf) - 1, self._buf[-1][1], t, q, dq)
+        tp = pose[0]
+        i = min(range(len(self._buf) + 1), key=lambda j: abs((self._buf[j][0] if j < len(self._buf) else t) - tp))
+        if i == len(self._buf):  # captured now: correct the prediction for now
+            x = self._correct(self._replay(i - 1, self._buf[-1][1], t, q, dq), pose)
+        else:  # captured earlier: correct the estimate then, and replay the commands since
+            self._buf[i] = (self._buf[i][0], self._correct(self._buf[i][1], pose), *self._buf[i][2:])
+            x = self._replay(i, self._buf[i][1], t, q, dq)
+        self._pose_t = tp
+        return x
+
+    def _correct(self, x: model.State, pose) -> model.State:
+        tp, p_m, q_m = pose
+        e_p = p_m - np.asarray(x.q_o[:3])
+        dq = np.asarray(quat_mul(jnp.asarray(q_m), quat_conj(x.q_o[3:])))
+        e_r = 2 * np.sign(dq[0] or 1.0) * dq[1:]  # world-frame rotation vector (small angles)
+        quat = quat_mul(axis_angle(e_r + 1e-12, self.gain * np.linalg.norm(e_r)), x.q_o[3:])
+        R = np.asarray(quat_to_mat(quat))
+        dv = self.velocity_gain * np.r_[e_p, R.T @ e_r] / max(tp - self._pose_t, self.period)
+        return x.replace(q_o=jnp.concatenate([x.q_o[:3] + self.gain * e_p, quat / jnp.linalg.norm(quat)]), v_o=x.v_o + dv)
+
+    def _replay(self, k, x, t, q, dq) -> model.State:
+        """Step estimate ``x`` of call ``k`` to time ``t`` with the commands sent since, refreshing
+        the kept estimates on the way; the joints are those read at each call (``q``, ``dq`` now)."""
+        for j in range(k, len(self._buf)):
+            t_j, _, c_j, u_j = self._buf[j]
+            last = j + 1 == len(self._buf)
+            t_next = t if last else self._buf[j + 1][0]
+            for _ in range(max(1, round((t_next - t_j) / self.period))):
+                x = self._predict(self.mpc.params, self.mpc.body, x, jnp.asarray(u_j), c_j)
+            if last:
+                x = x.replace(q_r=jnp.asarray(q), v_r=jnp.asarray(dq))
+            else:
+                x = x.replace(q_r=self._buf[j + 1][1].q_r, v_r=self._buf[j + 1][1].v_r)
+                self._buf[j + 1] = (t_next, x, *self._buf[j + 1][2:])
+        return x

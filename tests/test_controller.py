@@ -75,3 +75,24 @@ def test_perturbation_run_reports_each_knock(cube, ctrl):
     r = perturbation_run(cube, ctrl, Camera(), duration=4.0, every=2.0)
     assert [e["t"] for e in r["events"]] == [0.0, 2.0] and len(r["cost"]) == 200
     assert all(isinstance(e["recovered"], bool) for e in r["events"])
+
+
+def test_observer_tracks_the_object_through_camera_latency(cube, ctrl):
+    from cfjax.evaluation import initial_qpos
+    from cfjax.robustness import _observe
+    from cfjax.sim import Plant
+
+    errors = {}
+    for latency in (0.0, 0.025):
+        plant, camera = Plant(cube), Camera(rate=50.0 if latency == 0 else 40.0, latency=latency)
+        plant.reset(initial_qpos(cube, np.random.default_rng(3)))
+        ctrl.reset("z+90", 3)
+        err = []
+        for k in range(60):
+            cmd = ctrl(_observe(plant, camera, k * ctrl.period))
+            if ctrl.estimate is not None:
+                err.append(np.linalg.norm(np.asarray(ctrl.estimate.q_o[:3]) - plant.qpos[7:10]))
+            plant.step(cmd.u, ctrl.period)
+        errors[latency] = np.array(err)
+    assert errors[0.0].max() < 1e-9  # a fresh exact pose every period: the estimate is the pose
+    assert np.median(errors[0.025]) < 0.01  # 25-65 ms old poses, replayed through the model
