@@ -74,7 +74,8 @@ def mismatched(scene: Scene, friction=1.0, mass=1.0, inertia=1.0) -> Scene:
     return dataclasses.replace(scene, plant=m)
 
 
-def _observe(plant: Plant, camera: Camera, t):
+def observation(plant: Plant, camera: Camera, t) -> Observation:
+    """What the controller sees at time ``t``: the plant's joint readings and the camera's latest pose."""
     qpos, qvel = plant.qpos, plant.qvel
     camera.capture(t, qpos[7:10], qpos[10:14])
     return Observation(t=t, q=qpos[:7], dq=qvel[:7], pose=camera.latest(t))
@@ -93,7 +94,7 @@ def run_trial(scene: Scene, controller: Controller, camera: Camera, target, seed
         tr = track(tr, k, controller.task, plant.state(), scene.tray_top)
         if bool(tr.done):
             break
-        cmd = controller(_observe(plant, camera, t))
+        cmd = controller(observation(plant, camera, t))
         refused += not cmd.ok
         if cmd.ok:
             ms.append(cmd.plan_ms)
@@ -143,7 +144,7 @@ def perturbation_run(scene: Scene, controller: Controller, camera: Camera, kind=
         x = plant.state()
         cost[k] = float(controller.task.running_cost(x, np.zeros(7)))
         tr = track(tr, k - start, controller.task, x, scene.tray_top)
-        cmd = controller(_observe(plant, camera, k * h))
+        cmd = controller(observation(plant, camera, k * h))
         plant.step(cmd.u, h)
         if progress:
             progress(1)

@@ -79,7 +79,7 @@ def test_perturbation_run_reports_each_knock(cube, ctrl):
 
 def test_observer_tracks_the_object_through_camera_latency(cube, ctrl):
     from cfjax.evaluation import initial_qpos
-    from cfjax.robustness import _observe
+    from cfjax.robustness import observation
     from cfjax.sim import Plant
 
     errors = {}
@@ -89,7 +89,7 @@ def test_observer_tracks_the_object_through_camera_latency(cube, ctrl):
         ctrl.reset("z+90", 3)
         err = []
         for k in range(60):
-            cmd = ctrl(_observe(plant, camera, k * ctrl.period))
+            cmd = ctrl(observation(plant, camera, k * ctrl.period))
             if ctrl.estimate is not None:
                 err.append(np.linalg.norm(np.asarray(ctrl.estimate.q_o[:3]) - plant.qpos[7:10]))
             plant.step(cmd.u, ctrl.period)
