@@ -9,7 +9,10 @@ import os
 # XLA's CPU fusion emitters make MJX's articulated kinematics ~500x slower (measured: a batch-64
 # contact query 7.4 s with them, 12 ms without). The flag only affects the CPU backend; it must be
 # set before JAX starts its backend, so import cfjax before running any JAX computation.
-if "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
+import importlib.util  # noqa: E402
+
+_gpu_jax = any(importlib.util.find_spec(m) for m in ("jax_cuda13_plugin", "jax_cuda12_plugin", "jax_plugins"))
+if not _gpu_jax and "xla_cpu_use_fusion_emitters" not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_use_fusion_emitters=false").strip()
 
 import jax  # noqa: E402  (after the flags above)

@@ -35,7 +35,7 @@ import numpy as np
 from cfjax import model, robot, tasks
 from cfjax.contacts import MujocoContacts
 from cfjax.mpc import make_mpc
-from cfjax.rotations import axis_angle, quat_conj, quat_mul, quat_to_mat
+from cfjax.rotations import axis_angle, quat_angle, quat_conj, quat_mul, quat_to_mat
 from cfjax.scene import Scene
 
 
@@ -78,18 +78,20 @@ class Controller:
       target: the task's target (a name in ``cfjax.tasks.TARGETS`` or a quaternion).
       optimizer: ``"hybrid"``, ``"mppi"`` or ``"gradient"``. seed: the sampler's PRNG seed.
       pose_timeout: stop when the pose is older than this (s). gain, velocity_gain: the observer's
-        corrections (see above; 1 trusts the camera fully). quat_tol: the largest |‖q‖ − 1|
-        renormalised rather than refused.
+        corrections (see above; 1 trusts the camera fully). jump: (m, rad) a pose further than this
+        from the estimate restarts the estimate there at rest (a knock, or the tracker
+        re-acquiring). quat_tol: the largest |‖q‖ − 1| renormalised rather than refused.
       mpc_options: passed to :func:`cfjax.mpc.make_mpc` (horizon, optimizer settings, ...).
     """
 
     def __init__(self, scene: Scene, task: str = "sliding", target=None, optimizer: str = "hybrid", seed: int = 0,
-                 pose_timeout: float = 0.25, gain: float = 1.0, velocity_gain: float = 0.5, quat_tol: float = 0.05,
-                 **mpc_options):
+                 pose_timeout: float = 0.25, gain: float = 1.0, velocity_gain: float = 0.5, jump=(0.03, 0.5),
+                 quat_tol: float = 0.05, **mpc_options):
         self.scene, self.task_name = scene, task
         self.mpc = make_mpc(scene, task, optimizer, **mpc_options)
         self.period = self.mpc.params.h
         self.pose_timeout, self.gain, self.velocity_gain, self.quat_tol = pose_timeout, gain, velocity_gain, quat_tol
+        self.jump = jump
         self._predict = jax.jit(model.step)
         self.limit = np.asarray(self.mpc.limit)
         self._query = MujocoContacts(scene)
@@ -194,6 +196,9 @@ class Controller:
             return model.State(q_o=jnp.asarray(np.r_[pose[1], pose[2]]), v_o=jnp.zeros(6), q_r=jnp.asarray(q), v_r=jnp.asarray(dq))
         if not new:
             return self._replay(len(self._buf) - 1, self._buf[-1][1], t, q, dq)
+        if self._jumped(pose):  # knocked or re-acquired: a new start, not a correction
+            self._buf = []
+            return self._observe(t, q, dq, pose)
         tp = pose[0]
         i = min(range(len(self._buf) + 1), key=lambda j: abs((self._buf[j][0] if j < len(self._buf) else t) - tp))
         if i == len(self._buf):  # captured now: correct the prediction for now
@@ -203,6 +208,13 @@ class Controller:
             x = self._replay(i, self._buf[i][1], t, q, dq)
         self._pose_t = tp
         return x
+
+    def _jumped(self, pose) -> bool:
+        """Whether ``pose`` is further than ``jump`` (m, rad) from the estimate at its capture time."""
+        tp, p_m, q_m = pose
+        x = min(self._buf, key=lambda e: abs(e[0] - tp))[1]
+        angle = float(quat_angle(jnp.asarray(q_m), x.q_o[3:]))
+        return bool(np.linalg.norm(p_m - np.asarray(x.q_o[:3])) > self.jump[0] or angle > self.jump[1])
 
     def _correct(self, x: model.State, pose) -> model.State:
         tp, p_m, q_m = pose
