@@ -30,14 +30,14 @@ TERMINAL_SCALE = 25.0
 FLIP_NOISE = (0.2, 0.2, 0.2, 2.0, 2.0, 0.6) + (0.05,) * 7
 #: Per (task, object) settings that beat the defaults in the sweeps of benchmarks/RESULTS.md:
 #: cost weights (and ``half_angle`` for 180° targets) here, planner options in cfjax.mpc.make_mpc.
-#: The duck's sliding weights are Table II's. Flipping plans over 15 steps (0.3 s: a flip's
+#: The duck's sliding weights are Table II's. Flipping plans over 20 steps (0.4 s: a flip's
 #: launch and landing), re-queries the tray's face contacts along the horizon, and samples smooth
-#: (4 knots) tray motions; it needs a firm joint term (w3 = 5) so the tray comes back level.
+#: (5 knots) tray motions; it needs a firm joint term (w3 = 5) so the tray comes back level.
 TUNED = {
     ("sliding", "cube"): {"weights": (6.0, 2.0, 0.8, 0.05, 1e-3, 9e-3)},  # Table II's, damping v_o and ω_o
     ("sliding", "duck"): {"weights": (12.0, 4.0, 6.0, 1e-4, 3e-3, 1.2e-2)},
-    ("flipping", "cube"): {"weights": (6.0, 4.0, 5.0, 0.0, 1e-4, 5e-3), "half_angle_180": True, "horizon": 15,
-                           "horizon_contacts": "face", "sampling": "tray", "noise": FLIP_NOISE, "knots": 4},
+    ("flipping", "cube"): {"weights": (6.0, 4.0, 5.0, 0.0, 1e-4, 5e-3), "half_angle_180": True, "horizon": 20,
+                           "horizon_contacts": "face", "sampling": "tray", "noise": FLIP_NOISE, "knots": 5},
 }
 #: The keys of TUNED that are task settings; the others are planner options.
 TASK_KEYS = ("weights", "half_angle_180")
