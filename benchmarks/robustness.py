@@ -1,10 +1,12 @@
 """The controller in a simulated real loop: noisy, late 40 Hz poses; knocks and pushes; model mismatch.
 
-    python benchmarks/robustness.py [--trials 10] [--duration 180] [--parts perception,perturbation,mismatch] [--out DIR]
+    python benchmarks/robustness.py [--trials 10] [--duration 180] [--parts perception,perturbation,mismatch]
+                                    [--predictor mujoco|cf] [--out DIR]
 
 Every trial drives :class:`cfjax.controller.Controller` (sliding, 50 Hz) from a simulated camera
 (:class:`cfjax.robustness.Camera`, 40 Hz) against the MuJoCo plant; success is the paper's
-criterion on the true state (strict beside it).
+criterion on the true state (strict beside it). ``--predictor`` picks the model that steps the
+controller's estimate between poses (MuJoCo's physics or the CF model).
 
 * perception: cube and duck, the three sliding targets, with pose noise (position std per axis,
   rotation std per axis) 0, 2 mm / 1°, 5 mm / 3°, and 25 ms latency.
@@ -56,6 +58,7 @@ def main():
     ap.add_argument("--duration", type=float, default=180.0, help="simulated seconds of each perturbation run")
     ap.add_argument("--parts", default="perception,perturbation,mismatch")
     ap.add_argument("--objects", default="cube,duck", help="objects of the perception part")
+    ap.add_argument("--predictor", default="mujoco", help="mujoco | cf: the controller's observer model")
     ap.add_argument("--out", default="benchmarks/out/robustness")
     args = ap.parse_args()
     info = report.machine()
@@ -63,7 +66,8 @@ def main():
     Path(args.out).mkdir(parents=True, exist_ok=True)
     parts, js = args.parts.split(","), {"machine": info}
     scenes = {o: build_scene(o) for o in args.objects.split(",")} | {"cube": build_scene("cube")}
-    ctrls = {o: Controller(s, "sliding") for o, s in scenes.items()}
+    ctrls = {o: Controller(s, "sliding", predictor=args.predictor) for o, s in scenes.items()}
+    js["predictor"] = args.predictor
     t0 = time.time()
     if "perception" in parts:
         rows, js["perception"] = [], []

@@ -11,8 +11,11 @@ Driving a robot with it::
 
 Poses may come slower than the controller plans (a 40 Hz camera) and late (latency): give each its
 capture time. The controller keeps an estimate of the object's state and, every period, steps it
-through the CF model with the command it sent (the model predicts what the tray does to the object
-between poses, velocity included). A new pose corrects the estimate where it was at the pose's
+with the command it sent through a predictor (what the tray does to the object between poses,
+velocity included): MuJoCo's physics of the scene (``predictor="mujoco"``, the default: the
+camera's latency is replayed with the simulator's accuracy, ~0.1 ms a step) or the CF model
+(``"cf"``: the planner's own model, cheaper to reason about, but its 40–60 ms predictions of the
+duck are off by ~3°, which the velocity estimate then amplifies). A new pose corrects the estimate where it was at the pose's
 capture time: the position and orientation by ``gain`` of the difference, the velocity by
 ``velocity_gain`` of the difference per second since the last pose; the correction is carried
 forward to now. A pose older than ``pose_timeout`` stops the robot (zero command) until a fresh
@@ -32,11 +35,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cfjax import model, robot, tasks
+from cfjax import checks, model, robot, tasks
 from cfjax.contacts import MujocoContacts
 from cfjax.mpc import make_mpc
 from cfjax.rotations import axis_angle, quat_angle, quat_conj, quat_mul, quat_to_mat
 from cfjax.scene import Scene
+from cfjax.sim import Plant
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,6 +81,7 @@ class Controller:
       scene: the scene (object, tray, arm). task: ``"sliding"`` or ``"flipping"``.
       target: the task's target (a name in ``cfjax.tasks.TARGETS`` or a quaternion).
       optimizer: ``"hybrid"``, ``"mppi"`` or ``"gradient"``. seed: the sampler's PRNG seed.
+      predictor: ``"mujoco"`` or ``"cf"``, the model that steps the estimate between poses.
       pose_timeout: stop when the pose is older than this (s). gain, velocity_gain: the observer's
         corrections (see above; 1 trusts the camera fully). jump: (m, rad) a pose further than this
         from the estimate restarts the estimate there at rest (a knock, or the tracker
@@ -85,14 +90,16 @@ class Controller:
     """
 
     def __init__(self, scene: Scene, task: str = "sliding", target=None, optimizer: str = "hybrid", seed: int = 0,
-                 pose_timeout: float = 0.25, gain: float = 1.0, velocity_gain: float = 0.5, jump=(0.03, 0.5),
-                 quat_tol: float = 0.05, **mpc_options):
+                 predictor: str = "mujoco", pose_timeout: float = 0.25, gain: float = 1.0, velocity_gain: float = 0.5,
+                 jump=(0.03, 0.5), quat_tol: float = 0.05, **mpc_options):
         self.scene, self.task_name = scene, task
         self.mpc = make_mpc(scene, task, optimizer, **mpc_options)
         self.period = self.mpc.params.h
         self.pose_timeout, self.gain, self.velocity_gain, self.quat_tol = pose_timeout, gain, velocity_gain, quat_tol
         self.jump = jump
-        self._predict = jax.jit(model.step)
+        self.predictor = checks.one_of("predictor", predictor, ("mujoco", "cf"))
+        self._cf_step = jax.jit(model.step)
+        self._sim = Plant(scene)
         self.limit = np.asarray(self.mpc.limit)
         self._query = MujocoContacts(scene)
         self.renormalised = 0
@@ -226,6 +233,14 @@ class Controller:
         dv = self.velocity_gain * np.r_[e_p, R.T @ e_r] / max(tp - self._pose_t, self.period)
         return x.replace(q_o=jnp.concatenate([x.q_o[:3] + self.gain * e_p, quat / jnp.linalg.norm(quat)]), v_o=x.v_o + dv)
 
+    def _predict(self, x: model.State, u, contacts) -> model.State:
+        """``x`` one period later under command ``u``."""
+        if self.predictor == "cf":
+            return self._cf_step(self.mpc.params, self.mpc.body, x, jnp.asarray(u), contacts)
+        self._sim.reset(np.asarray(x.qpos()), np.asarray(x.qvel()))
+        self._sim.step(u, self.period)
+        return jax.tree.map(jnp.asarray, self._sim.state())  # JAX's dtypes, so the planner never recompiles
+
     def _replay(self, k, x, t, q, dq) -> model.State:
         """Step estimate ``x`` of call ``k`` to time ``t`` with the commands sent since, refreshing
         the kept estimates on the way; the joints are those read at each call (``q``, ``dq`` now)."""
@@ -234,7 +249,7 @@ class Controller:
             last = j + 1 == len(self._buf)
             t_next = t if last else self._buf[j + 1][0]
             for _ in range(max(1, round((t_next - t_j) / self.period))):
-                x = self._predict(self.mpc.params, self.mpc.body, x, jnp.asarray(u_j), c_j)
+                x = self._predict(x, u_j, c_j)
             if last:
                 x = x.replace(q_r=jnp.asarray(q), v_r=jnp.asarray(dq))
             else:

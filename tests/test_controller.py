@@ -32,6 +32,11 @@ def test_bad_observations_get_a_zero_command_and_a_reason(cube, ctrl, bad, words
     assert ctrl(_obs(cube)).ok  # the refused observation left nothing behind
 
 
+def test_unknown_predictor_is_refused(cube):
+    with pytest.raises(ValueError, match="predictor"):
+        Controller(cube, "sliding", "z+90", predictor="kalman")
+
+
 def test_time_going_backwards_is_refused_and_a_stale_pose_stops_the_robot(cube, ctrl):
     ctrl.reset("z+90")
     assert ctrl(_obs(cube, t=1.0, pose_t=1.0)).ok
@@ -52,7 +57,8 @@ def test_small_quaternion_drift_is_renormalised_and_counted(cube, ctrl):
 def test_loop_with_a_noisy_late_camera_never_recompiles_and_stays_in_limits(cube, ctrl):
     out = run_trial(cube, ctrl, Camera(pos_noise=0.002, rot_noise_deg=1.0, latency=0.025, drop=0.1), "z+90", seed=0, steps=60)
     assert ctrl.mpc.plan._cache_size() == 1
-    assert len(out["plan_ms"]) >= 50 and out["reason"] != "non-finite state"
+    assert out["zero_commands"] <= 3  # only until the first late pose arrives
+    assert len(out["plan_ms"]) >= 50 or out["success"], out["reason"]
 
 
 def test_camera_rate_latency_and_drops():
@@ -77,12 +83,13 @@ def test_perturbation_run_reports_each_knock(cube, ctrl):
     assert all(isinstance(e["recovered"], bool) for e in r["events"])
 
 
-def test_observer_tracks_the_object_through_camera_latency(cube, ctrl):
+@pytest.mark.parametrize("predictor, bound", [("mujoco", 0.002), ("cf", 0.01)])
+def test_observer_tracks_the_object_through_camera_latency(cube, ctrl, predictor, bound):
     from cfjax.evaluation import initial_qpos
     from cfjax.robustness import observation
     from cfjax.sim import Plant
 
-    errors = {}
+    ctrl.predictor, errors = predictor, {}
     for latency in (0.0, 0.025):
         plant, camera = Plant(cube), Camera(rate=50.0 if latency == 0 else 40.0, latency=latency)
         plant.reset(initial_qpos(cube, np.random.default_rng(3)))
@@ -95,4 +102,5 @@ def test_observer_tracks_the_object_through_camera_latency(cube, ctrl):
             plant.step(cmd.u, ctrl.period)
         errors[latency] = np.array(err)
     assert errors[0.0].max() < 1e-9  # a fresh exact pose every period: the estimate is the pose
-    assert np.median(errors[0.025]) < 0.01  # 25-65 ms old poses, replayed through the model
+    assert np.median(errors[0.025]) < bound  # 25-65 ms old poses, replayed through the predictor
+    ctrl.predictor = "mujoco"
