@@ -114,7 +114,9 @@ def perturbation_run(scene: Scene, controller: Controller, camera: Camera, kind=
     """A long run in which, every ``every`` seconds, the object is knocked into a random pose on
     the tray (``kind="knock"``) or pushed by a random impulse (``"push"``: 0.2–0.4 m/s in the plane
     and up to ±4 rad/s of yaw). A perturbation is recovered when the paper's criterion then holds
-    for 15 steps before the next one; an object that falls off is put back at the next.
+    for 15 steps before the next one. An object that fell off is put back at the next
+    perturbation with the arm reset to its start at rest, as a person restarting the setup would:
+    otherwise the arm, still chasing the lost object, would meet it with a tilted, moving tray.
 
     Returns the to-goal cost per step, the times of the perturbations and, per perturbation,
     whether and how fast (s) it was recovered.
@@ -132,6 +134,8 @@ def perturbation_run(scene: Scene, controller: Controller, camera: Camera, kind=
             if k > 0:
                 events.append(_event(tr, h))
             qpos, qvel = plant.qpos, plant.qvel
+            if int(tr.status) != 0:  # lost: restart the setup
+                qpos, qvel = scene.initial_qpos(), np.zeros_like(qvel)
             if kind == "knock" or int(tr.status) != 0:
                 qpos[7:10], qpos[10:14] = random_pose_on_tray(scene, rng)
                 qvel[7:] = 0.0
