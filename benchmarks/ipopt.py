@@ -170,7 +170,7 @@ def main():
         per["ipopt"] = {"cost": costs, "ms": times}
         variants = {"mppi": {}, "gradient": {}, "hybrid": {}, "gradient, 100 steps": {"optimizer": optimizers.gradient(100)}}
         for name, kw in variants.items():
-            mpc = make_mpc(scene, optimizer=name.split(",")[0], update_phi=False)  # the paper's frozen φ̃, as IPOPT
+            mpc = make_mpc(scene, optimizer=name.split(",")[0], horizon_contacts="frozen")  # the paper's frozen φ̃, as IPOPT
             if kw:
                 mpc = dataclasses.replace(mpc, **kw)
             ps = mpc.init(jax.random.PRNGKey(0))
