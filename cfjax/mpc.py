@@ -76,6 +76,7 @@ class MPC:
         smooth = self.params.replace(smoothing=GRADIENT_SMOOTHING)
 
         def plan(ps: PlanState, state: model.State, contacts: Contacts, task: Task):
+            task = task.toward(state.q_o[3:])  # a waypoint on the way, if the task has one
             requery = None if self.requery is None else self.requery(state.qpos())
             opts = {"update_phi": self.update_phi, "requery": requery}
             cost = functools.partial(horizon_cost, self.params, self.body, task, state, contacts, **opts)
@@ -115,7 +116,7 @@ def tray_space_basis(scene):
 def make_mpc(scene, task_name: str = "sliding", optimizer: str = "hybrid", **overrides) -> MPC:
     """The MPC for ``scene`` and a task, with the tuned planner options of ``tasks.TUNED``.
 
-    Options (``overrides`` win over the tuned ones): ``horizon``, ``update_phi``, ``limit``;
+    Options (``overrides`` win over the tuned ones): ``horizon``, ``limit``;
     ``horizon_contacts``: ``"first_order"`` (J̃ frozen, φ̃ to first order), ``"frozen"`` (the
     paper's) or ``"face"`` (face contacts re-queried along the horizon,
     :func:`cfjax.contacts.face_contacts`); ``sampling``: ``"joint"`` or ``"tray"``

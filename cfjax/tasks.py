@@ -3,6 +3,7 @@
 A :class:`Task` is a pytree, so a batch of tasks (different targets) is a batch of arrays.
 """
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -29,18 +30,23 @@ TERMINAL_SCALE = 25.0
 #: object (m/s, x y z), its tilt and yaw rates (rad/s, x y z), then each joint (rad/s).
 FLIP_NOISE = (0.2, 0.2, 0.2, 2.0, 2.0, 0.6) + (0.05,) * 7
 #: Per (task, object) settings that beat the defaults in the sweeps of benchmarks/RESULTS.md:
-#: cost weights (and ``half_angle`` for 180° targets) here, planner options in cfjax.mpc.make_mpc.
+#: cost weights and the 180° targets' settings here (``via_90``: turn through a 90° waypoint, two
+#: flips, see Task.toward; ``half_angle_180``: the half-angle c_quat where no waypoint is used),
+#: planner options in cfjax.mpc.make_mpc.
 #: The duck's sliding weights are Table II's. Flipping plans over 20 steps (0.4 s: a flip's
 #: launch and landing), re-queries the tray's face contacts along the horizon, and samples smooth
 #: (5 knots) tray motions; it needs a firm joint term (w3 = 5) so the tray comes back level.
 TUNED = {
     ("sliding", "cube"): {"weights": (6.0, 2.0, 0.8, 0.05, 1e-3, 9e-3)},  # Table II's, damping v_o and ω_o
     ("sliding", "duck"): {"weights": (12.0, 4.0, 6.0, 1e-4, 3e-3, 1.2e-2)},
-    ("flipping", "cube"): {"weights": (6.0, 4.0, 5.0, 0.0, 1e-4, 5e-3), "half_angle_180": True, "horizon": 20,
+    ("flipping", "cube"): {"weights": (6.0, 4.0, 5.0, 0.0, 1e-4, 5e-3), "half_angle_180": True, "via_90": True, "horizon": 20,
                            "horizon_contacts": "face", "sampling": "tray", "noise": FLIP_NOISE, "knots": 5},
 }
 #: The keys of TUNED that are task settings; the others are planner options.
-TASK_KEYS = ("weights", "half_angle_180")
+TASK_KEYS = ("weights", "half_angle_180", "via_90")
+#: A plan heads for a waypoint only when passing it is cheaper than the direct turn by this much
+#: (in 1 − |q·q_ref|), so that a cube resting on the waypoint's face is sent on to the target.
+VIA_MARGIN = 0.05
 
 
 def tuned(task_name: str, object_name: str) -> dict:
@@ -66,15 +72,34 @@ class Task:
     weights: jnp.ndarray
     terminal_scale: jnp.ndarray
     half_angle: jnp.ndarray = 0.0
+    waypoints: jnp.ndarray = None
+
+    def c_quat(self, quat, ref):
+        """The planner's orientation cost of ``quat`` against ``ref`` (see ``half_angle``)."""
+        dot = jnp.abs(jnp.sum(quat * ref))
+        return jnp.where(self.half_angle > 0, 1.0 - dot, 1.0 - dot**2)
+
+    def toward(self, quat) -> "Task":
+        """The task a plan starting at orientation ``quat`` (4,) optimises. Without waypoints, this
+        one. With them, the nearest waypoint where turning through it is cheaper than the direct
+        turn by ``VIA_MARGIN`` (both in 1 − |q·q_ref|, which keeps its slope at 180°), else the
+        target; either with the paper's c_quat. A 180° flip then runs as two 90° flips."""
+        c = lambda a, b: 1.0 - jnp.abs(jnp.sum(a * b))
+        direct = c(quat, self.quat_ref)
+        via = jax.vmap(lambda w: c(quat, w) + c(w, self.quat_ref))(self.waypoints)
+        i = jnp.argmin(via)
+        has = jnp.any(jnp.abs(self.waypoints - self.quat_ref) > 1e-6)
+        use = has & (via[i] < direct - VIA_MARGIN)
+        return self.replace(quat_ref=jnp.where(use, self.waypoints[i], self.quat_ref),
+                            half_angle=jnp.where(has, 0.0, self.half_angle))
 
     def terms(self, x: State, u):
         """(6,) the cost terms of eq. (11) at state ``x`` with command ``u``."""
         d = x.q_o[:3] - self.p_ref
         dq = x.q_r - self.q_ref
-        dot = jnp.abs(jnp.sum(x.q_o[3:] * self.quat_ref))
         return jnp.stack([
             jnp.sqrt(d @ d + 1e-12),                # c_pos: distance (m)
-            jnp.where(self.half_angle > 0, 1.0 - dot, 1.0 - dot**2),  # c_quat
+            self.c_quat(x.q_o[3:], self.quat_ref),
             jnp.sqrt(dq @ dq + 1e-12),              # c_joint: distance (rad)
             x.v_o[:3] @ x.v_o[:3],
             x.v_o[3:] @ x.v_o[3:],
@@ -124,12 +149,18 @@ def target_quaternion(scene, target) -> np.ndarray:
     return np.asarray(quat_mul(axis_angle(axis, np.deg2rad(float(deg))), jnp.asarray(scene.q_up)))
 
 
-def make_task(scene, target, weights=SLIDING_WEIGHTS, half_angle=False) -> Task:
+def make_task(scene, target, weights=SLIDING_WEIGHTS, half_angle=False, waypoints=None) -> Task:
+    """A Task for ``scene`` and ``target``; ``waypoints``: up to 2 targets to turn through."""
     w = checks.finite("weights", weights, (6,))
+    ref = target_quaternion(scene, target)
+    via = [target_quaternion(scene, t) for t in waypoints or ()]
+    if len(via) > 2:
+        raise checks.InvalidInput(f"at most 2 waypoints, got {len(via)}")
+    via = (via * 2)[:2] if via else [ref, ref]
     return Task(
-        p_ref=jnp.asarray(scene.p_ref), quat_ref=jnp.asarray(target_quaternion(scene, target)),
+        p_ref=jnp.asarray(scene.p_ref), quat_ref=jnp.asarray(ref),
         q_ref=jnp.asarray(scene.q_ref), weights=jnp.asarray(w), terminal_scale=jnp.asarray(TERMINAL_SCALE),
-        half_angle=jnp.asarray(float(half_angle)),
+        half_angle=jnp.asarray(float(half_angle)), waypoints=jnp.asarray(np.stack(via)),
     )
 
 
@@ -143,8 +174,9 @@ def flipping(scene, target="x+90", weights=None) -> Task:
     t = tuned("flipping", scene.obj.name)
     turn = parse_target(target)
     upside_down = not isinstance(turn, np.ndarray) and abs(abs(float(turn[1])) - 180.0) < 1e-9
+    via = [(turn[0], 90.0), (turn[0], -90.0)] if upside_down and t.get("via_90", False) else None
     return make_task(scene, target, weights or t.get("weights", FLIPPING_WEIGHTS),
-                     half_angle=upside_down and t.get("half_angle_180", False))
+                     half_angle=upside_down and t.get("half_angle_180", False), waypoints=via)
 
 
 def by_name(task_name: str, scene, target=None) -> Task:

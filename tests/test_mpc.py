@@ -210,3 +210,21 @@ def test_half_angle_cost_keeps_its_slope_at_180_degrees(cube):
     assert c_quat(paper, 0) - c_quat(paper, 30) < 0.07 < 0.25 < c_quat(task, 0) - c_quat(task, 30)
     # the success criterion is the paper's either way
     np.testing.assert_allclose(task.to_goal(x(60))[1], paper.to_goal(x(60))[1])
+
+
+def test_a_180_degree_flip_heads_for_a_90_degree_waypoint_first(cube):
+    from cfjax.rotations import axis_angle, quat_distance, quat_mul
+
+    quat = lambda deg: quat_mul(axis_angle((1.0, 0, 0), np.deg2rad(deg)), jnp.asarray(cube.q_up))
+    task = tasks.flipping(cube, "x180")
+    via = [tasks.target_quaternion(cube, t) for t in ("x+90", "x-90")]
+    start = task.toward(quat(0))  # upright: through x+90 or x-90, with the paper's c_quat
+    assert min(float(quat_distance(start.quat_ref, v)) for v in via) < 1e-6 and float(start.half_angle) == 0.0
+    assert float(quat_distance(task.toward(quat(60)).quat_ref, via[0])) < 1e-6  # on the way to x+90
+    landed = task.toward(quat(90))  # resting on the waypoint's face: on to the target
+    np.testing.assert_allclose(landed.quat_ref, task.quat_ref)
+    plain = tasks.flipping(cube, "x+90")  # no waypoints: unchanged
+    np.testing.assert_allclose(plain.toward(quat(0)).quat_ref, plain.quat_ref)
+    assert float(plain.toward(quat(0)).half_angle) == float(plain.half_angle)
+    with pytest.raises(ValueError, match="at most 2 waypoints"):
+        tasks.make_task(cube, "x180", waypoints=["x+90", "x-90", "y+90"])
