@@ -6,7 +6,9 @@ time of one MPC step as the sample count and the horizon grow.
 Model: ``vmap(model.step)`` over a batch of states of the cube resting on the tray (4 contacts,
 8 padded slots), each with its own contacts. MJX: ``vmap(mjx.step)`` over the same states of the
 plant (timestep 0.002 s; a CF step covers h = 0.02 s, so per simulated second MJX needs 10 of its
-steps: both rates are reported). Planning: one ``MPC.plan`` call of the MPPI optimizer
+steps: both rates are reported). Each is timed twice: one step per call (the launch overhead
+included) and ``--scan`` steps inside one jit-compiled ``lax.scan`` per call (how a rollout or a
+simulation uses it). Planning: one ``MPC.plan`` call of the MPPI optimizer
 (2 iterations) from a sliding state. Medians of repeated calls after warm-up, in one process.
 """
 
@@ -40,6 +42,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--batches", default="1,16,256,4096")
     ap.add_argument("--mjx-max", type=int, default=None, help="largest MJX batch (default: all; 256 on CPU, where larger MJX batches have deadlocked)")
+    ap.add_argument("--scan", type=int, default=10, help="steps per call in the scanned timing")
     ap.add_argument("--samples", default="64,256,1024")
     ap.add_argument("--horizons", default="4,6,10,16")
     ap.add_argument("--json", default="benchmarks/out/throughput.json")
@@ -58,24 +61,32 @@ def main():
     mm = mjx.put_model(scene.plant)
     cf_step = jax.jit(jax.vmap(lambda x, c: model.step(params, body, x, jnp.zeros(7), c)))
     mjx_step = jax.jit(jax.vmap(lambda d: mjx.step(mm, d)))
+
+    def scanned(step):
+        return lambda x, *a: jax.lax.scan(lambda x, _: (step(x, *a), None), x, None, length=args.scan)[0]
+
+    cf_scan = jax.jit(jax.vmap(scanned(lambda x, c: model.step(params, body, x, jnp.zeros(7), c))))
+    mjx_scan = jax.jit(jax.vmap(scanned(lambda d: mjx.step(mm, d))))
     rows, js = [], []
     for n in tqdm([int(b) for b in args.batches.split(",")], desc="batch"):
         key = jax.random.PRNGKey(n)
         qpos = qpos0 + jnp.zeros((n, 14)).at[:, 7:9].set(0.01 * jax.random.uniform(key, (n, 2), minval=-1, maxval=1))
         contacts = query(qpos)
         x = model.State.from_mujoco(qpos, jnp.zeros((n, 13)))
-        cf = _time(cf_step, x, contacts)
-        rec = {"batch": n, "cf_s": cf, "cf_steps_per_s": n / cf[0]}
+        cf, cfs = _time(cf_step, x, contacts), _time(cf_scan, x, contacts)
+        rec = {"batch": n, "cf_s": cf, "cf_steps_per_s": n / cf[0], "cf_scan_s": cfs, "cf_scan_steps_per_s": n * args.scan / cfs[0]}
         if n <= mjx_cap:
             d = jax.vmap(lambda q: mjx.make_data(mm).replace(qpos=q))(qpos)
-            mj = _time(mjx_step, d)
-            rec |= {"mjx_s": mj, "mjx_steps_per_s": n / mj[0]}
+            mj, mjs = _time(mjx_step, d), _time(mjx_scan, d)
+            rec |= {"mjx_s": mj, "mjx_steps_per_s": n / mj[0], "mjx_scan_s": mjs, "mjx_scan_steps_per_s": n * args.scan / mjs[0]}
         js.append(rec)
-        ratio = rec["cf_steps_per_s"] / rec["mjx_steps_per_s"] if "mjx_s" in rec else None
-        rows.append((n, f"{rec['cf_steps_per_s']:.3g}", f"{rec['mjx_steps_per_s']:.3g}" if "mjx_s" in rec else "-",
-                     f"{ratio:.0f}x" if ratio else "-", f"{10 * ratio:.0f}x" if ratio else "-"))
-    print("\nsteps per second (median of 10 calls)")
-    print(report.table(["batch", "CF model", "mjx.step", "CF / MJX per step", "per simulated second"], rows))
+        for mode, key in (("1", ""), (str(args.scan), "_scan")):
+            cf_rate, mj_rate = rec[f"cf{key}_steps_per_s"], rec.get(f"mjx{key}_steps_per_s")
+            ratio = cf_rate / mj_rate if mj_rate else None
+            rows.append((n, mode, f"{cf_rate:.3g}", f"{mj_rate:.3g}" if mj_rate else "-",
+                         f"{ratio:.0f}x" if ratio else "-", f"{10 * ratio:.0f}x" if ratio else "-"))
+    print(f"\nsteps per second (median of 10 calls; 1 step per call, or {args.scan} in a lax.scan)")
+    print(report.table(["batch", "steps / call", "CF model", "mjx.step", "CF / MJX per step", "per simulated second"], rows))
 
     task = tasks.sliding(scene, "z+90")
     x1 = model.State.from_mujoco(qpos0, jnp.zeros(13))
@@ -109,9 +120,10 @@ def main():
 
         fig, ax = plt.subplots(1, 2, figsize=(9, 3.5))
         ns = [r["batch"] for r in js]
-        ax[0].loglog(ns, [r["cf_steps_per_s"] for r in js], "o-", label="CF model")
-        mj = [(r["batch"], r["mjx_steps_per_s"]) for r in js if "mjx_s" in r]
-        ax[0].loglog(*zip(*mj), "s-", label="mjx.step")
+        for key, style, what in (("", "-", "1 step / call"), ("_scan", "--", f"{args.scan} steps / call")):
+            ax[0].loglog(ns, [r[f"cf{key}_steps_per_s"] for r in js], "o" + style, label=f"CF model, {what}")
+            mj = [(r["batch"], r[f"mjx{key}_steps_per_s"]) for r in js if "mjx_s" in r]
+            ax[0].loglog(*zip(*mj), "s" + style, label=f"mjx.step, {what}")
         ax[0].set(xlabel="batch", ylabel="steps / s", title=info["device"])
         ax[0].legend()
         for hh in sorted({p["horizon"] for p in plan_js}):
