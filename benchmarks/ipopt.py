@@ -10,6 +10,9 @@ commands as variables, the model step as equality constraints) with the smooth m
 gradient planner (softplus, sharpness 1e4), and IPOPT solves it warm-started from the previous
 solution shifted by one step, as the paper's code would. States are recorded from real closed-loop
 trials (cube sliding z+90 and flipping x+90). Each solver's plan is scored with cfjax's exact cost.
+The cfjax solvers: the three optimizers with their defaults, 100 Adam steps, and
+``optimizers.multistart`` of 40 Adam steps (rate 0.1) from 8 starts (the warm start and 7
+perturbed by 0.6 rad/s).
 Then a few closed-loop sliding trials are driven by IPOPT.
 """
 
@@ -21,6 +24,7 @@ import cfjax  # noqa: F401  (XLA CPU flags before JAX starts)
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 from tqdm import tqdm
 
 from cfjax import model, optimizers, report, robot, tasks
@@ -168,7 +172,8 @@ def main():
             plan, dt = ipopt.solve(x, c, task)
             costs.append(float(exact(task, x, c, jnp.asarray(plan)))), times.append(1000 * dt)
         per["ipopt"] = {"cost": costs, "ms": times}
-        variants = {"mppi": {}, "gradient": {}, "hybrid": {}, "gradient, 100 steps": {"optimizer": optimizers.gradient(100)}}
+        variants = {"mppi": {}, "gradient": {}, "hybrid": {}, "gradient, 100 steps": {"optimizer": optimizers.gradient(100)},
+                    "gradient, 8 starts x 40 steps": {"optimizer": optimizers.multistart(optimizers.gradient(40, optax.adam(0.1)), 8, 0.6)}}
         for name, kw in variants.items():
             mpc = make_mpc(scene, optimizer=name.split(",")[0], horizon_contacts="frozen")  # the paper's frozen φ̃, as IPOPT
             if kw:

@@ -129,6 +129,22 @@ def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None) -
     return Optimizer(_init, update)
 
 
+def multistart(inner: Optimizer, n_starts: int = 8, spread: float = 0.6) -> Optimizer:
+    """``inner`` run in parallel (vmap) from the warm start and from ``n_starts − 1`` copies of it
+    perturbed by N(0, spread²) rad/s (clipped to the limits); keeps the plan of least exact cost.
+    For non-convex problems where one descent stops in a poorer local minimum."""
+
+    def update(state: PlanState, problem: Problem):
+        key, sub = jax.random.split(state.key)
+        noise = spread * jax.random.normal(sub, (n_starts - 1, *state.plan.shape))
+        starts = jnp.concatenate([state.plan[None], jnp.clip(state.plan + noise, -problem.limit, problem.limit)])
+        runs, costs = jax.vmap(lambda p: inner.update(state.replace(plan=p), problem))(starts)
+        best = jnp.argmin(jnp.where(jnp.isfinite(costs), costs, jnp.inf))
+        return state.replace(plan=runs.plan[best], key=key), costs[best]
+
+    return Optimizer(_init, update)
+
+
 def by_name(name: str, **sampling) -> Optimizer:
     """The optimizer ``name`` (one of :data:`OPTIMIZERS`) with its defaults; ``sampling`` (e.g.
     ``noise``, ``knots``, ``n_samples``) configures the sampler of ``mppi`` and ``hybrid``."""

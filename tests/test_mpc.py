@@ -228,3 +228,17 @@ def test_a_180_degree_flip_heads_for_a_90_degree_waypoint_first(cube):
     assert float(plain.toward(quat(0)).half_angle) == float(plain.half_angle)
     with pytest.raises(ValueError, match="at most 2 waypoints"):
         tasks.make_task(cube, "x180", waypoints=["x+90", "x-90", "y+90"])
+
+
+def test_multistart_escapes_the_local_minimum_a_single_descent_stops_in():
+    # a double well per entry: minima at -1 (cost 0) and near +1 (cost 0.5 each); start at +1
+    well = lambda p: jnp.sum((p**2 - 1.0) ** 2 + 0.25 * (p + 1.0))
+    problem = optimizers.Problem(well, well, jnp.full(7, 3.0))
+    start = optimizers.PlanState(plan=jnp.ones((2, 7)), key=jax.random.PRNGKey(0))
+    single = optimizers.gradient(200)
+    multi = optimizers.multistart(single, n_starts=64, spread=1.5)
+    _, c_single = single.update(start, problem)
+    state, c_multi = multi.update(start, problem)
+    assert float(c_multi) < float(c_single) - 0.5
+    np.testing.assert_allclose(float(well(state.plan)), float(c_multi), rtol=1e-5)
+    assert np.all(np.abs(np.asarray(state.plan)) <= 3.0)
