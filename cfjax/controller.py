@@ -13,10 +13,10 @@ Poses may come slower than the controller plans (a 40 Hz camera) and late (laten
 capture time. The controller keeps an estimate of the object's state and, every period, steps it
 with the command it sent through a predictor (what the tray does to the object between poses,
 velocity included): MuJoCo's physics of the scene (``predictor="mujoco"``, the default: the
-camera's latency is replayed with the simulator's accuracy, ~0.1 ms a step) or the CF model
-(``"cf"``: the planner's own model, cheaper to reason about, but its 40–60 ms predictions of the
-duck are off by ~3°, which the velocity estimate then amplifies). A new pose corrects the estimate where it was at the pose's
-capture time: the position and orientation by ``gain`` of the difference, the velocity by
+camera's latency is replayed with the simulator's accuracy, ~0.14 ms a period) or the CF model
+(``"cf"``: the planner's own model, but its 40–60 ms predictions of the duck are off by ~3°,
+which the velocity estimate then amplifies). A new pose corrects the estimate where it was at the
+pose's capture time: the position and orientation by ``gain`` of the difference, the velocity by
 ``velocity_gain`` of the difference per second since the last pose; the correction is carried
 forward to now. A pose older than ``pose_timeout`` stops the robot (zero command) until a fresh
 one comes.

@@ -64,6 +64,8 @@ class Task:
         (0), or 1 − |q·q_ref| = 1 − cos(θ/2) (1), whose slope does not vanish at 180°, so that a
         partial turn from upside down is rewarded as much as one near the goal. The success
         criterion (:meth:`to_goal`) always uses the paper's.
+      waypoints: (2, 4) orientations a plan may turn through on the way (:meth:`toward`), e.g. the
+        two 90° turns on the way to a 180° one; copies of ``quat_ref`` (or None) when there are none.
     """
 
     p_ref: jnp.ndarray
@@ -84,6 +86,8 @@ class Task:
         one. With them, the nearest waypoint where turning through it is cheaper than the direct
         turn by ``VIA_MARGIN`` (both in 1 − |q·q_ref|, which keeps its slope at 180°), else the
         target; either with the paper's c_quat. A 180° flip then runs as two 90° flips."""
+        if self.waypoints is None:
+            return self
         c = lambda a, b: 1.0 - jnp.abs(jnp.sum(a * b))
         direct = c(quat, self.quat_ref)
         via = jax.vmap(lambda w: c(quat, w) + c(w, self.quat_ref))(self.waypoints)
