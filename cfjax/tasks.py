@@ -40,10 +40,13 @@ TUNED = {
     ("sliding", "cube"): {"weights": (6.0, 2.0, 0.8, 0.05, 1e-3, 9e-3)},  # Table II's, damping v_o and ω_o
     ("sliding", "duck"): {"weights": (12.0, 4.0, 6.0, 1e-4, 3e-3, 1.2e-2)},
     ("flipping", "cube"): {"weights": (6.0, 4.0, 5.0, 0.0, 1e-4, 5e-3), "half_angle_180": True, "via_90": True, "horizon": 20,
-                           "horizon_contacts": "face", "sampling": "tray", "noise": FLIP_NOISE, "knots": 5},
+                           "horizon_contacts": "face", "sampling": "tray", "noise": FLIP_NOISE, "knots": 5,
+                           # the second weight set: x+90 lands the cube about a face off centre with
+                           # the first; a firmer position term and a softer joint term land it closer
+                           "weights_by_target": {"x+90": (18.0, 4.0, 2.0, 0.0, 1e-4, 5e-3)}},
 }
 #: The keys of TUNED that are task settings; the others are planner options.
-TASK_KEYS = ("weights", "half_angle_180", "via_90")
+TASK_KEYS = ("weights", "weights_by_target", "half_angle_180", "via_90")
 #: A plan heads for a waypoint only when passing it is cheaper than the direct turn by this much
 #: (in 1 − |q·q_ref|), so that a cube resting on the waypoint's face is sent on to the target.
 VIA_MARGIN = 0.05
@@ -179,7 +182,8 @@ def flipping(scene, target="x+90", weights=None) -> Task:
     turn = parse_target(target)
     upside_down = not isinstance(turn, np.ndarray) and abs(abs(float(turn[1])) - 180.0) < 1e-9
     via = [(turn[0], 90.0), (turn[0], -90.0)] if upside_down and t.get("via_90", False) else None
-    return make_task(scene, target, weights or t.get("weights", FLIPPING_WEIGHTS),
+    by_target = t.get("weights_by_target", {}).get(target) if isinstance(target, str) else None
+    return make_task(scene, target, weights or by_target or t.get("weights", FLIPPING_WEIGHTS),
                      half_angle=upside_down and t.get("half_angle_180", False), waypoints=via)
 
 

@@ -66,7 +66,7 @@ def test_short_sliding_trial_succeeds(cube):
 
 def test_short_flipping_run_improves_the_cost(cube):
     mpc = MPC(model.Params(), model.Body.of(cube))
-    r = run_trial(cube, tasks.flipping(cube, "x+90"), mpc, seed=0, steps=40)
+    r = run_trial(cube, tasks.flipping(cube, "y+90"), mpc, seed=0, steps=40)
     assert np.all(np.isfinite(r.cost))
     assert min(r.cost) < r.cost[0]
 
@@ -242,3 +242,11 @@ def test_multistart_escapes_the_local_minimum_a_single_descent_stops_in():
     assert float(c_multi) < float(c_single) - 0.5
     np.testing.assert_allclose(float(well(state.plan)), float(c_multi), rtol=1e-5)
     assert np.all(np.abs(np.asarray(state.plan)) <= 3.0)
+
+
+def test_flipping_x_plus_90_uses_the_second_weight_set_and_the_others_the_first(cube):
+    second = tasks.TUNED[("flipping", "cube")]["weights_by_target"]["x+90"]
+    np.testing.assert_allclose(tasks.flipping(cube, "x+90").weights, second)
+    for target in ("x-90", "x180", "y+90", "y-90", "y180"):
+        np.testing.assert_allclose(tasks.flipping(cube, target).weights, tasks.TUNED[("flipping", "cube")]["weights"])
+    np.testing.assert_allclose(tasks.flipping(cube, "x+90", weights=(1, 1, 1, 1, 1, 1)).weights, np.ones(6))
