@@ -189,9 +189,9 @@ class Controller:
         """The state estimate at time ``t``.
 
         The estimates of the last calls are kept with the contacts and commands of those calls.
-        The newest is stepped through the model to ``t``; a new pose corrects the estimate of the
-        call nearest its capture time (position and orientation by ``gain`` of the difference,
-        velocity by ``velocity_gain`` of it per second since the previous pose), and the model
+        The newest is stepped through the predictor to ``t``; a new pose corrects the estimate of
+        the call nearest its capture time (position and orientation by ``gain`` of the difference,
+        velocity by ``velocity_gain`` of it per second since the previous pose), and the predictor
         replays the commands sent since then.
         """
         new = pose is not None and (self._pose_t is None or pose[0] > self._pose_t)
