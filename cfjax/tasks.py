@@ -37,8 +37,9 @@ FLIP_NOISE = (0.2, 0.2, 0.2, 2.0, 2.0, 0.6) + (0.05,) * 7
 #: launch and landing), re-queries the tray's face contacts along the horizon, and samples smooth
 #: (5 knots) tray motions; it needs a firm joint term (w3 = 5) so the tray comes back level.
 TUNED = {
-    ("sliding", "cube"): {"weights": (6.0, 2.0, 0.8, 0.05, 1e-3, 9e-3)},  # Table II's, damping v_o and ω_o
-    ("sliding", "duck"): {"weights": (12.0, 4.0, 6.0, 1e-4, 3e-3, 1.2e-2)},
+    ("sliding", "cube"): {"weights": (6.0, 2.0, 0.8, 0.05, 1e-3, 9e-3), "via_90": True},  # Table II's, damping v_o and ω_o
+    ("sliding", "duck"): {"weights": (12.0, 4.0, 6.0, 1e-4, 3e-3, 1.2e-2), "via_90": True},
+    ("sliding", "teapot"): {"via_90": True},
     ("flipping", "cube"): {"weights": (6.0, 4.0, 5.0, 0.0, 1e-4, 5e-3), "half_angle_180": True, "via_90": True, "horizon": 20,
                            "horizon_contacts": "face", "sampling": "tray", "noise": FLIP_NOISE, "knots": 5,
                            # the second weight set: x+90 lands the cube about a face off centre with
@@ -173,18 +174,23 @@ def make_task(scene, target, weights=SLIDING_WEIGHTS, half_angle=False, waypoint
 
 def sliding(scene, target="z+90", weights=None) -> Task:
     """The sliding task: rotate the object about the base z axis on the tray."""
-    return make_task(scene, target, weights or tuned("sliding", scene.obj.name).get("weights", SLIDING_WEIGHTS))
+    return _tuned_task("sliding", scene, target, weights, SLIDING_WEIGHTS)
 
 
 def flipping(scene, target="x+90", weights=None) -> Task:
     """The flipping task: turn the object over about the base x or y axis."""
-    t = tuned("flipping", scene.obj.name)
+    return _tuned_task("flipping", scene, target, weights, FLIPPING_WEIGHTS)
+
+
+def _tuned_task(task_name, scene, target, weights, default_weights) -> Task:
+    """make_task with the settings of TUNED for this task and object (``weights`` win)."""
+    t = tuned(task_name, scene.obj.name)
     turn = parse_target(target)
-    upside_down = not isinstance(turn, np.ndarray) and abs(abs(float(turn[1])) - 180.0) < 1e-9
-    via = [(turn[0], 90.0), (turn[0], -90.0)] if upside_down and t.get("via_90", False) else None
+    half_turn = not isinstance(turn, np.ndarray) and abs(abs(float(turn[1])) - 180.0) < 1e-9
+    via = [(turn[0], 90.0), (turn[0], -90.0)] if half_turn and t.get("via_90", False) else None
     by_target = t.get("weights_by_target", {}).get(target) if isinstance(target, str) else None
-    return make_task(scene, target, weights or by_target or t.get("weights", FLIPPING_WEIGHTS),
-                     half_angle=upside_down and t.get("half_angle_180", False), waypoints=via)
+    return make_task(scene, target, weights or by_target or t.get("weights", default_weights),
+                     half_angle=half_turn and t.get("half_angle_180", False), waypoints=via)
 
 
 def by_name(task_name: str, scene, target=None) -> Task:

@@ -230,6 +230,18 @@ def test_a_180_degree_flip_heads_for_a_90_degree_waypoint_first(cube):
         tasks.make_task(cube, "x180", waypoints=["x+90", "x-90", "y+90"])
 
 
+def test_a_180_degree_slide_turns_through_90_degrees_first(cube):
+    from cfjax.rotations import quat_distance
+
+    task = tasks.sliding(cube, "z180")
+    via = [tasks.target_quaternion(cube, t) for t in ("z+90", "z-90")]
+    start = task.toward(jnp.asarray(cube.q_up))
+    assert min(float(quat_distance(start.quat_ref, v)) for v in via) < 1e-6
+    np.testing.assert_allclose(task.toward(jnp.asarray(via[1])).quat_ref, task.quat_ref)  # half way: on
+    plain = tasks.sliding(cube, "z+90")
+    np.testing.assert_allclose(plain.toward(jnp.asarray(cube.q_up)).quat_ref, plain.quat_ref)
+
+
 def test_multistart_escapes_the_local_minimum_a_single_descent_stops_in():
     # a double well per entry: minima at -1 (cost 0) and near +1 (cost 0.5 each); start at +1
     well = lambda p: jnp.sum((p**2 - 1.0) ** 2 + 0.25 * (p + 1.0))

@@ -1,0 +1,61 @@
+"""The sweep's two backends side by side: success per row from two sweep JSONs of the same seeds.
+
+    cfjax sweep --task all --backend mjx --json mjx.json
+    cfjax sweep --task all --backend mujoco --json mujoco.json
+    python benchmarks/backends.py mjx.json mujoco.json [--json PATH]
+
+The bar (issue "Batched success-rate sweeps"): every row within 10 points between the backends.
+Rows are matched by (task, object, target); both files must hold the same trials per row.
+"""
+
+import argparse
+import json
+import sys
+
+from cfjax import report
+
+BAR = 0.10
+
+
+def compare(a: dict, b: dict) -> list[dict]:
+    """Rows of sweep ``a`` against the same rows of sweep ``b`` (success fractions and their gaps)."""
+    key = lambda r: (r["task"], r["object"], r["target"])
+    rows_b = {key(r): r for r in b["rows"]}
+    missing = [key(r) for r in a["rows"] if key(r) not in rows_b]
+    if missing:
+        raise SystemExit(f"rows of the first sweep missing from the second: {missing}")
+    out = []
+    for ra in a["rows"]:
+        rb = rows_b[key(ra)]
+        if ra["trials"] != rb["trials"]:
+            raise SystemExit(f"{key(ra)}: {ra['trials']} trials against {rb['trials']}")
+        out.append({"task": ra["task"], "object": ra["object"], "target": ra["target"], "trials": ra["trials"],
+                    "a": ra["success_rate"], "b": rb["success_rate"],
+                    "a_strict": ra["success_rate_strict"], "b_strict": rb["success_rate_strict"],
+                    "gap": abs(ra["success_rate"] - rb["success_rate"])})
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("first", help="sweep JSON (e.g. the mjx backend)")
+    ap.add_argument("second", help="sweep JSON of the same seeds (e.g. the mujoco backend)")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+    a, b = (json.load(open(p)) for p in (args.first, args.second))
+    rows = compare(a, b)
+    pct = lambda x: f"{100 * x:.1f} %"
+    print(f"{a['backend']} on {a['device']}  vs  {b['backend']} on {b['device']}")
+    print(report.table(
+        ["task", "object", "target", "trials", a["backend"], b["backend"], "gap", "strict " + a["backend"], "strict " + b["backend"]],
+        [[r["task"], r["object"], r["target"], r["trials"], pct(r["a"]), pct(r["b"]), f"{100 * r['gap']:.1f}",
+          pct(r["a_strict"]), pct(r["b_strict"])] for r in rows]))
+    worst = max(r["gap"] for r in rows)
+    print(f"largest gap {100 * worst:.1f} points (bar: {100 * BAR:.0f}): {'met' if worst <= BAR + 1e-9 else 'NOT met'}")
+    if args.json:
+        report.write_json(args.json, {"first": args.first, "second": args.second, "rows": rows, "largest_gap": worst})
+    return 0 if worst <= BAR + 1e-9 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
