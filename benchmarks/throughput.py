@@ -85,6 +85,7 @@ def main():
             ratio = cf_rate / mj_rate if mj_rate else None
             rows.append((n, mode, f"{cf_rate:.3g}", f"{mj_rate:.3g}" if mj_rate else "-",
                          f"{ratio:.0f}x" if ratio else "-", f"{10 * ratio:.0f}x" if ratio else "-"))
+            tqdm.write(f"batch {n}, {mode} step(s) per call: CF {rows[-1][2]}/s, mjx.step {rows[-1][3]}/s, {rows[-1][4]}")
     print(f"\nsteps per second (median of 10 calls; 1 step per call, or {args.scan} in a lax.scan)")
     print(report.table(["batch", "steps / call", "CF model", "mjx.step", "CF / MJX per step", "per simulated second"], rows))
 
@@ -102,6 +103,7 @@ def main():
         t = _time(lambda p: mpc.plan(p, x1, c1, task)[0], ps, repeat=30)
         plan_js.append({"optimizer": name, "samples": n_samples, "horizon": horizon, "plan_s": t})
         plan_rows.append((name, n_samples, horizon, f"{1000 * t[0]:.3f}", f"{1000 * t[1]:.3f}", f"{1000 * t[2]:.3f}"))
+        tqdm.write(f"plan {name}, {n_samples} samples, H = {horizon}: {plan_rows[-1][3]} ms median")
     # the tuned planners of cfjax.tasks.TUNED, as `cfjax run` uses them
     for name, task_name, target in (("sliding default", "sliding", "z+90"), ("flipping default", "flipping", "x+90")):
         mpc = make_mpc(scene, task_name)
@@ -110,6 +112,7 @@ def main():
         t = _time(lambda p: mpc.plan(p, x1, c1, tk)[0], ps, repeat=30)
         plan_js.append({"optimizer": name, "samples": 256, "horizon": mpc.horizon, "plan_s": t})
         plan_rows.append((name, 256, mpc.horizon, f"{1000 * t[0]:.3f}", f"{1000 * t[1]:.3f}", f"{1000 * t[2]:.3f}"))
+        print(f"plan {name}, H = {mpc.horizon}: {plan_rows[-1][3]} ms median", flush=True)
     print("\none MPC step (ms): MPPI 2 iterations; hybrid = MPPI + 3 gradient steps; defaults: cfjax.mpc.make_mpc")
     print(report.table(["optimizer", "samples", "H", "median", "p10", "p90"], plan_rows))
     if args.plot:
