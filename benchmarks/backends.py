@@ -5,7 +5,8 @@
     python benchmarks/backends.py mjx.json mujoco.json [--json PATH]
 
 The bar (issue "Batched success-rate sweeps"): every row within 10 points between the backends.
-Rows are matched by (task, object, target); both files must hold the same trials per row.
+Rows are matched by (task, object, target) and must hold the same trials on both sides. A side
+may be several sweeps, comma-separated (``sliding.json,flipping.json``); later files' rows win.
 """
 
 import argparse
@@ -36,13 +37,23 @@ def compare(a: dict, b: dict) -> list[dict]:
     return out
 
 
+def load(paths: str) -> dict:
+    """One side: the sweeps at the comma-separated ``paths``, their rows together."""
+    sweeps = []
+    for path in paths.split(","):
+        with open(path) as f:
+            sweeps.append(json.load(f))
+    rows = {(r["task"], r["object"], r["target"]): r for sw in sweeps for r in sw["rows"]}
+    return sweeps[0] | {"rows": list(rows.values())}
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("first", help="sweep JSON (e.g. the mjx backend)")
     ap.add_argument("second", help="sweep JSON of the same seeds (e.g. the mujoco backend)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
-    a, b = (json.load(open(p)) for p in (args.first, args.second))
+    a, b = load(args.first), load(args.second)
     rows = compare(a, b)
     pct = lambda x: f"{100 * x:.1f} %"
     print(f"{a['backend']} on {a['device']}  vs  {b['backend']} on {b['device']}")
