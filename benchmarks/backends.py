@@ -18,18 +18,21 @@ from cfjax import report
 BAR = 0.10
 
 
+def row_key(r: dict) -> tuple:
+    return r["task"], r["object"], r["target"]
+
+
 def compare(a: dict, b: dict) -> list[dict]:
     """Rows of sweep ``a`` against the same rows of sweep ``b`` (success fractions and their gaps)."""
-    key = lambda r: (r["task"], r["object"], r["target"])
-    rows_b = {key(r): r for r in b["rows"]}
-    missing = [key(r) for r in a["rows"] if key(r) not in rows_b]
+    rows_b = {row_key(r): r for r in b["rows"]}
+    missing = [row_key(r) for r in a["rows"] if row_key(r) not in rows_b]
     if missing:
         raise SystemExit(f"rows of the first sweep missing from the second: {missing}")
     out = []
     for ra in a["rows"]:
-        rb = rows_b[key(ra)]
+        rb = rows_b[row_key(ra)]
         if ra["trials"] != rb["trials"]:
-            raise SystemExit(f"{key(ra)}: {ra['trials']} trials against {rb['trials']}")
+            raise SystemExit(f"{row_key(ra)}: {ra['trials']} trials against {rb['trials']}")
         out.append({"task": ra["task"], "object": ra["object"], "target": ra["target"], "trials": ra["trials"],
                     "a": ra["success_rate"], "b": rb["success_rate"],
                     "a_strict": ra["success_rate_strict"], "b_strict": rb["success_rate_strict"],
@@ -43,7 +46,7 @@ def load(paths: str) -> dict:
     for path in paths.split(","):
         with open(path) as f:
             sweeps.append(json.load(f))
-    rows = {(r["task"], r["object"], r["target"]): r for sw in sweeps for r in sw["rows"]}
+    rows = {row_key(r): r for sw in sweeps for r in sw["rows"]}
     return sweeps[0] | {"rows": list(rows.values())}
 
 
