@@ -40,6 +40,8 @@ def _parser():
     sw.add_argument("--backend", default="mjx", help="mjx | mujoco")
     sw.add_argument("--batch-size", type=int, default=None, help="most trials advanced at once (default: a whole row group)")
     sw.add_argument("--optimizer", default="hybrid", help=" | ".join(OPTIMIZERS))
+    sw.add_argument("--mjx-solver", default=None, metavar="ITER:LS",
+                    help="caps on the MJX plant's Newton and line-search iterations (default: the model's, 100:50)")
     sw.add_argument("--json", default=None)
     sw.add_argument("--plot", default=None, help="save success rates per row and the final errors (PNG)")
     return ap
@@ -133,7 +135,7 @@ def sweep(args) -> dict:
     info = report.machine()
     print(report.describe(info) + f" | {len(__import__('jax').devices())} device(s)")
     out = engine.run(args.task, split(args.objects), split(args.targets), args.trials, args.steps, args.backend,
-                     args.batch_size, args.optimizer)
+                     args.batch_size, args.optimizer, solver_caps=_caps(args.mjx_solver))
     print(report.table(["task", "object", "target", *TABLE_HEADERS], [table_row((r["task"], r["object"], r["target"]), r) for r in out["rows"]]))
     print(f"{sum(r['trials'] for r in out['rows'])} trials x {args.steps} steps on {out['device']} ({args.backend}): "
           f"{out['wall_s']:.1f} s wall, of which compile {out['compile_s']:.1f} s; {out['trials_per_s']:.2f} trials/s after compilation")
@@ -145,6 +147,21 @@ def sweep(args) -> dict:
         report.write_json(args.json, out)
         print(f"wrote {args.json}")
     return out
+
+
+def _caps(text):
+    """``"10:10"`` -> (10, 10); None stays None."""
+    from cfjax import checks
+
+    if text is None:
+        return None
+    try:
+        caps = tuple(int(v) for v in text.split(":"))
+    except ValueError:
+        caps = ()
+    if len(caps) != 2 or min(caps) < 1:
+        raise checks.InvalidInput(f"--mjx-solver must be ITER:LS with two positive integers, got {text!r}")
+    return caps
 
 
 def _plot_sweep(out, path):

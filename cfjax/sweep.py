@@ -12,6 +12,7 @@ Backends:
 The scan is run in chunks of steps so that a progress bar can move between them.
 """
 
+import copy
 import time
 
 import jax
@@ -46,14 +47,28 @@ def _shard(tree, n):
     return jax.device_put(tree, sharding)
 
 
-def run_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 25, progress=None):
+def mjx_plant(scene: Scene, solver_caps=None):
+    """The MJX model of ``scene``'s plant; ``solver_caps`` = (iterations, ls_iterations) replaces
+    MuJoCo's caps on its Newton solver (100, 50), which MJX's batched solver pays in full."""
+    from mujoco import mjx
+
+    plant = scene.plant
+    if solver_caps is not None:
+        plant = copy.deepcopy(plant)
+        plant.opt.iterations, plant.opt.ls_iterations = solver_caps
+    return mjx.put_model(plant)
+
+
+def run_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 25, progress=None, solver_caps=None):
     """Trials of ``scene`` for ``tasks`` (a batched Task, one per trial) and ``seeds``, on MJX.
 
-    Returns (outcomes, timing) where timing has ``compile_s`` and ``run_s``.
+    Returns (outcomes, timing): ``compile_s`` from the call to the first step (model transfer,
+    tracing and compilation), ``run_s`` the steps themselves.
     """
     from mujoco import mjx
 
-    m = mjx.put_model(scene.plant)
+    t0 = time.perf_counter()
+    m = mjx_plant(scene, solver_caps)
     query = mjx_contacts(scene)
     substeps = max(1, round(mpc.params.h / scene.plant.opt.timestep))
     limit = jnp.asarray(mpc.limit)
@@ -81,7 +96,6 @@ def run_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 25, p
         d, _ = jax.lax.scan(sub, d, None, length=substeps)
         return d, ps, tr
 
-    @jax.jit
     def advance(carry, tasks, t0):
         def body(carry, t):
             return jax.vmap(control_step, in_axes=(0, 0, None))(carry, tasks, t), None
@@ -91,16 +105,13 @@ def run_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 25, p
 
     carry = jax.jit(jax.vmap(init))(qpos0, jnp.asarray(np.asarray(seeds)[idx]))
     carry, tasks = _shard(carry, len(idx)), _shard(tasks, len(idx))
-    t0 = time.perf_counter()
-    carry = jax.block_until_ready(advance(carry, tasks, 0))  # compiles, and runs the first chunk
-    compile_s = time.perf_counter() - t0
+    same = jax.tree.map(lambda a: a.sharding, carry)  # the carry keeps its sharding from chunk to chunk
+    advance = jax.jit(advance, out_shardings=same).lower(carry, tasks, np.int32(0)).compile()
+    jax.block_until_ready(carry)
     t1 = time.perf_counter()
-    done = min(chunk, steps)
-    if progress:
-        progress(done)
+    done = 0
     while done < steps and not bool(jnp.all(carry[2].done)):
-        carry = advance(carry, tasks, done)
-        jax.block_until_ready(carry)
+        carry = jax.block_until_ready(advance(carry, tasks, np.int32(done)))
         step = min(chunk, steps - done)
         done += step
         if progress:
@@ -110,11 +121,13 @@ def run_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 25, p
     run_s = time.perf_counter() - t1
     trackers = jax.device_get(carry[2])
     outcomes = [outcome(jax.tree.map(lambda a: a[i], trackers)) for i in range(n)]
-    return outcomes, {"compile_s": compile_s, "run_s": run_s}
+    return outcomes, {"compile_s": t1 - t0, "run_s": run_s}
 
 
 def run_mujoco(scene: Scene, mpc: MPC, tasks, seeds, steps: int, progress=None):
-    """The same trials with a CPU MuJoCo plant per trial and one vmapped plan call per step."""
+    """The same trials with a CPU MuJoCo plant per trial and one vmapped plan call per step.
+
+    Returns (outcomes, timing): ``compile_s`` up to the first plan, ``run_s`` the rest."""
     n = len(seeds)
     plants = [Plant(scene) for _ in range(n)]
     query = MujocoContacts(scene)
@@ -169,11 +182,12 @@ def selection(task: str, objects=None, targets=None) -> list[tuple[str, str, str
 
 
 def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backend="mjx", batch_size=None,
-        optimizer="hybrid", chunk=25, assets=None, progress=True) -> dict:
+        optimizer="hybrid", chunk=25, assets=None, progress=True, solver_caps=None) -> dict:
     """Run a sweep; returns the result dict (``rows``, ``wall_s``, ``compile_s``, ``device``, ...).
 
     Trials of one (task, object) group run as one batch (at most ``batch_size`` trials at a time);
-    trial i of a row uses seed i.
+    trial i of a row uses seed i. ``solver_caps``: see :func:`mjx_plant` (``mjx`` backend only).
+    ``compile_s`` and ``run_s`` add up the batches' own figures; ``wall_s`` is the whole call.
     """
     from tqdm import tqdm
 
@@ -195,7 +209,7 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     info = report.machine()
     total = len(rows) * trials * steps
     bar = tqdm(total=total, desc=f"sweep ({backend})", unit="step", unit_scale=True, disable=not progress)
-    t_start, compile_s, results = time.perf_counter(), 0.0, {}
+    t_start, compile_s, run_s, results = time.perf_counter(), 0.0, 0.0, {}
     for (name, obj), tgts in groups.items():
         scene = scenes[obj]
         mpc = make_mpc(scene, name, optimizer)
@@ -208,7 +222,7 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
             tick = lambda k, n=len(batch): bar.update(k * n)
             try:
                 if backend == "mjx":
-                    outs, timing = run_mjx(scene, mpc, task_batch, seeds, steps, chunk=chunk, progress=tick)
+                    outs, timing = run_mjx(scene, mpc, task_batch, seeds, steps, chunk, tick, solver_caps)
                 else:
                     outs, timing = run_mujoco(scene, mpc, task_batch, seeds, steps, progress=tick)
             except Exception as e:  # XLA reports device memory exhaustion as a runtime error
@@ -218,13 +232,14 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
                         f"try batch_size={max(1, len(batch) // 2)} (--batch-size)") from e
                 raise
             compile_s += timing["compile_s"]
+            run_s += timing["run_s"]
             for (t, s), o in zip(batch, outs):
                 results.setdefault((name, obj, t), []).append(o | {"seed": s})
     bar.close()
     wall_s = time.perf_counter() - t_start
     stats = jax.devices()[0].memory_stats() or {}  # None on CPU
     out_rows = [{"task": n, "object": o, "target": t, **summarize(v), "outcomes": v} for (n, o, t), v in results.items()]
-    return {"rows": out_rows, "wall_s": wall_s, "compile_s": compile_s, "run_s": wall_s - compile_s,
-            "trials_per_s": len(rows) * trials / max(wall_s - compile_s, 1e-9), "device": info["device"],
-            "devices": len(jax.devices()), "backend": backend,
+    return {"rows": out_rows, "wall_s": wall_s, "compile_s": compile_s, "run_s": run_s,
+            "trials_per_s": len(rows) * trials / max(run_s, 1e-9), "device": info["device"],
+            "devices": len(jax.devices()), "backend": backend, "solver_caps": solver_caps,
             "peak_memory_bytes": stats.get("peak_bytes_in_use"), "steps": steps, "machine": info}

@@ -68,3 +68,28 @@ def test_sharded_sweep_gives_the_same_outcomes_on_4_virtual_devices():
 def test_bad_selections_are_refused(kw, message):
     with pytest.raises(InvalidInput, match=message):
         sweep.run(**(dict(SMALL, targets=["z+90"]) | kw))
+
+
+def test_capped_mjx_solver_follows_the_default_plant():
+    """MuJoCo stops its Newton solver after at most 7 iterations on these trials (RESULTS §8), so
+    capping MJX's at 10 (line search 10) leaves a pushed, tilted cube's motion as it was."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+    from mujoco import mjx
+
+    from cfjax.evaluation import initial_qpos
+    from cfjax.scene import build_scene
+
+    scene = build_scene("cube")
+    q0 = jnp.asarray(np.stack([initial_qpos(scene, np.random.default_rng(i)) for i in range(2)]))
+    u = jnp.asarray([[0.0, 0.4, 0.0, -0.4, 0.0, 0.6, 0.3], [0.2, -0.3, 0.1, 0.3, 0.5, -0.6, 0.0]])
+    finals = []
+    for caps in (None, (10, 10)):
+        m = sweep.mjx_plant(scene, caps)
+        step = lambda d, _, m=m: (jax.vmap(lambda d, u: mjx.step(m, d.replace(ctrl=u)))(d, u), None)
+        d = jax.vmap(lambda q, m=m: mjx.forward(m, mjx.make_data(m).replace(qpos=q)))(q0)
+        finals.append(np.asarray(jax.jit(lambda d: jax.lax.scan(step, d, None, length=100)[0])(d).qpos))
+    assert scene.plant.opt.iterations == 100  # the scene's own model is left as it was
+    assert np.abs(finals[0][:, 7:10] - q0[:, 7:10]).max() > 0.005  # the cube did move
+    np.testing.assert_allclose(finals[1], finals[0], atol=1e-4)

@@ -1,0 +1,133 @@
+"""The MJX plant's cost per control step against its constraint solver's iteration caps.
+
+    python benchmarks/mjx_solver.py [--objects cube,duck] [--batches 60,120] [--caps 100:50,10:10] [--json PATH]
+    python benchmarks/mjx_solver.py --mujoco-steps 150 [--json PATH]
+
+One control step of the sweep's ``mjx`` plant is ``substeps`` (10) ``mjx.step`` calls in a
+``lax.scan``, vmapped over a batch of trials. MJX runs MuJoCo's Newton solver with the model's
+``opt.iterations`` (100) and ``opt.ls_iterations`` (50) as caps; under ``vmap`` its line search
+evaluates all ``ls_iterations`` points of every Newton iteration, so the caps set the cost where
+MuJoCo itself stops after a few. Each cap ``ITER:LS`` is timed on the same start states (the
+object resting on the tray, seeds 0..B-1) and the same random joint-velocity commands, and its
+states after ``--steps`` control steps are compared with those of the first cap.
+
+``--mujoco-steps N`` instead counts what MuJoCo's own solver (float64, the same caps) needs in
+the plant under the default controller: Newton iterations and line-search evaluations of every
+2 ms step, over N control steps of a duck z180 slide and of a cube x180 flip (seeds 0 and 1).
+"""
+
+import argparse
+import time
+
+import cfjax  # noqa: F401  (XLA CPU flags before JAX starts)
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from cfjax import model, report, tasks
+from cfjax.contacts import MujocoContacts
+from cfjax.evaluation import initial_qpos
+from cfjax.mpc import make_mpc
+from cfjax.scene import build_scene
+from cfjax.sim import Plant
+
+
+def mujoco_solver_counts(task_name, obj, target, seed, steps):
+    """(Newton iterations, most line-search evaluations in one iteration) of every plant step of
+    ``steps`` control steps under the default planner, from the protocol's start."""
+    import mujoco
+
+    scene = build_scene(obj)
+    task, mpc, query = tasks.by_name(task_name, scene, target), make_mpc(scene, task_name), MujocoContacts(scene)
+    plant = Plant(scene)
+    plant.reset(initial_qpos(scene, np.random.default_rng(seed)))
+    ps, counts = mpc.init(jax.random.PRNGKey(seed)), []
+    for _ in range(steps):
+        x = model.State.from_mujoco(jnp.asarray(plant.qpos), jnp.asarray(plant.qvel))
+        u, ps, _ = mpc.plan(ps, x, query(plant.qpos), task)
+        plant.data.ctrl[:] = np.clip(np.asarray(u), -np.asarray(mpc.limit), mpc.limit)
+        for _ in range(round(mpc.params.h / plant.model.opt.timestep)):
+            mujoco.mj_step(plant.model, plant.data)
+            n = int(plant.data.solver_niter[0])
+            counts.append((n, max([plant.data.solver[i].neval for i in range(min(n, mujoco.mjNSOLVER))], default=0)))
+    return np.array(counts)
+
+
+def mujoco_main(args, info):
+    rows, out = [], []
+    for task_name, obj, target in (("sliding", "duck", "z180"), ("flipping", "cube", "x180")):
+        c = np.concatenate([mujoco_solver_counts(task_name, obj, target, seed, args.mujoco_steps) for seed in (0, 1)])
+        pct = lambda a: [int(np.percentile(a, q)) for q in (50, 90, 99, 100)]
+        out.append({"task": task_name, "object": obj, "target": target, "plant_steps": len(c),
+                    "newton_iterations_p50_p90_p99_max": pct(c[:, 0]), "line_search_evals_p50_p90_p99_max": pct(c[:, 1])})
+        rows.append((task_name, obj, target, len(c), *("/".join(map(str, v)) for v in list(out[-1].values())[-2:])))
+    print("MuJoCo's own solver in the plant (caps 100 Newton iterations, 50 line-search), 2 seeds; p50/p90/p99/max")
+    print(report.table(("task", "object", "target", "plant steps", "Newton iterations", "line-search evals"), rows))
+    report.write_json(args.json, {"machine": info, "mujoco_steps": args.mujoco_steps, "rows": out})
+    print(f"wrote {args.json}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--objects", default="cube,duck")
+    ap.add_argument("--batches", default="60,120")
+    ap.add_argument("--caps", default="100:50,10:10", help="ITER:LS pairs; the first is the reference")
+    ap.add_argument("--steps", type=int, default=50, help="control steps compared")
+    ap.add_argument("--mujoco-steps", type=int, default=0, help="count MuJoCo's own solver iterations instead")
+    ap.add_argument("--json", default="benchmarks/out/mjx_solver.json")
+    args = ap.parse_args()
+    from mujoco import mjx
+
+    info = report.machine()
+    print(report.describe(info), flush=True)
+    if args.mujoco_steps:
+        return mujoco_main(args, info)
+    caps = [tuple(map(int, c.split(":"))) for c in args.caps.split(",")]
+    rows, out = [], []
+    for obj in args.objects.split(","):
+        scene = build_scene(obj)
+        m = scene.plant
+        substeps = round(0.02 / m.opt.timestep)
+        for batch in map(int, args.batches.split(",")):
+            q0 = jnp.asarray(np.stack([initial_qpos(scene, np.random.default_rng(i)) for i in range(batch)]))
+            cmds = jnp.asarray(np.random.default_rng(1).normal(0, 0.2, (args.steps, batch, 7)), jnp.float32)
+            ref = None
+            for it, ls in caps:
+                m.opt.iterations, m.opt.ls_iterations = it, ls
+                mx = mjx.put_model(m)
+                d = jax.jit(jax.vmap(lambda q: mjx.forward(mx, mjx.make_data(mx).replace(qpos=q))))(q0)
+
+                @jax.jit
+                def control_step(d, u):
+                    def sub(d, _):
+                        return jax.vmap(lambda d, u: mjx.step(mx, d.replace(ctrl=u)))(d, u), None
+
+                    return jax.lax.scan(sub, d, None, length=substeps)[0]
+
+                t0 = time.perf_counter()
+                jax.block_until_ready(control_step(d, cmds[0]))
+                compile_s = time.perf_counter() - t0
+                ts = []
+                for u in cmds:
+                    t0 = time.perf_counter()
+                    d = jax.block_until_ready(control_step(d, u))
+                    ts.append(time.perf_counter() - t0)
+                pos = np.asarray(d.qpos[:, 7:10])
+                ref = pos if ref is None else ref
+                dev = float(np.abs(pos - ref).max())
+                s = report.spread(ts)
+                out.append({"object": obj, "batch": batch, "iterations": it, "ls_iterations": ls, "control_step_s": s,
+                            "compile_s": compile_s, "max_object_pos_dev_m": dev})
+                rows.append((obj, batch, f"{it}:{ls}", f"{1e3 * s['median']:.2f}", f"{1e3 * s['p10']:.2f}",
+                             f"{1e3 * s['p90']:.2f}", f"{compile_s:.1f}", f"{dev:.1e}"))
+                print(f"{obj}, batch {batch}, caps {it}:{ls}: {rows[-1][3]} ms per control step, "
+                      f"object position off the first cap's by {dev:.1e} m", flush=True)
+        m.opt.iterations, m.opt.ls_iterations = 100, 50
+    print(f"one control step ({substeps} mjx.step in a scan, vmapped), ms; object position after {args.steps} steps against the first cap")
+    print(report.table(("object", "batch", "iter:ls", "median", "p10", "p90", "compile s", "pos dev (m)"), rows))
+    report.write_json(args.json, {"machine": info, "steps": args.steps, "rows": out})
+    print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()
