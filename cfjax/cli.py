@@ -150,18 +150,15 @@ def sweep(args) -> dict:
 
 
 def _caps(text):
-    """``"10:10"`` -> (10, 10); None stays None."""
+    """``"10:10"`` -> (10, 10); None stays None (the sweep checks the values)."""
     from cfjax import checks
 
     if text is None:
         return None
     try:
-        caps = tuple(int(v) for v in text.split(":"))
+        return tuple(int(v) for v in text.split(":"))
     except ValueError:
-        caps = ()
-    if len(caps) != 2 or min(caps) < 1:
-        raise checks.InvalidInput(f"--mjx-solver must be ITER:LS with two positive integers, got {text!r}")
-    return caps
+        raise checks.InvalidInput(f"--mjx-solver must be ITER:LS, two integers, got {text!r}") from None
 
 
 def _plot_sweep(out, path):

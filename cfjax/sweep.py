@@ -49,7 +49,8 @@ def _shard(tree, n):
 
 def mjx_plant(scene: Scene, solver_caps=None):
     """The MJX model of ``scene``'s plant; ``solver_caps`` = (iterations, ls_iterations) replaces
-    MuJoCo's caps on its Newton solver (100, 50), which MJX's batched solver pays in full."""
+    the model's caps on its Newton solver (100, 50). Under vmap MJX runs every line-search
+    iteration up to the cap, where MuJoCo stops after a few (RESULTS §8)."""
     from mujoco import mjx
 
     plant = scene.plant
@@ -201,6 +202,11 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
         raise checks.InvalidInput(f"trials and steps must be > 0, got {trials} and {steps}")
     if batch_size is not None and batch_size <= 0:
         raise checks.InvalidInput(f"batch size must be > 0, got {batch_size}")
+    if solver_caps is not None:
+        if backend != "mjx":
+            raise checks.InvalidInput(f"solver_caps {solver_caps} apply to the mjx backend only, not {backend!r}")
+        if len(solver_caps) != 2 or min(solver_caps) < 1:
+            raise checks.InvalidInput(f"solver_caps must be two positive iteration counts, got {solver_caps}")
     rows = selection(task, objects, targets)
     groups = {}
     for name, obj, tgt in rows:

@@ -63,6 +63,8 @@ def test_sharded_sweep_gives_the_same_outcomes_on_4_virtual_devices():
         (dict(trials=0), "must be > 0"),
         (dict(backend="gpu"), "accepted: mjx, mujoco"),
         (dict(task="juggle"), "accepted: sliding, flipping, all"),
+        (dict(solver_caps=(10, 0)), "two positive iteration counts, got \\(10, 0\\)"),
+        (dict(backend="mujoco", solver_caps=(10, 10)), "mjx backend only"),
     ],
 )
 def test_bad_selections_are_refused(kw, message):
