@@ -1,6 +1,7 @@
-"""The MJX plant's cost per control step against its constraint solver's iteration caps.
+"""One control step of the sweep's ``mjx`` backend, part by part, and the MJX plant's cost
+against its constraint solver's iteration caps.
 
-    python benchmarks/mjx_solver.py [--objects cube,duck] [--batches 60,120] [--caps 100:50,10:10] [--json PATH]
+    python benchmarks/mjx_solver.py [--objects cube,duck] [--batches 60,120] [--caps 100:50,10:10] [--task sliding] [--json PATH]
     python benchmarks/mjx_solver.py --mujoco-steps 150 [--json PATH]
 
 One control step of the sweep's ``mjx`` plant is ``substeps`` (10) ``mjx.step`` calls in a
@@ -9,7 +10,9 @@ One control step of the sweep's ``mjx`` plant is ``substeps`` (10) ``mjx.step`` 
 evaluates all ``ls_iterations`` points of every Newton iteration, so the caps set the cost where
 MuJoCo itself stops after a few. Each cap ``ITER:LS`` is timed on the same start states (the
 object resting on the tray, seeds 0..B-1) and the same random joint-velocity commands, and its
-states after ``--steps`` control steps are compared with those of the first cap.
+states after ``--steps`` control steps are compared with those of the first cap. Beside the plant,
+the other two parts of a sweep's control step are timed on the same batch: the MJX contact query
+(φ̃, J̃) and the plan of ``--task``'s default planner (``cfjax.mpc.make_mpc``), vmapped.
 
 ``--mujoco-steps N`` instead counts what MuJoCo's own solver (float64, the same caps) needs in
 the plant under the default controller: Newton iterations and line-search evaluations of every
@@ -25,11 +28,24 @@ import jax.numpy as jnp
 import numpy as np
 
 from cfjax import model, report, tasks
-from cfjax.contacts import MujocoContacts
+from cfjax.contacts import MujocoContacts, mjx_contacts
 from cfjax.evaluation import initial_qpos
 from cfjax.mpc import make_mpc
 from cfjax.scene import build_scene
 from cfjax.sim import Plant
+from cfjax.sweep import mjx_plant
+
+
+def _timed(fn, *args, repeat=10):
+    """(compile and first call s, spread of the next ``repeat`` calls)."""
+    t0 = time.perf_counter()
+    jax.block_until_ready(fn(*args))
+    first, ts = time.perf_counter() - t0, []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        ts.append(time.perf_counter() - t0)
+    return first, report.spread(ts)
 
 
 def mujoco_solver_counts(task_name, obj, target, seed, steps):
@@ -73,6 +89,7 @@ def main():
     ap.add_argument("--batches", default="60,120")
     ap.add_argument("--caps", default="100:50,10:10", help="ITER:LS pairs; the first is the reference")
     ap.add_argument("--steps", type=int, default=50, help="control steps compared")
+    ap.add_argument("--task", default="sliding", help="sliding | flipping: the planner timed")
     ap.add_argument("--mujoco-steps", type=int, default=0, help="count MuJoCo's own solver iterations instead")
     ap.add_argument("--json", default="benchmarks/out/mjx_solver.json")
     args = ap.parse_args()
@@ -86,15 +103,27 @@ def main():
     rows, out = [], []
     for obj in args.objects.split(","):
         scene = build_scene(obj)
-        m = scene.plant
-        substeps = round(0.02 / m.opt.timestep)
+        substeps = round(0.02 / scene.plant.opt.timestep)
+        mpc = make_mpc(scene, args.task)
+        task = tasks.by_name(args.task, scene)
         for batch in map(int, args.batches.split(",")):
             q0 = jnp.asarray(np.stack([initial_qpos(scene, np.random.default_rng(i)) for i in range(batch)]))
             cmds = jnp.asarray(np.random.default_rng(1).normal(0, 0.2, (args.steps, batch, 7)), jnp.float32)
+            query = jax.jit(jax.vmap(mjx_contacts(scene)))
+            timed_query = _timed(query, q0)
+            contacts = query(q0)
+            ps = jax.vmap(mpc.init)(jax.random.split(jax.random.PRNGKey(0), batch))
+            x = model.State.from_mujoco(q0, jnp.zeros((batch, 13)))
+            tb = jax.tree.map(lambda a: jnp.broadcast_to(a, (batch, *jnp.shape(a))), task)
+            plan = jax.jit(jax.vmap(lambda p, x, c, t: mpc.plan_fn(p, x, c, t)[0]))
+            for part, (first, s) in (("contact query", timed_query), (f"plan ({args.task})", _timed(plan, ps, x, contacts, tb))):
+                out.append({"object": obj, "batch": batch, "part": part, "s": s, "compile_s": first})
+                rows.append((obj, batch, part, f"{1e3 * s['median']:.2f}", f"{1e3 * s['p10']:.2f}",
+                             f"{1e3 * s['p90']:.2f}", f"{first:.1f}", "-"))
+                print(f"{obj}, batch {batch}, {part}: {rows[-1][3]} ms", flush=True)
             ref = None
             for it, ls in caps:
-                m.opt.iterations, m.opt.ls_iterations = it, ls
-                mx = mjx.put_model(m)
+                mx = mjx_plant(scene, (it, ls))
                 d = jax.jit(jax.vmap(lambda q: mjx.forward(mx, mjx.make_data(mx).replace(qpos=q))))(q0)
 
                 @jax.jit
@@ -116,15 +145,15 @@ def main():
                 ref = pos if ref is None else ref
                 dev = float(np.abs(pos - ref).max())
                 s = report.spread(ts)
-                out.append({"object": obj, "batch": batch, "iterations": it, "ls_iterations": ls, "control_step_s": s,
-                            "compile_s": compile_s, "max_object_pos_dev_m": dev})
-                rows.append((obj, batch, f"{it}:{ls}", f"{1e3 * s['median']:.2f}", f"{1e3 * s['p10']:.2f}",
+                out.append({"object": obj, "batch": batch, "part": f"plant {it}:{ls}", "iterations": it, "ls_iterations": ls,
+                            "s": s, "compile_s": compile_s, "max_object_pos_dev_m": dev})
+                rows.append((obj, batch, f"plant {it}:{ls}", f"{1e3 * s['median']:.2f}", f"{1e3 * s['p10']:.2f}",
                              f"{1e3 * s['p90']:.2f}", f"{compile_s:.1f}", f"{dev:.1e}"))
                 print(f"{obj}, batch {batch}, caps {it}:{ls}: {rows[-1][3]} ms per control step, "
                       f"object position off the first cap's by {dev:.1e} m", flush=True)
-        m.opt.iterations, m.opt.ls_iterations = 100, 50
-    print(f"one control step ({substeps} mjx.step in a scan, vmapped), ms; object position after {args.steps} steps against the first cap")
-    print(report.table(("object", "batch", "iter:ls", "median", "p10", "p90", "compile s", "pos dev (m)"), rows))
+    print(f"one control step, vmapped, ms: the plant ({substeps} mjx.step in a scan) per solver cap ITER:LS, the contact "
+          f"query, the plan; object position after {args.steps} steps against the first cap")
+    print(report.table(("object", "batch", "part", "median", "p10", "p90", "compile s", "pos dev (m)"), rows))
     report.write_json(args.json, {"machine": info, "steps": args.steps, "rows": out})
     print(f"wrote {args.json}")
 
