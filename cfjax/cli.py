@@ -41,7 +41,7 @@ def _parser():
     sw.add_argument("--batch-size", type=int, default=None, help="most trials advanced at once (default: a whole row group)")
     sw.add_argument("--optimizer", default="hybrid", help=" | ".join(OPTIMIZERS))
     sw.add_argument("--mjx-solver", default=None, metavar="ITER:LS",
-                    help="caps on the MJX plant's Newton and line-search iterations (default: the model's, 100:50)")
+                    help="caps on the MJX plant's Newton and line-search iterations (default: 10:10; the model's own: 100:50)")
     sw.add_argument("--json", default=None)
     sw.add_argument("--plot", default=None, help="save success rates per row and the final errors (PNG)")
     return ap

@@ -27,6 +27,7 @@ from cfjax.scene import Scene
 from cfjax.sim import Plant
 
 BACKENDS = ("mjx", "mujoco")
+MJX_SOLVER_CAPS = (10, 10)  # the mjx backend's Newton and line-search caps (RESULTS §8)
 
 
 def _initial(scene, seeds):
@@ -187,7 +188,8 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     """Run a sweep; returns the result dict (``rows``, ``wall_s``, ``compile_s``, ``device``, ...).
 
     Trials of one (task, object) group run as one batch (at most ``batch_size`` trials at a time);
-    trial i of a row uses seed i. ``solver_caps``: see :func:`mjx_plant` (``mjx`` backend only).
+    trial i of a row uses seed i. ``solver_caps``: see :func:`mjx_plant` (``mjx`` backend only;
+    default :data:`MJX_SOLVER_CAPS`; (100, 50) gives the model's own).
     ``compile_s`` and ``run_s`` add up the batches' own figures; ``wall_s`` is the whole call.
     """
     from tqdm import tqdm
@@ -207,6 +209,8 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
             raise checks.InvalidInput(f"solver_caps {solver_caps} apply to the mjx backend only, not {backend!r}")
         if len(solver_caps) != 2 or min(solver_caps) < 1:
             raise checks.InvalidInput(f"solver_caps must be two positive iteration counts, got {solver_caps}")
+    elif backend == "mjx":
+        solver_caps = MJX_SOLVER_CAPS
     rows = selection(task, objects, targets)
     groups = {}
     for name, obj, tgt in rows:

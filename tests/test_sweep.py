@@ -20,6 +20,7 @@ def test_mjx_and_mujoco_backends_agree():
         assert (ra["object"], ra["target"]) == (rb["object"], rb["target"])
         assert abs(ra["success_rate"] - rb["success_rate"]) <= 0.1, (ra, rb)
     assert a["rows"][0]["success_rate"] > 0  # the short run does succeed
+    assert (a["solver_caps"], b["solver_caps"]) == (sweep.MJX_SOLVER_CAPS, None)
     for key in ("rows", "wall_s", "compile_s", "device"):
         assert key in a
     for key in ("task", "object", "target", "trials", "success_rate", "success_rate_strict", "pos_err_mean", "quat_err_mean"):
@@ -74,7 +75,7 @@ def test_bad_selections_are_refused(kw, message):
 
 def test_capped_mjx_solver_follows_the_default_plant():
     """MuJoCo stops its Newton solver after at most 7 iterations on these trials (RESULTS §8), so
-    capping MJX's at 10 (line search 10) leaves a pushed, tilted cube's motion as it was."""
+    the mjx backend's caps (10, line search 10) leave a pushed, tilted cube's motion as it was."""
     import jax
     import jax.numpy as jnp
     import numpy as np
@@ -87,7 +88,7 @@ def test_capped_mjx_solver_follows_the_default_plant():
     q0 = jnp.asarray(np.stack([initial_qpos(scene, np.random.default_rng(i)) for i in range(2)]))
     u = jnp.asarray([[0.0, 0.4, 0.0, -0.4, 0.0, 0.6, 0.3], [0.2, -0.3, 0.1, 0.3, 0.5, -0.6, 0.0]])
     finals = []
-    for caps in (None, (10, 10)):
+    for caps in (None, sweep.MJX_SOLVER_CAPS):
         m = sweep.mjx_plant(scene, caps)
         step = lambda d, _, m=m: (jax.vmap(lambda d, u: mjx.step(m, d.replace(ctrl=u)))(d, u), None)
         d = jax.vmap(lambda q, m=m: mjx.forward(m, mjx.make_data(m).replace(qpos=q)))(q0)
