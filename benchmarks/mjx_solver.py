@@ -103,8 +103,8 @@ def main():
     rows, out = [], []
     for obj in args.objects.split(","):
         scene = build_scene(obj)
-        substeps = round(0.02 / scene.plant.opt.timestep)
         mpc = make_mpc(scene, args.task)
+        substeps = round(mpc.params.h / scene.plant.opt.timestep)
         task = tasks.by_name(args.task, scene)
         for batch in map(int, args.batches.split(",")):
             q0 = jnp.asarray(np.stack([initial_qpos(scene, np.random.default_rng(i)) for i in range(batch)]))
