@@ -72,10 +72,10 @@ class MPC:
         ``u`` (7,) is the first command, finite and within ``limit`` (zero if the optimizer failed);
         ``info`` holds the plan's predicted cost and ``ok``.
         """
-        limit = jnp.asarray(self.limit)
         smooth = self.params.replace(smoothing=GRADIENT_SMOOTHING)
 
         def plan(ps: PlanState, state: model.State, contacts: Contacts, task: Task):
+            limit = jnp.asarray(self.limit)  # made here: under a trace, one made outside would be kept as a leaked tracer
             task = task.toward(state.q_o[3:])  # a waypoint on the way, if the task has one
             requery = None if self.requery is None else self.requery(state.qpos())
             opts = {"update_phi": self.update_phi, "requery": requery}

@@ -49,6 +49,16 @@ def test_control_loop_never_recompiles_and_stays_within_limits(setup):
     assert mpc.plan._cache_size() == 1
 
 
+def test_plan_fn_first_traced_inside_a_jit_serves_a_second_jit(setup):
+    """Nothing the planner builds on first use may hold a tracer of the trace it was built in: a
+    sweep traces one MPC's plan_fn into several compiled batches."""
+    scene, task, x, contacts = setup
+    mpc = MPC(model.Params(), model.Body.of(scene), optimizer=optimizers.by_name("mppi"))
+    ps = mpc.init(jax.random.PRNGKey(0))
+    first, second = (jax.jit(lambda ps, x: mpc.plan_fn(ps, x, contacts, task)[0]) for _ in range(2))
+    np.testing.assert_array_equal(first(ps, x), second(ps, x))
+
+
 def test_non_finite_state_gives_a_safe_command(setup):
     scene, task, x, contacts = setup
     mpc = MPC(model.Params(), model.Body.of(scene))
