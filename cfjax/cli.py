@@ -42,6 +42,8 @@ def _parser():
     sw.add_argument("--optimizer", default="hybrid", help=" | ".join(OPTIMIZERS))
     sw.add_argument("--mjx-solver", default=None, metavar="ITER:LS",
                     help="caps on the MJX plant's Newton and line-search iterations (default: 10:10; the model's own: 100:50)")
+    sw.add_argument("--one-at-a-time", action="store_true",
+                    help="mjx: compile and step the batches one after another (default: all at once, unless --batch-size)")
     sw.add_argument("--json", default=None)
     sw.add_argument("--plot", default=None, help="save success rates per row and the final errors (PNG)")
     return ap
@@ -135,10 +137,12 @@ def sweep(args) -> dict:
     info = report.machine()
     print(report.describe(info) + f" | {len(__import__('jax').devices())} device(s)")
     out = engine.run(args.task, split(args.objects), split(args.targets), args.trials, args.steps, args.backend,
-                     args.batch_size, args.optimizer, solver_caps=_caps(args.mjx_solver))
+                     args.batch_size, args.optimizer, solver_caps=_caps(args.mjx_solver),
+                     concurrent=False if args.one_at_a_time else None)
     print(report.table(["task", "object", "target", *TABLE_HEADERS], [table_row((r["task"], r["object"], r["target"]), r) for r in out["rows"]]))
     print(f"{sum(r['trials'] for r in out['rows'])} trials x {args.steps} steps on {out['device']} ({args.backend}): "
-          f"{out['wall_s']:.1f} s wall, of which compile {out['compile_s']:.1f} s; {out['trials_per_s']:.2f} trials/s after compilation")
+          f"{out['wall_s']:.1f} s wall, of which compile {out['compile_s']:.1f} s and stepping {out['run_s']:.1f} s; "
+          f"{out['trials_per_s']:.2f} trials/s after compilation")
     if out["peak_memory_bytes"] is not None:
         print(f"peak device memory: {out['peak_memory_bytes'] / 2**30:.2f} GiB")
     if args.plot:

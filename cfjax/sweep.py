@@ -12,8 +12,11 @@ Backends:
 The scan is run in chunks of steps so that a progress bar can move between them.
 """
 
+import contextlib
 import copy
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
@@ -61,15 +64,16 @@ def mjx_plant(scene: Scene, solver_caps=None):
     return mjx.put_model(plant)
 
 
-def run_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 25, progress=None, solver_caps=None):
+def compile_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 25, solver_caps=None):
     """Trials of ``scene`` for ``tasks`` (a batched Task, one per trial) and ``seeds``, on MJX.
 
-    Returns (outcomes, timing): ``compile_s`` from the call to the first step (model transfer,
-    tracing and compilation), ``run_s`` the steps themselves.
+    Transfers the model, compiles the scan and returns ``go(progress=None, stop=None) ->
+    (outcomes, run_s)``, which steps the trials in chunks of ``chunk`` control steps until all are
+    done or ``steps`` have run (or ``stop``, a ``threading.Event``, is set: then it raises
+    ``KeyboardInterrupt``). ``progress(k)`` is called after each chunk of ``k`` steps.
     """
     from mujoco import mjx
 
-    t0 = time.perf_counter()
     m = mjx_plant(scene, solver_caps)
     query = mjx_contacts(scene)
     substeps = max(1, round(mpc.params.h / scene.plant.opt.timestep))
@@ -110,20 +114,36 @@ def run_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 25, p
     same = jax.tree.map(lambda a: a.sharding, carry)  # the carry keeps its sharding from chunk to chunk
     advance = jax.jit(advance, out_shardings=same).lower(carry, tasks, np.int32(0)).compile()
     jax.block_until_ready(carry)
-    t1 = time.perf_counter()
-    done = 0
-    while done < steps and not bool(jnp.all(carry[2].done)):
-        carry = jax.block_until_ready(advance(carry, tasks, np.int32(done)))
-        step = min(chunk, steps - done)
-        done += step
-        if progress:
-            progress(step)
-    if progress and done < steps:  # every trial finished early
-        progress(steps - done)
-    run_s = time.perf_counter() - t1
-    trackers = jax.device_get(carry[2])
-    outcomes = [outcome(jax.tree.map(lambda a: a[i], trackers)) for i in range(n)]
-    return outcomes, {"compile_s": t1 - t0, "run_s": run_s}
+
+    def go(progress=None, stop=None):
+        nonlocal carry
+        t1 = time.perf_counter()
+        done = 0
+        while done < steps and not bool(jnp.all(carry[2].done)):
+            if stop is not None and stop.is_set():
+                raise KeyboardInterrupt
+            carry = jax.block_until_ready(advance(carry, tasks, np.int32(done)))
+            step = min(chunk, steps - done)
+            done += step
+            if progress:
+                progress(step)
+        if progress and done < steps:  # every trial finished early
+            progress(steps - done)
+        run_s = time.perf_counter() - t1
+        trackers = jax.device_get(carry[2])
+        return [outcome(jax.tree.map(lambda a: a[i], trackers)) for i in range(n)], run_s
+
+    return go
+
+
+def run_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 25, progress=None, solver_caps=None):
+    """:func:`compile_mjx`, then its steps. Returns (outcomes, timing): ``compile_s`` from the call to
+    the first step (model transfer, tracing and compilation), ``run_s`` the steps themselves."""
+    t0 = time.perf_counter()
+    go = compile_mjx(scene, mpc, tasks, seeds, steps, chunk, solver_caps)
+    compile_s = time.perf_counter() - t0
+    outcomes, run_s = go(progress)
+    return outcomes, {"compile_s": compile_s, "run_s": run_s}
 
 
 def run_mujoco(scene: Scene, mpc: MPC, tasks, seeds, steps: int, progress=None):
@@ -165,6 +185,20 @@ def run_mujoco(scene: Scene, mpc: MPC, tasks, seeds, steps: int, progress=None):
     return outcomes, {"compile_s": compile_s or 0.0, "run_s": time.perf_counter() - t0}
 
 
+@contextlib.contextmanager
+def _memory_errors(batch: int):
+    """Turn device memory exhaustion (a runtime error from XLA) into a message with a size to try."""
+    try:
+        yield
+    except Exception as e:
+        if "RESOURCE_EXHAUSTED" in str(e) or "out of memory" in str(e).lower():
+            from cfjax import checks
+
+            raise checks.InvalidInput(f"a batch of {batch} trials does not fit in device memory; "
+                                      f"try batch_size={max(1, batch // 2)} (--batch-size)") from e
+        raise
+
+
 def selection(task: str, objects=None, targets=None) -> list[tuple[str, str, str]]:
     """The (task, object, target) rows of a sweep; defaults follow the paper's protocol."""
     from cfjax import checks, tasks
@@ -184,13 +218,18 @@ def selection(task: str, objects=None, targets=None) -> list[tuple[str, str, str
 
 
 def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backend="mjx", batch_size=None,
-        optimizer="hybrid", chunk=25, assets=None, progress=True, solver_caps=None) -> dict:
+        optimizer="hybrid", chunk=25, assets=None, progress=True, solver_caps=None, concurrent=None) -> dict:
     """Run a sweep; returns the result dict (``rows``, ``wall_s``, ``compile_s``, ``device``, ...).
 
     Trials of one (task, object) group run as one batch (at most ``batch_size`` trials at a time);
     trial i of a row uses seed i. ``solver_caps``: see :func:`mjx_plant` (``mjx`` backend only;
     default :data:`MJX_SOLVER_CAPS`; (100, 50) gives the model's own).
-    ``compile_s`` and ``run_s`` add up the batches' own figures; ``wall_s`` is the whole call.
+
+    ``concurrent`` (``mjx`` backend; default: when no ``batch_size`` is given): compile every batch,
+    then step them all at once, each from a thread of its own, so that the device runs one batch's
+    kernels while another's thread waits on it; ``False`` compiles and steps the batches one after
+    another, as a card that holds one batch at a time needs. ``compile_s`` and ``run_s`` are the
+    two phases' wall times (one at a time: the sum of the batches' own); ``wall_s`` is the whole call.
     """
     from tqdm import tqdm
 
@@ -211,6 +250,9 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
             raise checks.InvalidInput(f"solver_caps must be two positive iteration counts, got {solver_caps}")
     elif backend == "mjx":
         solver_caps = MJX_SOLVER_CAPS
+    if concurrent and backend != "mjx":
+        raise checks.InvalidInput(f"concurrent batches need the mjx backend, not {backend!r}")
+    concurrent = backend == "mjx" and (batch_size is None if concurrent is None else concurrent)
     rows = selection(task, objects, targets)
     groups = {}
     for name, obj, tgt in rows:
@@ -219,32 +261,48 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     info = report.machine()
     total = len(rows) * trials * steps
     bar = tqdm(total=total, desc=f"sweep ({backend})", unit="step", unit_scale=True, disable=not progress)
-    t_start, compile_s, run_s, results = time.perf_counter(), 0.0, 0.0, {}
+    batches = []  # (task name, object name, mpc, [(target, seed)])
     for (name, obj), tgts in groups.items():
-        scene = scenes[obj]
-        mpc = make_mpc(scene, name, optimizer)
+        mpc = make_mpc(scenes[obj], name, optimizer)
         jobs = [(t, s) for t in tgts for s in range(trials)]
         size = batch_size or len(jobs)
-        for b in range(0, len(jobs), size):
-            batch = jobs[b : b + size]
-            task_batch = jax.tree.map(lambda *x: jnp.stack(x), *[tasks.by_name(name, scene, t) for t, _ in batch])
-            seeds = [s for _, s in batch]
-            tick = lambda k, n=len(batch): bar.update(k * n)
-            try:
+        batches += [(name, obj, mpc, jobs[b : b + size]) for b in range(0, len(jobs), size)]
+
+    def args(name, obj, mpc, batch):
+        scene = scenes[obj]
+        task_batch = jax.tree.map(lambda *x: jnp.stack(x), *[tasks.by_name(name, scene, t) for t, _ in batch])
+        return scene, mpc, task_batch, [s for _, s in batch], steps
+
+    def tick(batch):
+        return lambda k: bar.update(k * len(batch))
+
+    t_start, compile_s, run_s, outs = time.perf_counter(), 0.0, 0.0, []
+    with _memory_errors(max(len(b[-1]) for b in batches)):
+        if concurrent:
+            with ThreadPoolExecutor(len(batches)) as pool:
+                gos = list(pool.map(lambda b: compile_mjx(*args(*b), chunk, solver_caps), batches))
+                compile_s = time.perf_counter() - t_start
+                stop = threading.Event()
+                runs = [pool.submit(go, tick(b[-1]), stop) for go, b in zip(gos, batches)]
+                try:
+                    outs = [r.result()[0] for r in runs]
+                except BaseException:
+                    stop.set()  # the other batches stop after their current chunk
+                    raise
+                run_s = time.perf_counter() - t_start - compile_s
+        else:
+            for b in batches:
                 if backend == "mjx":
-                    outs, timing = run_mjx(scene, mpc, task_batch, seeds, steps, chunk, tick, solver_caps)
+                    o, timing = run_mjx(*args(*b), chunk, tick(b[-1]), solver_caps)
                 else:
-                    outs, timing = run_mujoco(scene, mpc, task_batch, seeds, steps, progress=tick)
-            except Exception as e:  # XLA reports device memory exhaustion as a runtime error
-                if "RESOURCE_EXHAUSTED" in str(e) or "out of memory" in str(e).lower():
-                    raise checks.InvalidInput(
-                        f"a batch of {len(batch)} trials does not fit in device memory; "
-                        f"try batch_size={max(1, len(batch) // 2)} (--batch-size)") from e
-                raise
-            compile_s += timing["compile_s"]
-            run_s += timing["run_s"]
-            for (t, s), o in zip(batch, outs):
-                results.setdefault((name, obj, t), []).append(o | {"seed": s})
+                    o, timing = run_mujoco(*args(*b), progress=tick(b[-1]))
+                outs.append(o)
+                compile_s += timing["compile_s"]
+                run_s += timing["run_s"]
+    results = {}
+    for (name, obj, _, batch), o in zip(batches, outs):
+        for (t, s), r in zip(batch, o):
+            results.setdefault((name, obj, t), []).append(r | {"seed": s})
     bar.close()
     wall_s = time.perf_counter() - t_start
     stats = jax.devices()[0].memory_stats() or {}  # None on CPU
@@ -252,4 +310,5 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     return {"rows": out_rows, "wall_s": wall_s, "compile_s": compile_s, "run_s": run_s,
             "trials_per_s": len(rows) * trials / max(run_s, 1e-9), "device": info["device"],
             "devices": len(jax.devices()), "backend": backend, "solver_caps": solver_caps,
-            "peak_memory_bytes": stats.get("peak_bytes_in_use"), "steps": steps, "machine": info}
+            "concurrent": concurrent, "peak_memory_bytes": stats.get("peak_bytes_in_use"), "steps": steps,
+            "machine": info}

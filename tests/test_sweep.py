@@ -27,6 +27,24 @@ def test_mjx_and_mujoco_backends_agree():
         assert key in a["rows"][0]
 
 
+_KEYS = ("seed", "success", "success_strict", "steps", "steps_strict", "reason")
+
+
+def _outcomes(out):
+    return [{k: o[k] for k in _KEYS} for r in out["rows"] for o in r["outcomes"]]
+
+
+@pytest.mark.timeout(900)
+def test_batches_stepped_at_once_give_the_outcomes_of_batches_one_at_a_time():
+    """A group split by batch_size into two batches, both compiled and then stepped at once from two
+    threads, gives each trial the outcome it gets with the batches one after another."""
+    kw = dict(SMALL, targets=["z+90", "z180"], steps=30, batch_size=2)
+    runs = [sweep.run(concurrent=c, **kw) for c in (True, False)]
+    assert [r["concurrent"] for r in runs] == [True, False]
+    assert _outcomes(runs[0]) == _outcomes(runs[1])
+    assert {o["success"] for o in _outcomes(runs[0])} == {True, False}  # z+90 succeeds, z180 needs more than 30 steps
+
+
 _SHARDED = """
 import json, sys
 import cfjax
@@ -50,8 +68,7 @@ def test_sharded_sweep_gives_the_same_outcomes_on_4_virtual_devices():
         assert res.returncode == 0, res.stderr[-2000:]
         runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
     assert [r["devices"] for r in runs] == [1, 4]
-    keys = ("seed", "success", "success_strict", "steps", "steps_strict", "reason")
-    strip = lambda r: [{k: o[k] for k in keys} for o in r["outcomes"]]
+    strip = lambda r: [{k: o[k] for k in _KEYS} for o in r["outcomes"]]
     assert strip(runs[0]) == strip(runs[1])
 
 
@@ -66,6 +83,7 @@ def test_sharded_sweep_gives_the_same_outcomes_on_4_virtual_devices():
         (dict(task="juggle"), "accepted: sliding, flipping, all"),
         (dict(solver_caps=(10, 0)), "two positive iteration counts, got \\(10, 0\\)"),
         (dict(backend="mujoco", solver_caps=(10, 10)), "mjx backend only"),
+        (dict(backend="mujoco", concurrent=True), "need the mjx backend"),
     ],
 )
 def test_bad_selections_are_refused(kw, message):
