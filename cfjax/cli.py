@@ -143,6 +143,9 @@ def sweep(args) -> dict:
     print(f"{sum(r['trials'] for r in out['rows'])} trials x {args.steps} steps on {out['device']} ({args.backend}): "
           f"{out['wall_s']:.1f} s wall, of which compile {out['compile_s']:.1f} s and stepping {out['run_s']:.1f} s; "
           f"{out['trials_per_s']:.2f} trials/s after compilation")
+    for b in out["batches"]:
+        print(f"  {b['task']} {b['object']}, {b['trials']} trials: compile {b['compile_s']:.1f} s, "
+              f"{b['steps']} steps in {b['run_s']:.1f} s")
     if out["peak_memory_bytes"] is not None:
         print(f"peak device memory: {out['peak_memory_bytes'] / 2**30:.2f} GiB")
     if args.plot:

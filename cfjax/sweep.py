@@ -68,9 +68,10 @@ def compile_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 2
     """Trials of ``scene`` for ``tasks`` (a batched Task, one per trial) and ``seeds``, on MJX.
 
     Transfers the model, compiles the scan and returns ``go(progress=None, stop=None) ->
-    (outcomes, run_s)``, which steps the trials in chunks of ``chunk`` control steps until all are
+    (outcomes, timing)``, which steps the trials in chunks of ``chunk`` control steps until all are
     done or ``steps`` have run (or ``stop``, a ``threading.Event``, is set: then it raises
-    ``KeyboardInterrupt``). ``progress(k)`` is called after each chunk of ``k`` steps.
+    ``KeyboardInterrupt``). ``progress(k)`` is called after each chunk of ``k`` steps. ``timing``:
+    ``run_s``, the stepping's wall time, and ``steps``, the control steps run.
     """
     from mujoco import mjx
 
@@ -102,9 +103,10 @@ def compile_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 2
         d, _ = jax.lax.scan(sub, d, None, length=substeps)
         return d, ps, tr
 
-    def advance(carry, tasks, t0):
-        def body(carry, t):
-            return jax.vmap(control_step, in_axes=(0, 0, None))(carry, tasks, t), None
+    def advance(carry, tasks, t0, t_end):
+        def body(carry, t):  # from ``t_end`` on (in the last chunk) the trials stand still
+            step = lambda c: jax.vmap(control_step, in_axes=(0, 0, None))(c, tasks, t)
+            return jax.lax.cond(t < t_end, step, lambda c: c, carry), None
 
         carry, _ = jax.lax.scan(body, carry, t0 + jnp.arange(chunk))
         return carry
@@ -112,7 +114,7 @@ def compile_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 2
     carry = jax.jit(jax.vmap(init))(qpos0, jnp.asarray(np.asarray(seeds)[idx]))
     carry, tasks = _shard(carry, len(idx)), _shard(tasks, len(idx))
     same = jax.tree.map(lambda a: a.sharding, carry)  # the carry keeps its sharding from chunk to chunk
-    advance = jax.jit(advance, out_shardings=same).lower(carry, tasks, np.int32(0)).compile()
+    advance = jax.jit(advance, out_shardings=same).lower(carry, tasks, np.int32(0), np.int32(steps)).compile()
     jax.block_until_ready(carry)
 
     def go(progress=None, stop=None):
@@ -122,7 +124,7 @@ def compile_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 2
         while done < steps and not bool(jnp.all(carry[2].done)):
             if stop is not None and stop.is_set():
                 raise KeyboardInterrupt
-            carry = jax.block_until_ready(advance(carry, tasks, np.int32(done)))
+            carry = jax.block_until_ready(advance(carry, tasks, np.int32(done), np.int32(steps)))
             step = min(chunk, steps - done)
             done += step
             if progress:
@@ -131,25 +133,26 @@ def compile_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 2
             progress(steps - done)
         run_s = time.perf_counter() - t1
         trackers = jax.device_get(carry[2])
-        return [outcome(jax.tree.map(lambda a: a[i], trackers)) for i in range(n)], run_s
+        return [outcome(jax.tree.map(lambda a: a[i], trackers)) for i in range(n)], {"run_s": run_s, "steps": done}
 
     return go
 
 
 def run_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 25, progress=None, solver_caps=None):
     """:func:`compile_mjx`, then its steps. Returns (outcomes, timing): ``compile_s`` from the call to
-    the first step (model transfer, tracing and compilation), ``run_s`` the steps themselves."""
+    the first step (model transfer, tracing and compilation), ``run_s`` the steps themselves, and
+    ``steps`` run."""
     t0 = time.perf_counter()
     go = compile_mjx(scene, mpc, tasks, seeds, steps, chunk, solver_caps)
     compile_s = time.perf_counter() - t0
-    outcomes, run_s = go(progress)
-    return outcomes, {"compile_s": compile_s, "run_s": run_s}
+    outcomes, timing = go(progress)
+    return outcomes, {"compile_s": compile_s, **timing}
 
 
 def run_mujoco(scene: Scene, mpc: MPC, tasks, seeds, steps: int, progress=None):
     """The same trials with a CPU MuJoCo plant per trial and one vmapped plan call per step.
 
-    Returns (outcomes, timing): ``compile_s`` up to the first plan, ``run_s`` the rest."""
+    Returns (outcomes, timing): ``compile_s`` up to the first plan, ``run_s`` the rest, ``steps`` run."""
     n = len(seeds)
     plants = [Plant(scene) for _ in range(n)]
     query = MujocoContacts(scene)
@@ -161,6 +164,7 @@ def run_mujoco(scene: Scene, mpc: MPC, tasks, seeds, steps: int, progress=None):
     observe = jax.jit(jax.vmap(track, in_axes=(0, None, 0, 0, None)))
     t0 = time.perf_counter()
     compile_s = None
+    ran = 0
     for t in range(steps):
         qpos = np.stack([p.qpos for p in plants])
         x = model.State.from_mujoco(jnp.asarray(qpos), jnp.asarray(np.stack([p.qvel for p in plants])))
@@ -178,11 +182,12 @@ def run_mujoco(scene: Scene, mpc: MPC, tasks, seeds, steps: int, progress=None):
             t0 = time.perf_counter()
         for i, p in enumerate(plants):
             p.step(np.zeros(7) if done[i] else u[i], mpc.params.h)
+        ran += 1
         if progress:
             progress(1)
     trackers = jax.device_get(tr)
     outcomes = [outcome(jax.tree.map(lambda a: a[i], trackers)) for i in range(n)]
-    return outcomes, {"compile_s": compile_s or 0.0, "run_s": time.perf_counter() - t0}
+    return outcomes, {"compile_s": compile_s or 0.0, "run_s": time.perf_counter() - t0, "steps": ran}
 
 
 @contextlib.contextmanager
@@ -229,7 +234,8 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     then step them all at once, each from a thread of its own, so that the device runs one batch's
     kernels while another's thread waits on it; ``False`` compiles and steps the batches one after
     another, as a card that holds one batch at a time needs. ``compile_s`` and ``run_s`` are the
-    two phases' wall times (one at a time: the sum of the batches' own); ``wall_s`` is the whole call.
+    two phases' wall times (one at a time: the sum of the batches' own); ``wall_s`` is the whole call;
+    ``batches`` has each batch's task, object, trials, ``compile_s``, ``run_s`` and ``steps`` run.
     """
     from tqdm import tqdm
 
@@ -276,20 +282,25 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     def tick(batch):
         return lambda k: bar.update(k * len(batch))
 
-    t_start, compile_s, run_s, outs = time.perf_counter(), 0.0, 0.0, []
+    def build(b):
+        t0 = time.perf_counter()
+        return compile_mjx(*args(*b), chunk, solver_caps), time.perf_counter() - t0
+
+    t_start, compile_s, run_s, outs, timings = time.perf_counter(), 0.0, 0.0, [], []
     with _memory_errors(max(len(b[-1]) for b in batches)):
         if concurrent:
             with ThreadPoolExecutor(len(batches)) as pool:
-                gos = list(pool.map(lambda b: compile_mjx(*args(*b), chunk, solver_caps), batches))
+                gos = list(pool.map(build, batches))
                 compile_s = time.perf_counter() - t_start
                 stop = threading.Event()
-                runs = [pool.submit(go, tick(b[-1]), stop) for go, b in zip(gos, batches)]
+                runs = [pool.submit(go, tick(b[-1]), stop) for (go, _), b in zip(gos, batches)]
                 try:
-                    outs = [r.result()[0] for r in runs]
+                    outs, timings = zip(*(r.result() for r in runs))
                 except BaseException:
                     stop.set()  # the other batches stop after their current chunk
                     raise
                 run_s = time.perf_counter() - t_start - compile_s
+                timings = [{"compile_s": c, **tm} for (_, c), tm in zip(gos, timings)]
         else:
             for b in batches:
                 if backend == "mjx":
@@ -297,6 +308,7 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
                 else:
                     o, timing = run_mujoco(*args(*b), progress=tick(b[-1]))
                 outs.append(o)
+                timings.append(timing)
                 compile_s += timing["compile_s"]
                 run_s += timing["run_s"]
     results = {}
@@ -307,7 +319,8 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     wall_s = time.perf_counter() - t_start
     stats = jax.devices()[0].memory_stats() or {}  # None on CPU
     out_rows = [{"task": n, "object": o, "target": t, **summarize(v), "outcomes": v} for (n, o, t), v in results.items()]
-    return {"rows": out_rows, "wall_s": wall_s, "compile_s": compile_s, "run_s": run_s,
+    per_batch = [{"task": name, "object": obj, "trials": len(batch), **tm} for (name, obj, _, batch), tm in zip(batches, timings)]
+    return {"rows": out_rows, "wall_s": wall_s, "compile_s": compile_s, "run_s": run_s, "batches": per_batch,
             "trials_per_s": len(rows) * trials / max(run_s, 1e-9), "device": info["device"],
             "devices": len(jax.devices()), "backend": backend, "solver_caps": solver_caps,
             "concurrent": concurrent, "peak_memory_bytes": stats.get("peak_bytes_in_use"), "steps": steps,
