@@ -9,7 +9,8 @@ Backends:
 * ``mujoco``: a CPU MuJoCo plant per trial, stepped in turn; the plans of all trials in one
   vmapped call. The same seeds as ``mjx``, for comparing the two.
 
-The scan is run in chunks of steps so that a progress bar can move between them.
+The scan is run in chunks of steps so that a progress bar can move between them. The ``mjx``
+batches are all compiled first, then stepped at once, each from a thread of its own (:func:`run`).
 """
 
 import contextlib
@@ -136,17 +137,6 @@ def compile_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 2
         return [outcome(jax.tree.map(lambda a: a[i], trackers)) for i in range(n)], {"run_s": run_s, "steps": done}
 
     return go
-
-
-def run_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 25, progress=None, solver_caps=None):
-    """:func:`compile_mjx`, then its steps. Returns (outcomes, timing): ``compile_s`` from the call to
-    the first step (model transfer, tracing and compilation), ``run_s`` the steps themselves, and
-    ``steps`` run."""
-    t0 = time.perf_counter()
-    go = compile_mjx(scene, mpc, tasks, seeds, steps, chunk, solver_caps)
-    compile_s = time.perf_counter() - t0
-    outcomes, timing = go(progress)
-    return outcomes, {"compile_s": compile_s, **timing}
 
 
 def run_mujoco(scene: Scene, mpc: MPC, tasks, seeds, steps: int, progress=None):
@@ -304,7 +294,9 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
         else:
             for b in batches:
                 if backend == "mjx":
-                    o, timing = run_mjx(*args(*b), chunk, tick(b[-1]), solver_caps)
+                    go, c = build(b)
+                    o, timing = go(tick(b[-1]))
+                    timing |= {"compile_s": c}
                 else:
                     o, timing = run_mujoco(*args(*b), progress=tick(b[-1]))
                 outs.append(o)
