@@ -33,7 +33,7 @@ from cfjax.evaluation import initial_qpos
 from cfjax.mpc import make_mpc
 from cfjax.scene import build_scene
 from cfjax.sim import Plant
-from cfjax.sweep import mjx_plant
+from cfjax.sweep import mjx_control_step, mjx_plant
 
 
 def _timed(fn, *args, repeat=10):
@@ -126,12 +126,7 @@ def main():
                 mx = mjx_plant(scene, (it, ls))
                 d = jax.jit(jax.vmap(lambda q: mjx.forward(mx, mjx.make_data(mx).replace(qpos=q))))(q0)
 
-                @jax.jit
-                def control_step(d, u):
-                    def sub(d, _):
-                        return jax.vmap(lambda d, u: mjx.step(mx, d.replace(ctrl=u)))(d, u), None
-
-                    return jax.lax.scan(sub, d, None, length=substeps)[0]
+                control_step = jax.jit(jax.vmap(mjx_control_step(mx, substeps)))
 
                 t0 = time.perf_counter()
                 jax.block_until_ready(control_step(d, cmds[0]))

@@ -65,6 +65,17 @@ def mjx_plant(scene: Scene, solver_caps=None):
     return mjx.put_model(plant)
 
 
+def mjx_control_step(m, substeps: int):
+    """``step(d, u) -> d``: one control step of the MJX plant ``m``, ``substeps`` ``mjx.step`` calls
+    under the joint-velocity command ``u`` (7,) rad/s, in a ``lax.scan``."""
+    from mujoco import mjx
+
+    def step(d, u):
+        return jax.lax.scan(lambda d, _: (mjx.step(m, d.replace(ctrl=u)), None), d, None, length=substeps)[0]
+
+    return step
+
+
 def compile_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 25, solver_caps=None):
     """Trials of ``scene`` for ``tasks`` (a batched Task, one per trial) and ``seeds``, on MJX.
 
@@ -78,7 +89,7 @@ def compile_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 2
 
     m = mjx_plant(scene, solver_caps)
     query = mjx_contacts(scene)
-    substeps = max(1, round(mpc.params.h / scene.plant.opt.timestep))
+    plant_step = mjx_control_step(m, max(1, round(mpc.params.h / scene.plant.opt.timestep)))
     limit = jnp.asarray(mpc.limit)
     n = len(seeds)
     n_dev = len(jax.devices())
@@ -97,12 +108,7 @@ def compile_mjx(scene: Scene, mpc: MPC, tasks, seeds, steps: int, chunk: int = 2
         tr = track(tr, t, task, x, scene.tray_top)
         u, ps, _ = mpc.plan_fn(ps, x, query(d.qpos), task)
         u = jnp.where(tr.done, 0.0, jnp.clip(u, -limit, limit))
-
-        def sub(d, _):
-            return mjx.step(m, d.replace(ctrl=u)), None
-
-        d, _ = jax.lax.scan(sub, d, None, length=substeps)
-        return d, ps, tr
+        return plant_step(d, u), ps, tr
 
     def advance(carry, tasks, t0, t_end):
         def body(carry, t):  # from ``t_end`` on (in the last chunk) the trials stand still

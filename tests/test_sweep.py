@@ -31,7 +31,9 @@ _KEYS = ("seed", "success", "success_strict", "steps", "steps_strict", "reason")
 
 
 def _outcomes(out):
-    return [{k: o[k] for k in _KEYS} for r in out["rows"] for o in r["outcomes"]]
+    """Each trial's outcome, from a sweep's result or a list of outcomes."""
+    trials = out if isinstance(out, list) else [o for r in out["rows"] for o in r["outcomes"]]
+    return [{k: o[k] for k in _KEYS} for o in trials]
 
 
 @pytest.mark.timeout(900)
@@ -69,8 +71,7 @@ def test_sharded_sweep_gives_the_same_outcomes_on_4_virtual_devices():
         assert res.returncode == 0, res.stderr[-2000:]
         runs.append(json.loads(res.stdout.strip().splitlines()[-1]))
     assert [r["devices"] for r in runs] == [1, 4]
-    strip = lambda r: [{k: o[k] for k in _KEYS} for o in r["outcomes"]]
-    assert strip(runs[0]) == strip(runs[1])
+    assert _outcomes(runs[0]["outcomes"]) == _outcomes(runs[1]["outcomes"])
 
 
 @pytest.mark.parametrize(
