@@ -14,13 +14,12 @@ import tempfile
 
 PLAN = """
 import time, cfjax, jax, jax.numpy as jnp
-from cfjax import model, tasks
-from cfjax.contacts import MujocoContacts
-from cfjax.mpc import make_mpc
+from cfjax import model, presets
+from cfjax.queries import MujocoContacts
 from cfjax.scene import build_scene
 s = build_scene("cube"); q = s.initial_qpos()
 x = model.State.from_mujoco(jnp.asarray(q), jnp.zeros(13)); c = MujocoContacts(s)(q)
-mpc = make_mpc(s); ps = mpc.init(jax.random.PRNGKey(0)); task = tasks.sliding(s, "z+90")
+task, mpc = presets.build(s, "sliding", "z+90"); ps = mpc.init(jax.random.PRNGKey(0))
 t = time.perf_counter(); mpc.plan(ps, x, c, task)[0].block_until_ready(); print(time.perf_counter() - t)
 """
 SWEEP = """
@@ -41,11 +40,10 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json", default="benchmarks/out/compile.json")
     args = ap.parse_args()
-    import cfjax  # noqa: F401
+    import common
     from cfjax import report
 
-    info = report.machine()
-    print(report.describe(info))
+    info = common.header()
     out = {}
     for name, code in (("planner (hybrid, first plan call)", PLAN), ("MJX sweep (first chunk)", SWEEP)):
         with tempfile.TemporaryDirectory() as d:

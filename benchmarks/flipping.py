@@ -4,7 +4,7 @@
 
 Planners: ``paper`` is the paper's planning model and the sliding planner (H = 6, J̃ and φ̃ frozen
 at the current state, per-joint white sampling noise, the paper-style flipping weights
-w = [6, 4, 0.8, 0, 1e-4, 5e-3]); ``default`` is cfjax's flipping planner (``tasks.TUNED``); the
+w = [6, 4, 0.8, 0, 1e-4, 5e-3]); ``default`` is cfjax's flipping preset (``cfjax.presets``); the
 others (:data:`VARIANTS`) each undo one of its choices, for an ablation.
 Every control step logs the object's pose in the tray's frame, the tray's tilt, the plant's
 object contacts, and the object pose the plan predicts H steps ahead (compared with where the
@@ -26,18 +26,15 @@ import collections
 import time
 from pathlib import Path
 
-import cfjax  # noqa: F401  (XLA CPU flags before JAX starts)
+import common
 import jax
 import numpy as np
 from tqdm import tqdm
 
-from cfjax import model, report, tasks
-from cfjax.contacts import MujocoContacts
-from cfjax.evaluation import Tracker, initial_qpos, outcome, track
-from cfjax.mpc import make_mpc
+from cfjax import loop, model, presets, report, tasks
+from cfjax.plant import Plant
 from cfjax.rotations import quat_angle
 from cfjax.scene import build_scene
-from cfjax.sim import Plant
 
 PAPER_WEIGHTS = (6.0, 4.0, 0.8, 0.0, 1e-4, 5e-3)
 MODES = ("success", "tilted off", "thrown off", "slid off", "never flipped", "off target")
@@ -56,39 +53,48 @@ VARIANTS = {
 
 def planner(scene, name):
     """(MPC, make_task) of planner ``name`` (``paper`` or a key of :data:`VARIANTS`)."""
+    flipping = presets.get("flipping", "cube")
     if name == "paper":
-        mpc = make_mpc(scene, "flipping", horizon=6, horizon_contacts="frozen", sampling="joint",
-                       noise=(0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.6), knots=None)
+        mpc = flipping.mpc(scene, horizon=6, horizon_contacts="frozen", sampling="joint",
+                           noise=(0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.6), knots=None)
         return mpc, lambda target: tasks.make_task(scene, target, PAPER_WEIGHTS)
-    w = tasks.TUNED[("flipping", "cube")]["weights"]
+    w = flipping.task_preset.weights.as_tuple()
     weights = (*w[:2], 0.8, *w[3:]) if name == "w3=0.8" else None
-    return make_mpc(scene, "flipping", **VARIANTS[name]), lambda target: tasks.flipping(scene, target, weights=weights)
+    return flipping.mpc(scene, **VARIANTS[name]), lambda target: flipping.task(scene, target, weights)
+
+
+class Logged:
+    """An MPC policy for one plant that logs, per step: tray-frame object position (3), tray tilt
+    (deg), angle to target (deg), object contacts, and the plan's predicted angle to target H
+    steps on."""
+
+    def __init__(self, scene, plant, mpc, task, seed):
+        self.scene, self.plant, self.task, self.log = scene, plant, task, []
+        self.policy = loop.MPCPolicy(scene, mpc, loop.stack([task]), [seed])
+        self.predict = jax.jit(lambda x, c, plan: model.rollout(
+            mpc.params, mpc.body, x, plan, c, update_phi=mpc.update_phi,
+            requery=None if mpc.requery is None else mpc.requery(x.qpos())))
+
+    def __call__(self, k, qpos, qvel):
+        u = self.policy(k, qpos, qvel)
+        x, c = self.plant.state(), self.policy.query(qpos[0])
+        pred = self.predict(x, c, self.policy.state.plan[0])
+        d, s = self.plant.data, self.scene
+        R = d.xmat[s.tray_body].reshape(3, 3)
+        n_con = sum(s.object_body in (s.plant.geom_bodyid[c.geom1], s.plant.geom_bodyid[c.geom2]) for c in d.contact[: d.ncon])
+        self.log.append([*(R.T @ (d.xpos[s.object_body] - d.xpos[s.tray_body])), np.degrees(np.arccos(np.clip(R[2, 2], -1, 1))),
+                         float(np.degrees(quat_angle(x.q_o[3:], self.task.quat_ref))), n_con,
+                         float(np.degrees(quat_angle(pred.q_o[-1, 3:], self.task.quat_ref)))])
+        return u
 
 
 def logged_trial(scene, mpc, task, seed, steps):
-    """A closed-loop trial that logs, per step: tray-frame object position (3), tray tilt (deg),
-    angle to target (deg), object contacts, and the plan's predicted angle to target H steps on."""
-    plant, query = Plant(scene), MujocoContacts(scene)
-    plant.reset(initial_qpos(scene, np.random.default_rng(seed)))
-    ps, tr, log = mpc.init(jax.random.PRNGKey(seed)), Tracker.new(), []
-    predict = jax.jit(lambda x, c, plan: model.rollout(mpc.params, mpc.body, x, plan, c, update_phi=mpc.update_phi,
-                                                       requery=None if mpc.requery is None else mpc.requery(x.qpos())))
-    d, tray, obj = plant.data, scene.tray_body, scene.object_body
-    for t in range(steps):
-        x = plant.state()
-        tr = track(tr, t, task, x, scene.tray_top)
-        if bool(tr.done):
-            break
-        c = query(plant.qpos)
-        u, ps, _ = mpc.plan(ps, x, c, task)
-        pred = predict(x, c, ps.plan)
-        R = d.xmat[tray].reshape(3, 3)
-        n_con = sum(obj in (scene.plant.geom_bodyid[k.geom1], scene.plant.geom_bodyid[k.geom2]) for k in d.contact[: d.ncon])
-        log.append([*(R.T @ (d.xpos[obj] - d.xpos[tray])), np.degrees(np.arccos(np.clip(R[2, 2], -1, 1))),
-                    float(np.degrees(quat_angle(x.q_o[3:], task.quat_ref))), n_con,
-                    float(np.degrees(quat_angle(pred.q_o[-1, 3:], task.quat_ref)))])
-        plant.step(np.asarray(u), mpc.params.h)
-    return outcome(tr), np.array(log)
+    """A closed-loop trial with :class:`Logged`: (outcome, log (steps, 8))."""
+    plant = Plant(scene)
+    plant.reset(scene.start_qpos(seed))
+    policy = Logged(scene, plant, mpc, task, seed)
+    r = loop.run(scene, [plant], policy, loop.stack([task]), steps)
+    return r.outcomes[0], np.array(policy.log)
 
 
 def failure_mode(o, log, rest_height):
@@ -106,13 +112,12 @@ def failure_mode(o, log, rest_height):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--planners", default="paper,default")
-    ap.add_argument("--targets", default=",".join(tasks.FLIPPING_TARGETS))
+    ap.add_argument("--targets", default=",".join(presets.PROTOCOL_TARGETS["flipping"]))
     ap.add_argument("--trials", type=int, default=3)
     ap.add_argument("--steps", type=int, default=500)
     ap.add_argument("--out", default="benchmarks/out/flipping")
     args = ap.parse_args()
-    info = report.machine()
-    print(report.describe(info))
+    info = common.header()
     scene = build_scene("cube")
     rest = scene.p_ref[2] - scene.tray_top + 0.005  # centre above the tray's top, plus the tray's half thickness
     out, rows, t0 = {"machine": info, "planners": {}}, [], time.time()
@@ -133,14 +138,14 @@ def main():
         errs = [t["pred_err_deg_median"] for t in trials if t["pred_err_deg_median"] is not None]
         rows.append((name, len(trials), *[f"{100 * counts[m] / len(trials):.0f} %" for m in MODES], f"{np.median(errs):.1f}"))
         out["planners"][name] = [{k: v for k, v in t.items() if k != "log"} for t in trials]
-        _plot([t for t in trials if t["mode"] != "success"][:4], H, f"{args.out}/failed_{name}.png", name)
+        _plot([t for t in trials if t["mode"] != "success"][:4], H, scene.period, f"{args.out}/failed_{name}.png", name)
     print(f"\nflipping failure modes, cube, {args.trials} trials per target, {time.time() - t0:.0f} s")
     print(report.table(["planner", "trials", *MODES, "pred. err (deg)"], rows))
     report.write_json(f"{args.out}/flipping.json", out)
     print(f"wrote {args.out}/flipping.json and failed_*.png")
 
 
-def _plot(failed, H, path, name):
+def _plot(failed, H, h, path, name):
     if not failed:
         return
     import matplotlib
@@ -150,9 +155,9 @@ def _plot(failed, H, path, name):
 
     fig, ax = plt.subplots(len(failed), 3, figsize=(12, 2.6 * len(failed)), squeeze=False)
     for i, t in enumerate(failed):
-        log, s = t["log"], 0.02 * np.arange(len(t["log"]))
+        log, s = t["log"], h * np.arange(len(t["log"]))
         ax[i, 0].plot(s, log[:, 4], label="angle to target (deg)")
-        ax[i, 0].plot(s + 0.02 * H, log[:, 6], "--", label=f"predicted {H} steps before")
+        ax[i, 0].plot(s + h * H, log[:, 6], "--", label=f"predicted {H} steps before")
         ax[i, 0].plot(s, log[:, 3], label="tray tilt (deg)")
         ax[i, 0].set_title(f"{name}: {t['target']} seed {t['seed']}: {t['mode']}", fontsize=8)
         ax[i, 1].plot(s, 100 * log[:, 2], label="height in tray frame (cm)")

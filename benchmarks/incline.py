@@ -12,7 +12,7 @@ its drift in the tray's frame.
 
 import argparse
 
-import cfjax  # noqa: F401  (XLA CPU flags before JAX starts)
+import common
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -20,9 +20,9 @@ import numpy as np
 from tqdm import tqdm
 
 from cfjax import model, report
-from cfjax.evaluation import hold_arm, simulate_model
-from cfjax.scene import FRICTION, build_scene
-from cfjax.sim import Plant
+from cfjax.loop import hold_arm, simulate_model
+from cfjax.plant import Plant
+from cfjax.scene import build_scene
 
 TILTS = (0, 5, 10, 15, 20, 25, 35, 40, 50)
 STEPS = 30
@@ -83,26 +83,25 @@ def main():
     ap.add_argument("--json", default="benchmarks/out/incline.json")
     args = ap.parse_args()
     jax.config.update("jax_enable_x64", True)
-    info = report.machine()
-    print(report.describe(info))
-    params = model.Params()
-    print(f"model: {params}")
+    info = common.header()
     scene = build_scene("cube", tray_size=(1.6, 0.3))
+    params, mu = model.Params.of(scene), scene.friction
+    print(f"model: {params}")
     rows, js = [], []
     for tilt in tqdm(TILTS, desc="incline"):
         (v_cf, a_cf), (v_mj, a_mj) = cf_incline(scene, params, tilt), mujoco_incline(scene, tilt, params.h)
         th = np.deg2rad(tilt)
-        coulomb = max(9.81 * (np.sin(th) - FRICTION * np.cos(th)), 0.0)
+        coulomb = max(9.81 * (np.sin(th) - mu * np.cos(th)), 0.0)
         rows.append((tilt, f"{v_cf:.3f}", f"{v_mj:.3f}", f"{a_cf:.2f}", f"{a_mj:.2f}", f"{coulomb:.2f}"))
         js.append({"tilt_deg": tilt, "cf_speed": v_cf, "mujoco_speed": v_mj, "cf_accel": a_cf, "mujoco_accel": a_mj, "coulomb_accel": coulomb})
-    print(f"\ncube on a tilted tray, μ = {FRICTION} (atan μ = {np.rad2deg(np.arctan(FRICTION)):.1f}°), after {STEPS} steps of {params.h} s")
+    print(f"\ncube on a tilted tray, μ = {mu} (atan μ = {np.rad2deg(np.arctan(mu)):.1f}°), after {STEPS} steps of {params.h} s")
     print(report.table(["tilt °", "CF speed m/s", "MuJoCo speed m/s", "CF accel", "MuJoCo accel", "Coulomb accel"], rows))
 
     rest_rows, rest = [], {}
     for name in tqdm(("cube", "duck", "teapot"), desc="rest"):
         s = build_scene(name)
         x0 = _state(s)
-        traj = simulate_model(s, params, model.Body.of(s), x0, hold_arm(s), 100)
+        traj = simulate_model(s, model.Params.of(s), model.Body.of(s), x0, hold_arm(s), 100)
         cf = drift(s, np.asarray(jnp.concatenate([traj.q_r, traj.q_o], 1)), np.asarray(x0.qpos()))
         plant = Plant(s)
         plant.reset(s.initial_qpos())

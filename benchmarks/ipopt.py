@@ -20,19 +20,18 @@ import argparse
 import dataclasses
 import time
 
-import cfjax  # noqa: F401  (XLA CPU flags before JAX starts)
+import common
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
 from tqdm import tqdm
 
-from cfjax import model, optimizers, report, robot, tasks
-from cfjax.contacts import MujocoContacts
-from cfjax.evaluation import Tracker, initial_qpos, outcome, track
-from cfjax.mpc import GRADIENT_SMOOTHING, horizon_cost, make_mpc
+from cfjax import loop, model, optimizers, presets, report, robot, tasks
+from cfjax.mpc import GRADIENT_SMOOTHING, horizon_cost
+from cfjax.plant import Plant
+from cfjax.queries import MujocoContacts
 from cfjax.scene import build_scene
-from cfjax.sim import Plant
 
 
 class IpoptMPC:
@@ -117,36 +116,37 @@ class IpoptMPC:
         return plan, dt
 
 
-def record_states(scene, task, n, seed=0):
-    """States and contacts met by cfjax's MPC in a real closed-loop trial."""
-    mpc = make_mpc(scene)
-    plant, query = Plant(scene), MujocoContacts(scene)
-    plant.reset(initial_qpos(scene, np.random.default_rng(seed)))
-    ps, out = mpc.init(jax.random.PRNGKey(seed)), []
-    for _ in range(n):
-        x = model.State.from_mujoco(jnp.asarray(plant.qpos), jnp.asarray(plant.qvel))
-        c = query(plant.qpos)
-        out.append((x, c))
-        u, ps, _ = mpc.plan(ps, x, c, task)
-        plant.step(np.asarray(u), mpc.params.h)
-    return out
+class Recording:
+    """The sliding preset's MPC as a policy for one plant, keeping the (state, contacts) it planned from."""
+
+    def __init__(self, scene, task, seed):
+        self.policy = loop.MPCPolicy(scene, presets.get("sliding", scene.obj.name).mpc(scene), loop.stack([task]), [seed])
+        self.states = []
+
+    def __call__(self, k, qpos, qvel):
+        self.states.append((model.State.from_mujoco(jnp.asarray(qpos[0]), jnp.asarray(qvel[0])), self.policy.query(qpos[0])))
+        return self.policy(k, qpos, qvel)
 
 
-def closed_loop_ipopt(scene, task, ipopt, seed, steps):
-    plant, query = Plant(scene), MujocoContacts(scene)
-    plant.reset(initial_qpos(scene, np.random.default_rng(seed)))
-    ipopt.warm, tr, times = None, Tracker.new(), []
-    observe = jax.jit(track)
-    for t in range(steps):
-        x = model.State.from_mujoco(jnp.asarray(plant.qpos), jnp.asarray(plant.qvel))
-        tr = observe(tr, t, task, x, scene.tray_top)
-        if bool(tr.done):
-            break
-        plan, dt = ipopt.solve(x, query(plant.qpos), task)
-        times.append(1000 * dt)
-        u = np.clip(plan[0], -robot.DQ_MAX, robot.DQ_MAX)
-        plant.step(np.where(np.isfinite(u), u, 0.0), ipopt.params.h)
-    return outcome(tr), times
+class IpoptPolicy:
+    """IPOPT in the loop: the first command of each solve; ``ms`` the solve times."""
+
+    def __init__(self, ipopt, scene, task):
+        self.ipopt, self.task, self.ms = ipopt, task, []
+        self.query = MujocoContacts(scene)
+        ipopt.warm = None
+
+    def __call__(self, k, qpos, qvel):
+        x = model.State.from_mujoco(jnp.asarray(qpos[0]), jnp.asarray(qvel[0]))
+        plan, dt = self.ipopt.solve(x, self.query(qpos[0]), self.task)
+        self.ms.append(1000 * dt)
+        return np.where(np.isfinite(plan[:1]), plan[:1], 0.0)
+
+
+def one_plant_run(scene, policy, task, seed, steps, until_done=True):
+    plant = Plant(scene)
+    plant.reset(scene.start_qpos(seed))
+    return loop.run(scene, [plant], policy, loop.stack([task]), steps, until_done=until_done)
 
 
 def main():
@@ -156,15 +156,17 @@ def main():
     ap.add_argument("--loop-steps", type=int, default=300)
     ap.add_argument("--json", default="benchmarks/out/ipopt.json")
     args = ap.parse_args()
-    info = report.machine()
-    print(report.describe(info))
+    info = common.header()
     scene = build_scene("cube")
-    params, body = model.Params(), model.Body.of(scene)
-    problems = {"sliding z+90": tasks.sliding(scene, "z+90"), "flipping x+90": tasks.flipping(scene, "x+90")}
+    params, body = model.Params.of(scene), model.Body.of(scene)
+    sliding = presets.get("sliding", "cube")
+    problems = {"sliding z+90": sliding.task(scene, "z+90"), "flipping x+90": presets.get("flipping", "cube").task(scene, "x+90")}
     exact = jax.jit(lambda task, x, c, plan: horizon_cost(params, body, task, x, c, plan))
     result, rows = {"machine": info, "problems": {}}, []
     for label, task in problems.items():
-        states = record_states(scene, task, args.states)
+        recording = Recording(scene, task, 0)
+        one_plant_run(scene, recording, task, 0, args.states, until_done=False)
+        states = recording.states
         per = {}
         ipopt = IpoptMPC(scene, params, body)
         costs, times = [], []
@@ -175,7 +177,7 @@ def main():
         variants = {"mppi": {}, "gradient": {}, "hybrid": {}, "gradient, 100 steps": {"optimizer": optimizers.gradient(100)},
                     "gradient, 8 starts x 40 steps": {"optimizer": optimizers.multistart(optimizers.gradient(40, optax.adam(0.1)), 8, 0.6)}}
         for name, kw in variants.items():
-            mpc = make_mpc(scene, optimizer=name.split(",")[0], horizon_contacts="frozen")  # the paper's frozen φ̃, as IPOPT
+            mpc = sliding.mpc(scene, name.split(",")[0], horizon_contacts="frozen")  # the paper's frozen φ̃, as IPOPT
             if kw:
                 mpc = dataclasses.replace(mpc, **kw)
             ps = mpc.init(jax.random.PRNGKey(0))
@@ -199,14 +201,15 @@ def main():
     print(report.table(["problem", "solver", "median ms", "p90 ms", "median cost", "cost ≤ IPOPT's", "IPOPT ms / this"], rows))
 
     ipopt = IpoptMPC(scene, params, body)
-    loop = []
+    runs = []
     for seed in tqdm(range(args.loop_trials), desc="closed loop, IPOPT"):
-        o, times = closed_loop_ipopt(scene, problems["sliding z+90"], ipopt, seed, args.loop_steps)
-        loop.append(o | {"ms_median": float(np.median(times))})
-    result["closed_loop_ipopt"] = loop
+        policy = IpoptPolicy(ipopt, scene, problems["sliding z+90"])
+        o = one_plant_run(scene, policy, problems["sliding z+90"], seed, args.loop_steps).outcomes[0]
+        runs.append(o | {"ms_median": float(np.median(policy.ms))})
+    result["closed_loop_ipopt"] = runs
     print(f"\nclosed loop, sliding cube z+90, IPOPT in the loop, {args.loop_trials} trials of ≤ {args.loop_steps} steps:")
     print(report.table(["seed", "success", "strict", "steps", "solve ms median", "outcome"],
-                       [(i, o["success"], o["success_strict"], o["steps"] or "-", f"{o['ms_median']:.1f}", o["reason"]) for i, o in enumerate(loop)]))
+                       [(i, o["success"], o["success_strict"], o["steps"] or "-", f"{o['ms_median']:.1f}", o["reason"]) for i, o in enumerate(runs)]))
     report.write_json(args.json, result)
     print(f"\nwrote {args.json}")
 

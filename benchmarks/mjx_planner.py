@@ -10,20 +10,17 @@ horizon, from a state of the sliding task; part 2 closes the loop on a few cube 
 """
 
 import argparse
-import time
 
-import cfjax  # noqa: F401  (XLA CPU flags before JAX starts)
+import common
 import jax
 import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from cfjax import model, optimizers, report, tasks
-from cfjax.contacts import MujocoContacts
-from cfjax.evaluation import Tracker, initial_qpos, outcome, track
+from cfjax import loop, model, optimizers, presets, report
 from cfjax.mpc import MPC, trajectory_cost
+from cfjax.plant import Plant, mjx_control_step
 from cfjax.scene import build_scene
-from cfjax.sim import Plant
 
 
 def mjx_planner(scene, n_samples, horizon, limit):
@@ -31,13 +28,13 @@ def mjx_planner(scene, n_samples, horizon, limit):
     from mujoco import mjx
 
     m = mjx.put_model(scene.plant)
-    substeps = round(model.Params().h / scene.plant.opt.timestep)
+    step = mjx_control_step(scene, m)
     opt = optimizers.mppi(n_samples=n_samples)
     limit = jnp.asarray(limit)
 
     def cost(d0, task, plan):
         def control(d, u):
-            d, _ = jax.lax.scan(lambda d, _: (mjx.step(m, d.replace(ctrl=u)), None), d, None, length=substeps)
+            d = step(d, u)
             return d, model.State.from_mujoco(d.qpos, d.qvel)
 
         _, traj = jax.lax.scan(control, d0, plan)
@@ -48,38 +45,21 @@ def mjx_planner(scene, n_samples, horizon, limit):
         d0 = mjx.forward(m, mjx.make_data(m).replace(qpos=qpos, qvel=qvel))
         c = lambda p: cost(d0, task, p)
         warm = jnp.concatenate([ps.plan[1:], ps.plan[-1:]])
-        ps, _ = opt.update(ps.replace(plan=warm), optimizers.Problem(c, c, limit))
-        return jnp.clip(ps.plan[0], -limit, limit), ps
+        ps, _ = opt.update(ps.with_plan(warm), optimizers.Problem(c, c, limit))
+        return ps.plan[0], ps
 
     return plan, opt.init
 
 
-def _timed(fn, calls):
-    ts = []
-    for _ in range(calls):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn())
-        ts.append(1000 * (time.perf_counter() - t0))
-    return report.spread(ts)
+class MJXPolicy:
+    """The MJX planner as a :func:`cfjax.loop.run` policy for one plant."""
 
+    def __init__(self, plan, init, horizon, task, seed):
+        self.plan, self.state, self.task = plan, init(jax.random.PRNGKey(seed), horizon), task
 
-def closed_loop(scene, planner, target, seed, steps):
-    """One sliding trial with ``planner(ps, plant) -> (u, ps)``; returns the outcome and plan times (ms)."""
-    plant = Plant(scene)
-    plant.reset(initial_qpos(scene, np.random.default_rng(seed)))
-    task = tasks.sliding(scene, target)
-    tr, ms, ps = Tracker.new(), [], None
-    for t in range(steps):
-        x = plant.state()
-        tr = track(tr, t, task, x, scene.tray_top)
-        if bool(tr.done):
-            break
-        t0 = time.perf_counter()
-        u, ps = planner(ps, plant, task, seed)
-        u = np.asarray(u)
-        ms.append(1000 * (time.perf_counter() - t0))
-        plant.step(u, model.Params().h)
-    return outcome(tr), ms
+    def __call__(self, k, qpos, qvel):
+        u, self.state = self.plan(self.state, qpos[0], qvel[0], self.task)
+        return u[None]
 
 
 def main():
@@ -92,30 +72,21 @@ def main():
     ap.add_argument("--json", default="benchmarks/out/mjx_planner.json")
     args = ap.parse_args()
 
-    info = report.machine()
-    print(report.describe(info))
+    info = common.header()
     scene = build_scene("cube")
-    params, body = model.Params(), model.Body.of(scene)
-    task = tasks.sliding(scene, "z+90")
-    query = MujocoContacts(scene)
-    qpos = scene.initial_qpos()
-    x = model.State.from_mujoco(jnp.asarray(qpos), jnp.zeros(13))
+    params, body = model.Params.of(scene), model.Body.of(scene)
+    sliding = presets.get("sliding", "cube")
+    task = sliding.task(scene, "z+90")
+    qpos, x, c = common.resting(scene)
 
     rows, js = [], {"machine": info, "planning": [], "closed_loop": []}
     for n in tqdm([int(s) for s in args.samples.split(",")], desc="planning time"):
         mpc = MPC(params, body, optimizer=optimizers.mppi(n_samples=n), horizon=args.horizon)
         ps = mpc.init(jax.random.PRNGKey(0))
-        c = query(qpos)
-        t0 = time.perf_counter()
-        jax.block_until_ready(mpc.plan(ps, x, c, task))
-        cf_compile = time.perf_counter() - t0
-        cf = _timed(lambda: mpc.plan(ps, x, c, task)[0], args.calls)
+        cf_compile, cf = common.timed(lambda: mpc.plan(ps, x, c, task)[0], repeat=args.calls)
         plan, init = mjx_planner(scene, n, args.horizon, mpc.limit)
         ps_m = init(jax.random.PRNGKey(0), args.horizon)
-        t0 = time.perf_counter()
-        jax.block_until_ready(plan(ps_m, qpos, np.zeros(13), task))
-        mjx_compile = time.perf_counter() - t0
-        mj = _timed(lambda: plan(ps_m, qpos, np.zeros(13), task)[0], max(3, args.calls // 4))
+        mjx_compile, mj = common.timed(lambda: plan(ps_m, qpos, np.zeros(13), task)[0], repeat=max(3, args.calls // 4))
         js["planning"].append({"samples": n, "horizon": args.horizon, "cf_ms": cf, "mjx_ms": mj,
                                "cf_compile_s": cf_compile, "mjx_compile_s": mjx_compile})
         rows.append((n, args.horizon, f"{cf['median']:.2f} [{cf['p10']:.2f}, {cf['p90']:.2f}]",
@@ -128,22 +99,20 @@ def main():
         mpc = MPC(params, body, optimizer=optimizers.mppi(n_samples=n), horizon=args.horizon)
         plan, init = mjx_planner(scene, n, args.horizon, mpc.limit)
 
-        def cf_planner(ps, plant, task, seed):
-            ps = mpc.init(jax.random.PRNGKey(seed)) if ps is None else ps
-            u, ps, _ = mpc.plan(ps, plant.state(), query(plant.qpos), task)
-            return u, ps
+        def policy(name, task, seed):
+            if name == "CF model":
+                return loop.MPCPolicy(scene, mpc, loop.stack([task]), [seed])
+            return MJXPolicy(plan, init, args.horizon, task, seed)
 
-        def mjx_planner_loop(ps, plant, task, seed):
-            ps = init(jax.random.PRNGKey(seed), args.horizon) if ps is None else ps
-            return plan(ps, plant.qpos, plant.qvel, task)
-
-        targets = [tasks.SLIDING_TARGETS[i % 3] for i in range(args.trials)]
+        targets = [presets.PROTOCOL_TARGETS["sliding"][i % 3] for i in range(args.trials)]
         loop_rows = []
-        for name, planner in (("CF model", cf_planner), ("MJX physics", mjx_planner_loop)):
+        for name in ("CF model", "MJX physics"):
             outs, ms = [], []
             for i, tgt in enumerate(tqdm(targets, desc=f"closed loop, {name}")):
-                o, m_ = closed_loop(scene, planner, tgt, i, args.steps)
-                outs.append(o | {"target": tgt}), ms.extend(m_[1:])
+                plant, task_i = Plant(scene), sliding.task(scene, tgt)
+                plant.reset(scene.start_qpos(i))
+                r = loop.run(scene, [plant], policy(name, task_i, i), loop.stack([task_i]), args.steps)
+                outs.append(r.outcomes[0] | {"target": tgt}), ms.extend(r.policy_ms[1:])
             ok = [o for o in outs if o["success"]]
             sp = report.spread(ms)
             js["closed_loop"].append({"planner": name, "samples": n, "outcomes": outs, "plan_ms": sp})

@@ -12,7 +12,7 @@ MuJoCo itself stops after a few. Each cap ``ITER:LS`` is timed on the same start
 object resting on the tray, seeds 0..B-1) and the same random joint-velocity commands, and its
 states after ``--steps`` control steps are compared with those of the first cap. Beside the plant,
 the other two parts of a sweep's control step are timed on the same batch: the MJX contact query
-(φ̃, J̃) and the plan of ``--task``'s default planner (``cfjax.mpc.make_mpc``), vmapped.
+(φ̃, J̃) and the plan of ``--task``'s preset for the object (``cfjax.presets``), vmapped.
 
 ``--mujoco-steps N`` instead counts what MuJoCo's own solver (float64, the same caps) needs in
 the plant under the default controller: Newton iterations and line-search evaluations of every
@@ -22,51 +22,42 @@ the plant under the default controller: Newton iterations and line-search evalua
 import argparse
 import time
 
-import cfjax  # noqa: F401  (XLA CPU flags before JAX starts)
+import common
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cfjax import model, report, tasks
-from cfjax.contacts import MujocoContacts, mjx_contacts
-from cfjax.evaluation import initial_qpos
-from cfjax.mpc import make_mpc
+from cfjax import loop, model, presets, report
+from cfjax.plant import Plant, mjx_control_step, mjx_plant
+from cfjax.queries import mjx_contacts
 from cfjax.scene import build_scene
-from cfjax.sim import Plant
-from cfjax.sweep import mjx_control_step, mjx_plant
 
 
-def _timed(fn, *args, repeat=10):
-    """(compile and first call s, spread of the next ``repeat`` calls)."""
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    first, ts = time.perf_counter() - t0, []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        ts.append(time.perf_counter() - t0)
-    return first, report.spread(ts)
+class CountingPlant(Plant):
+    """A plant that records, at each of MuJoCo's steps, its Newton iterations and the most
+    line-search evaluations in one of them."""
+
+    counts: list
+
+    def substep(self):
+        import mujoco
+
+        super().substep()
+        n = int(self.data.solver_niter[0])
+        self.counts.append((n, max([self.data.solver[i].neval for i in range(min(n, mujoco.mjNSOLVER))], default=0)))
 
 
 def mujoco_solver_counts(task_name, obj, target, seed, steps):
-    """(Newton iterations, most line-search evaluations in one iteration) of every plant step of
-    ``steps`` control steps under the default planner, from the protocol's start."""
-    import mujoco
-
+    """(Newton iterations, most line-search evaluations) of every plant step of ``steps`` control
+    steps under the default planner, from the protocol's start (the trial runs all the steps)."""
     scene = build_scene(obj)
-    task, mpc, query = tasks.by_name(task_name, scene, target), make_mpc(scene, task_name), MujocoContacts(scene)
-    plant = Plant(scene)
-    plant.reset(initial_qpos(scene, np.random.default_rng(seed)))
-    ps, counts = mpc.init(jax.random.PRNGKey(seed)), []
-    for _ in range(steps):
-        x = model.State.from_mujoco(jnp.asarray(plant.qpos), jnp.asarray(plant.qvel))
-        u, ps, _ = mpc.plan(ps, x, query(plant.qpos), task)
-        plant.data.ctrl[:] = np.clip(np.asarray(u), -np.asarray(mpc.limit), mpc.limit)
-        for _ in range(round(mpc.params.h / plant.model.opt.timestep)):
-            mujoco.mj_step(plant.model, plant.data)
-            n = int(plant.data.solver_niter[0])
-            counts.append((n, max([plant.data.solver[i].neval for i in range(min(n, mujoco.mjNSOLVER))], default=0)))
-    return np.array(counts)
+    task, mpc = presets.build(scene, task_name, target)
+    plant = CountingPlant(scene)
+    plant.counts = []
+    plant.reset(scene.start_qpos(seed))
+    batch = loop.stack([task])
+    loop.run(scene, [plant], loop.MPCPolicy(scene, mpc, batch, [seed]), batch, steps, until_done=False)
+    return np.array(plant.counts)
 
 
 def mujoco_main(args, info):
@@ -95,38 +86,34 @@ def main():
     args = ap.parse_args()
     from mujoco import mjx
 
-    info = report.machine()
-    print(report.describe(info), flush=True)
+    info = common.header()
     if args.mujoco_steps:
         return mujoco_main(args, info)
     caps = [tuple(map(int, c.split(":"))) for c in args.caps.split(",")]
     rows, out = [], []
     for obj in args.objects.split(","):
         scene = build_scene(obj)
-        mpc = make_mpc(scene, args.task)
-        substeps = round(mpc.params.h / scene.plant.opt.timestep)
-        task = tasks.by_name(args.task, scene)
+        task, mpc = presets.build(scene, args.task)
         for batch in map(int, args.batches.split(",")):
-            q0 = jnp.asarray(np.stack([initial_qpos(scene, np.random.default_rng(i)) for i in range(batch)]))
+            q0 = jnp.asarray(np.stack([scene.start_qpos(i) for i in range(batch)]))
             cmds = jnp.asarray(np.random.default_rng(1).normal(0, 0.2, (args.steps, batch, 7)), jnp.float32)
             query = jax.jit(jax.vmap(mjx_contacts(scene)))
-            timed_query = _timed(query, q0)
+            timed_query = common.timed(query, q0)
             contacts = query(q0)
             ps = jax.vmap(mpc.init)(jax.random.split(jax.random.PRNGKey(0), batch))
             x = model.State.from_mujoco(q0, jnp.zeros((batch, 13)))
             tb = jax.tree.map(lambda a: jnp.broadcast_to(a, (batch, *jnp.shape(a))), task)
             plan = jax.jit(jax.vmap(lambda p, x, c, t: mpc.plan_fn(p, x, c, t)[0]))
-            for part, (first, s) in (("contact query", timed_query), (f"plan ({args.task})", _timed(plan, ps, x, contacts, tb))):
-                out.append({"object": obj, "batch": batch, "part": part, "s": s, "compile_s": first})
-                rows.append((obj, batch, part, f"{1e3 * s['median']:.2f}", f"{1e3 * s['p10']:.2f}",
-                             f"{1e3 * s['p90']:.2f}", f"{first:.1f}", "-"))
+            for part, (first, s) in (("contact query", timed_query), (f"plan ({args.task})", common.timed(plan, ps, x, contacts, tb))):
+                out.append({"object": obj, "batch": batch, "part": part, "ms": s, "compile_s": first})
+                rows.append((obj, batch, part, f"{s['median']:.2f}", f"{s['p10']:.2f}", f"{s['p90']:.2f}", f"{first:.1f}", "-"))
                 print(f"{obj}, batch {batch}, {part}: {rows[-1][3]} ms", flush=True)
             ref = None
             for it, ls in caps:
                 mx = mjx_plant(scene, (it, ls))
                 d = jax.jit(jax.vmap(lambda q: mjx.forward(mx, mjx.make_data(mx).replace(qpos=q))))(q0)
 
-                control_step = jax.jit(jax.vmap(mjx_control_step(mx, substeps)))
+                control_step = jax.jit(jax.vmap(mjx_control_step(scene, mx)))
 
                 t0 = time.perf_counter()
                 jax.block_until_ready(control_step(d, cmds[0]))
@@ -135,17 +122,18 @@ def main():
                 for u in cmds:
                     t0 = time.perf_counter()
                     d = jax.block_until_ready(control_step(d, u))
-                    ts.append(time.perf_counter() - t0)
+                    ts.append(1000 * (time.perf_counter() - t0))
                 pos = np.asarray(d.qpos[:, 7:10])
                 ref = pos if ref is None else ref
                 dev = float(np.abs(pos - ref).max())
                 s = report.spread(ts)
                 out.append({"object": obj, "batch": batch, "part": f"plant {it}:{ls}", "iterations": it, "ls_iterations": ls,
-                            "s": s, "compile_s": compile_s, "max_object_pos_dev_m": dev})
-                rows.append((obj, batch, f"plant {it}:{ls}", f"{1e3 * s['median']:.2f}", f"{1e3 * s['p10']:.2f}",
-                             f"{1e3 * s['p90']:.2f}", f"{compile_s:.1f}", f"{dev:.1e}"))
+                            "ms": s, "compile_s": compile_s, "max_object_pos_dev_m": dev})
+                rows.append((obj, batch, f"plant {it}:{ls}", f"{s['median']:.2f}", f"{s['p10']:.2f}",
+                             f"{s['p90']:.2f}", f"{compile_s:.1f}", f"{dev:.1e}"))
                 print(f"{obj}, batch {batch}, caps {it}:{ls}: {rows[-1][3]} ms per control step, "
                       f"object position off the first cap's by {dev:.1e} m", flush=True)
+    substeps = round(scene.period / scene.plant.opt.timestep)
     print(f"one control step, vmapped, ms: the plant ({substeps} mjx.step in a scan) per solver cap ITER:LS, the contact "
           f"query, the plan; object position after {args.steps} steps against the first cap")
     print(report.table(("object", "batch", "part", "median", "p10", "p90", "compile s", "pos dev (m)"), rows))

@@ -22,11 +22,11 @@ import argparse
 import time
 from pathlib import Path
 
-import cfjax  # noqa: F401  (XLA CPU flags before JAX starts)
+import common
 import numpy as np
 from tqdm import tqdm
 
-from cfjax import report, tasks
+from cfjax import presets, report
 from cfjax.controller import Controller
 from cfjax.robustness import Camera, mismatched, perturbation_run, run_trial
 from cfjax.scene import build_scene
@@ -40,7 +40,7 @@ MISMATCH = (("nominal", {}), ("friction 0.7x", {"friction": 0.7}), ("friction 1.
 
 def trials(scene, ctrl, camera, n, steps, plant_scene=None, bar=None):
     outs = []
-    for target in tasks.SLIDING_TARGETS:
+    for target in presets.PROTOCOL_TARGETS["sliding"]:
         for seed in range(n):
             outs.append(run_trial(scene, ctrl, camera, target, seed, steps, plant_scene=plant_scene))
             if bar:
@@ -61,8 +61,7 @@ def main():
     ap.add_argument("--predictor", default="mujoco", help="mujoco | cf: the controller's observer model")
     ap.add_argument("--out", default="benchmarks/out/robustness")
     args = ap.parse_args()
-    info = report.machine()
-    print(report.describe(info))
+    info = common.header()
     Path(args.out).mkdir(parents=True, exist_ok=True)
     parts, js = args.parts.split(","), {"machine": info}
     scenes = {o: build_scene(o) for o in args.objects.split(",")} | {"cube": build_scene("cube")}
@@ -85,7 +84,7 @@ def main():
         rows, js["perturbation"] = [], []
         runs = {}
         for kind in ("knock", "push"):
-            bar = tqdm(total=round(args.duration / 0.02), desc={"knock": "knocks", "push": "pushes"}[kind], unit="step", unit_scale=True)
+            bar = tqdm(total=round(args.duration / scenes["cube"].period), desc={"knock": "knocks", "push": "pushes"}[kind], unit="step", unit_scale=True)
             r = perturbation_run(scenes["cube"], ctrls["cube"], Camera(), kind=kind, duration=args.duration, progress=bar.update)
             bar.close()
             ev = r["events"][1:] if kind == "knock" else r["events"]  # a knock's first event is the start

@@ -13,29 +13,22 @@ simulation uses it). Planning: one ``MPC.plan`` call of the MPPI optimizer
 """
 
 import argparse
-import time
 
-import cfjax  # noqa: F401  (XLA CPU flags before JAX starts)
+import common
 import jax
 import jax.numpy as jnp
-import numpy as np
 from tqdm import tqdm
 
-from cfjax import model, optimizers, report, tasks
-from cfjax.contacts import mjx_contacts
-from cfjax.mpc import MPC, make_mpc
+from cfjax import model, optimizers, presets, report
+from cfjax.mpc import MPC
+from cfjax.queries import mjx_contacts
 from cfjax.scene import build_scene
 
 
 def _time(fn, *args, repeat=10):
-    out = fn(*args)
-    jax.block_until_ready(out)
-    ts = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts)), float(np.percentile(ts, 10)), float(np.percentile(ts, 90))
+    """(median, p10, p90) seconds of ``repeat`` calls after a first."""
+    _, t = common.timed(fn, *args, repeat=repeat)
+    return t["median"] / 1000, t["p10"] / 1000, t["p90"] / 1000
 
 
 def main():
@@ -50,10 +43,9 @@ def main():
     args = ap.parse_args()
     from mujoco import mjx
 
-    info = report.machine()
-    print(report.describe(info))
+    info = common.header()
     scene = build_scene("cube")
-    params, body = model.Params(), model.Body.of(scene)
+    params, body = model.Params.of(scene), model.Body.of(scene)
     qpos0 = jnp.asarray(scene.initial_qpos())
     query = jax.jit(jax.vmap(mjx_contacts(scene)))
     mjx_cap = args.mjx_max or (256 if info["platform"] == "cpu" else 1 << 30)
@@ -89,7 +81,7 @@ def main():
     print(f"\nsteps per second (median of 10 calls; 1 step per call, or {args.scan} in a lax.scan)")
     print(report.table(["batch", "steps / call", "CF model", "mjx.step", "CF / MJX per step", "per simulated second"], rows))
 
-    task = tasks.sliding(scene, "z+90")
+    task = presets.get("sliding", "cube").task(scene, "z+90")
     x1 = model.State.from_mujoco(qpos0, jnp.zeros(13))
     c1 = jax.tree.map(lambda a: a[0], query(qpos0[None]))
     plan_rows, plan_js = [], []
@@ -104,16 +96,15 @@ def main():
         plan_js.append({"optimizer": name, "samples": n_samples, "horizon": horizon, "plan_s": t})
         plan_rows.append((name, n_samples, horizon, f"{1000 * t[0]:.3f}", f"{1000 * t[1]:.3f}", f"{1000 * t[2]:.3f}"))
         tqdm.write(f"plan {name}, {n_samples} samples, H = {horizon}: {plan_rows[-1][3]} ms median")
-    # the tuned planners of cfjax.tasks.TUNED, as `cfjax run` uses them
+    # the cube's presets, as `cfjax run` uses them
     for name, task_name, target in (("sliding default", "sliding", "z+90"), ("flipping default", "flipping", "x+90")):
-        mpc = make_mpc(scene, task_name)
+        tk, mpc = presets.build(scene, task_name, target)
         ps = mpc.init(jax.random.PRNGKey(0))
-        tk = tasks.by_name(task_name, scene, target)
         t = _time(lambda p: mpc.plan(p, x1, c1, tk)[0], ps, repeat=30)
         plan_js.append({"optimizer": name, "samples": 256, "horizon": mpc.horizon, "plan_s": t})
         plan_rows.append((name, 256, mpc.horizon, f"{1000 * t[0]:.3f}", f"{1000 * t[1]:.3f}", f"{1000 * t[2]:.3f}"))
         print(f"plan {name}, H = {mpc.horizon}: {plan_rows[-1][3]} ms median", flush=True)
-    print("\none MPC step (ms): MPPI 2 iterations; hybrid = MPPI + 3 gradient steps; defaults: cfjax.mpc.make_mpc")
+    print("\none MPC step (ms): MPPI 2 iterations; hybrid = MPPI + 3 gradient steps; defaults: cfjax.presets")
     print(report.table(["optimizer", "samples", "H", "median", "p10", "p90"], plan_rows))
     if args.plot:
         import matplotlib

@@ -12,30 +12,31 @@ position (mm) and orientation (deg), medians over all start states, for a grid o
 import argparse
 import time
 
-import cfjax  # noqa: F401  (sets XLA's CPU flags before JAX starts)
+import common
 import jax
 import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
 from cfjax import model, report
-from cfjax.contacts import mjx_contacts
+from cfjax.plant import Plant
+from cfjax.queries import mjx_contacts
 from cfjax.rotations import quat_angle
-from cfjax.scene import build_scene
-from cfjax.sim import Plant
+from cfjax.scene import PERIOD, build_scene
 
-H = 0.02
+H = PERIOD
 AHEAD = 10
+#: The K/D forms compared, as overrides of the scene's parameters (``model.Params.of``).
 GRID = [
-    ("literal (paper) K=0.55 D=0.15 Kv=0.5", model.Params(h=H, K_v=0.5, kappa=0.55, damping=0.15, scaling="literal")),
-    ("diagonal k=0.1375 d=0", model.Params(h=H, kappa=0.1375, damping=0.0, scaling="diagonal")),
-    ("diagonal k=0.3 d=0", model.Params(h=H, kappa=0.3, damping=0.0, scaling="diagonal")),
-    ("rowsum k=1 d=0", model.Params(h=H, kappa=1.0, damping=0.0)),
-    ("rowsum k=1 d=0.5", model.Params(h=H, kappa=1.0, damping=0.5)),
-    ("rowsum k=2 d=0", model.Params(h=H, kappa=2.0, damping=0.0)),
-    ("rowsum k=2 d=0.5", model.Params(h=H, kappa=2.0, damping=0.5)),
-    ("rowsum k=3 d=0", model.Params(h=H, kappa=3.0, damping=0.0)),
-    ("rowsum k=2 d=0 Kv=0.5", model.Params(h=H, K_v=0.5, kappa=2.0, damping=0.0)),
+    ("literal (paper) K=0.55 D=0.15 Kv=0.5", dict(K_v=0.5, kappa=0.55, damping=0.15, scaling="literal")),
+    ("diagonal k=0.1375 d=0", dict(kappa=0.1375, damping=0.0, scaling="diagonal")),
+    ("diagonal k=0.3 d=0", dict(kappa=0.3, damping=0.0, scaling="diagonal")),
+    ("rowsum k=1 d=0", dict(kappa=1.0, damping=0.0)),
+    ("rowsum k=1 d=0.5", dict(kappa=1.0, damping=0.5)),
+    ("rowsum k=2 d=0", dict(kappa=2.0, damping=0.0)),
+    ("rowsum k=2 d=0.5", dict(kappa=2.0, damping=0.5)),
+    ("rowsum k=3 d=0", dict(kappa=3.0, damping=0.0)),
+    ("rowsum k=2 d=0 Kv=0.5", dict(K_v=0.5, kappa=2.0, damping=0.0)),
 ]
 
 
@@ -89,8 +90,8 @@ def evaluate(scene, qpos, qvel, u):
 
     hold = errors(x0, target10)
     rows = [("baseline: object holds still", errors(x0, target1), hold, hold)]
-    for name, params in tqdm(GRID, desc=f"{scene.obj.name}: K/D grid", leave=False):
-        one, ten, ten_frozen = predict(params, x0, u_seq)
+    for name, kw in tqdm(GRID, desc=f"{scene.obj.name}: K/D grid", leave=False):
+        one, ten, ten_frozen = predict(model.Params.of(scene, **kw), x0, u_seq)
         rows.append((name, errors(one, target1), errors(ten, target10), errors(ten_frozen, target10)))
     return rows
 
@@ -104,8 +105,7 @@ def main():
     ap.add_argument("--json", default="benchmarks/out/validate_model.json")
     args = ap.parse_args()
     jax.config.update("jax_enable_x64", True)
-    info = report.machine()
-    print(report.describe(info))
+    info = common.header()
     rng = np.random.default_rng(args.seed)
     result = {"machine": info, "h": H, "ahead": AHEAD, "objects": {}}
     med = lambda e: f"{float(jnp.median(e[0])):.1f} / {float(jnp.median(e[1])):.1f}"

@@ -1,7 +1,15 @@
 """cfjax: the dynamic complementarity-free contact model and contact-implicit MPC, in JAX.
 
-Layout: ``scene`` (the FR3, tray and object in MuJoCo), ``contacts`` (φ̃, J̃ from MuJoCo or MJX),
-``model`` (eqs. 1–9), ``sim`` (MuJoCo as the plant).
+Layout, from the ground up:
+
+* the pure core, which imports no MuJoCo: ``rotations``, ``robot`` (the FR3's kinematics),
+  ``model`` (eqs. 1–9 and the ``Contacts`` type), ``contacts`` (the rows of J̃ and φ̃ from
+  geometry), ``tasks`` (eqs. 11–12), ``success`` (the criteria), ``optimizers``, ``mpc`` and
+  ``presets`` (a task and its planner per object);
+* the MuJoCo side: ``scene`` (the MJCF and the setup's constants), ``queries`` (contacts from
+  MuJoCo and MJX), ``plant`` (MuJoCo and MJX as the plant);
+* loops and faces: ``loop`` (the CPU closed loop), ``sweep`` (batched sweeps), ``observer`` and
+  ``controller`` (the MPC in a real loop), ``robustness``, ``render``, ``cli``.
 """
 
 import os

@@ -35,7 +35,8 @@ def _parser():
     sw.add_argument("--task", default="sliding", help="sliding | flipping | all")
     sw.add_argument("--objects", default=None, help="comma-separated (default: cube,duck,teapot; flipping: cube)")
     sw.add_argument("--targets", default=None, help="comma-separated (default: the task's targets)")
-    sw.add_argument("--trials", type=int, default=20, help="trials per row (seeds 0..N-1)")
+    sw.add_argument("--trials", type=int, default=20, help="trials per row (seeds S..S+N-1)")
+    sw.add_argument("--seed", type=int, default=0, help="seed S of each row's first trial")
     sw.add_argument("--steps", type=int, default=500)
     sw.add_argument("--backend", default="mjx", help="mjx | mujoco")
     sw.add_argument("--batch-size", type=int, default=None, help="most trials advanced at once (default: a whole row group)")
@@ -43,7 +44,7 @@ def _parser():
     sw.add_argument("--mjx-solver", default=None, metavar="ITER:LS",
                     help="caps on the MJX plant's Newton and line-search iterations (default: 10:10; the model's own: 100:50)")
     sw.add_argument("--one-at-a-time", action="store_true",
-                    help="mjx: compile and step the batches one after another (default: all at once, unless --batch-size)")
+                    help="mjx: compile and step the batches one after another (default: all at once)")
     sw.add_argument("--json", default=None)
     sw.add_argument("--plot", default=None, help="save success rates per row and the final errors (PNG)")
     return ap
@@ -52,12 +53,11 @@ def _parser():
 def run(args) -> dict:
     from tqdm import tqdm
 
-    from cfjax import checks, optimizers, render, report, tasks
-    from cfjax.evaluation import run_trial
-    from cfjax.mpc import make_mpc
+    from cfjax import checks, optimizers, presets, render, report
+    from cfjax.loop import run_trial
     from cfjax.scene import build_scene
 
-    checks.one_of("task", args.task, ("sliding", "flipping"))
+    checks.one_of("task", args.task, presets.TASKS)
     checks.one_of("optimizer", args.optimizer, optimizers.OPTIMIZERS)
     if args.trials <= 0 or args.steps <= 0:
         raise checks.InvalidInput(f"--trials and --steps must be > 0, got {args.trials} and {args.steps}")
@@ -66,9 +66,8 @@ def run(args) -> dict:
     if args.video and not render.available():
         raise checks.InvalidInput(f"--video: {render.UNAVAILABLE}")
     scene = build_scene(args.object, mass=args.mass)
-    task = tasks.by_name(args.task, scene, args.target)
-    target = args.target or ("z+90" if args.task == "sliding" else "x+90")
-    mpc = make_mpc(scene, args.task, args.optimizer)
+    target = args.target or presets.DEFAULT_TARGET[args.task]
+    task, mpc = presets.build(scene, args.task, target, args.optimizer)
     info = report.machine()
     print(report.describe(info))
 
@@ -76,7 +75,7 @@ def run(args) -> dict:
     bar = tqdm(range(args.trials), desc=f"{args.task} {scene.obj.name} {target}", unit="trial")
     for i in bar:
         recorder = render.Recorder(scene) if (args.video and i == 0) else None
-        trial = run_trial(scene, task, mpc, seed=args.seed + i, steps=args.steps, record=recorder)
+        trial = run_trial(scene, task, mpc, seed=args.seed + i, steps=args.steps, hooks=[recorder] if recorder else ())
         if recorder:
             recorder.save(args.video)
         results.append(trial)
@@ -103,7 +102,7 @@ def run(args) -> dict:
     print(f"success {100 * out['success_rate']:.1f} % (strict {100 * out['success_rate_strict']:.1f} %), "
           f"plan {out['mpc_ms']['median']:.2f} ms median [p10 {out['mpc_ms']['p10']:.2f}, p90 {out['mpc_ms']['p90']:.2f}]")
     if args.plot:
-        _plot(results, args.plot, f"{args.task} {scene.obj.name} {target}", mpc.params.h)
+        _plot(results, args.plot, f"{args.task} {scene.obj.name} {target}", scene.period)
     if args.json:
         report.write_json(args.json, out)
         print(f"wrote {args.json}")
@@ -131,14 +130,14 @@ def _plot(results, path, title, h):
 def sweep(args) -> dict:
     from cfjax import report
     from cfjax import sweep as engine
-    from cfjax.evaluation import TABLE_HEADERS, table_row
+    from cfjax.success import TABLE_HEADERS, table_row
 
     split = lambda v: None if v is None else [x for x in v.split(",") if x]
     info = report.machine()
     print(report.describe(info) + f" | {len(__import__('jax').devices())} device(s)")
     out = engine.run(args.task, split(args.objects), split(args.targets), args.trials, args.steps, args.backend,
                      args.batch_size, args.optimizer, solver_caps=_caps(args.mjx_solver),
-                     concurrent=False if args.one_at_a_time else None)
+                     concurrent=False if args.one_at_a_time else None, seed=args.seed)
     print(report.table(["task", "object", "target", *TABLE_HEADERS], [table_row((r["task"], r["object"], r["target"]), r) for r in out["rows"]]))
     print(f"{sum(r['trials'] for r in out['rows'])} trials x {args.steps} steps on {out['device']} ({args.backend}): "
           f"{out['wall_s']:.1f} s wall, of which compile {out['compile_s']:.1f} s and stepping {out['run_s']:.1f} s; "

@@ -3,29 +3,22 @@
 Driving a robot with it::
 
     ctrl = Controller(build_scene("cube"), "sliding", target="z+90")   # compiles here, not in the loop
-    while running:                                    # at the planning rate, 1 / ctrl.period (50 Hz)
+    while running:                                    # every ctrl.period (20 ms)
         obs = Observation(t=clock(), q=q, dq=dq,      # joint readings of this period
                           pose=latest_pose)           # (t_capture, position, quaternion) or None
         cmd = ctrl(obs)                               # ~3 ms on a laptop CPU
         robot.send_joint_velocity(cmd.u)              # hold it until the next period
 
 Poses may come slower than the controller plans (a 40 Hz camera) and late (latency): give each its
-capture time. The controller keeps an estimate of the object's state and, every period, steps it
-with the command it sent through a predictor (what the tray does to the object between poses,
-velocity included): MuJoCo's physics of the scene (``predictor="mujoco"``, the default: the
-camera's latency is replayed with the simulator's accuracy, ~0.14 ms a period) or the CF model
-(``"cf"``: the planner's own model, but its 40–60 ms predictions of the duck are off by ~3°,
-which the velocity estimate then amplifies). A new pose corrects the estimate where it was at the
-pose's capture time: the position and orientation by ``gain`` of the difference, the velocity by
-``velocity_gain`` of the difference per second since the last pose; the correction is carried
-forward to now. A pose older than ``pose_timeout`` stops the robot (zero command) until a fresh
-one comes.
+capture time. The :class:`cfjax.observer.Observer` keeps an estimate of the object's state between
+poses; a pose older than ``pose_timeout`` stops the robot (zero command) until a fresh one comes.
 
 Bad input never reaches the planner. The command is zero, ``cmd.ok`` is False and ``cmd.reason``
 names the problem, and the controller's memory (warm start, pose history, clock) is left as it was
 for: a non-finite value, joint positions outside the FR3's limits, a time going backwards, a
 quaternion whose norm is off by more than ``quat_tol``. A quaternion within ``quat_tol`` is
 renormalised and counted in ``renormalised``. A failed optimisation also gives a zero command.
+The command is always within the FR3's joint-velocity limits.
 """
 
 import dataclasses
@@ -35,12 +28,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cfjax import checks, model, robot, tasks
-from cfjax.contacts import MujocoContacts
-from cfjax.mpc import make_mpc
-from cfjax.rotations import axis_angle, quat_angle, quat_conj, quat_mul, quat_to_mat
+from cfjax import model, presets, robot
+from cfjax.observer import Observer
+from cfjax.queries import MujocoContacts
 from cfjax.scene import Scene
-from cfjax.sim import Plant
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,25 +72,20 @@ class Controller:
       scene: the scene (object, tray, arm). task: ``"sliding"`` or ``"flipping"``.
       target: the task's target (a name in ``cfjax.tasks.TARGETS`` or a quaternion).
       optimizer: ``"hybrid"``, ``"mppi"`` or ``"gradient"``. seed: the sampler's PRNG seed.
-      predictor: ``"mujoco"`` or ``"cf"``, the model that steps the estimate between poses.
-      pose_timeout: stop when the pose is older than this (s). gain, velocity_gain: the observer's
-        corrections (see above; 1 trusts the camera fully). jump: (m, rad) a pose further than this
-        from the estimate restarts the estimate there at rest (a knock, or the tracker
-        re-acquiring). quat_tol: the largest |‖q‖ − 1| renormalised rather than refused.
-      mpc_options: passed to :func:`cfjax.mpc.make_mpc` (horizon, optimizer settings, ...).
+      predictor, gain, velocity_gain, jump: the observer's (:class:`cfjax.observer.Observer`).
+      pose_timeout: stop when the pose is older than this (s). quat_tol: the largest |‖q‖ − 1|
+        renormalised rather than refused.
+      planner: overrides of the preset's planner (``cfjax.presets.PlannerPreset`` fields).
     """
 
     def __init__(self, scene: Scene, task: str = "sliding", target=None, optimizer: str = "hybrid", seed: int = 0,
                  predictor: str = "mujoco", pose_timeout: float = 0.25, gain: float = 1.0, velocity_gain: float = 0.5,
-                 jump=(0.03, 0.5), quat_tol: float = 0.05, **mpc_options):
-        self.scene, self.task_name = scene, task
-        self.mpc = make_mpc(scene, task, optimizer, **mpc_options)
-        self.period = self.mpc.params.h
-        self.pose_timeout, self.gain, self.velocity_gain, self.quat_tol = pose_timeout, gain, velocity_gain, quat_tol
-        self.jump = jump
-        self.predictor = checks.one_of("predictor", predictor, ("mujoco", "cf"))
-        self._cf_step = jax.jit(model.step)
-        self._sim = Plant(scene)
+                 jump=(0.03, 0.5), quat_tol: float = 0.05, **planner):
+        self.scene, self.preset = scene, presets.get(task, scene.obj.name)
+        self.mpc = self.preset.mpc(scene, optimizer, **planner)
+        self.period = scene.period
+        self.pose_timeout, self.quat_tol = pose_timeout, quat_tol
+        self.observer = Observer(scene, self.mpc.params, self.mpc.body, predictor, gain, velocity_gain, jump)
         self.limit = np.asarray(self.mpc.limit)
         self._query = MujocoContacts(scene)
         self.renormalised = 0
@@ -108,16 +94,15 @@ class Controller:
 
     def reset(self, target=None, seed: int = 0):
         """Start over (a new target, a fresh warm start); forgets the poses and the clock."""
-        self.task = tasks.by_name(self.task_name, self.scene, target)
+        self.task = self.preset.task(self.scene, target)
         self._plan_state = self.mpc.init(jax.random.PRNGKey(seed))
         self._t = -np.inf
-        self._pose_t = None  # capture time of the last pose used
-        self._buf = []  # (t, State estimate, contacts there, command sent) of the last calls
+        self.observer.reset()
 
     @property
     def estimate(self) -> model.State | None:
         """The state the last plan started from (the observer's estimate), or None."""
-        return self._buf[-1][1] if self._buf else None
+        return self.observer.estimate
 
     def _warm_up(self):
         """Compile the planner now, so that the first call in the loop is as fast as the others."""
@@ -132,29 +117,27 @@ class Controller:
         except ValueError as e:
             return Command(np.zeros(7), False, f"observation refused: {e}")
         self._t = obs.t
-        latest = max([tp for tp in (self._pose_t, None if pose is None else pose[0]) if tp is not None], default=None)
+        pose_t = self.observer.pose_t
+        latest = max([tp for tp in (pose_t, None if pose is None else pose[0]) if tp is not None], default=None)
         age = np.nan if latest is None else obs.t - latest
         if age > self.pose_timeout:
-            self._buf = []  # start again from the next pose
+            self.observer.forget()  # start again from the next pose
             return Command(np.zeros(7), False, f"object pose is {age:.3f} s old (pose_timeout {self.pose_timeout} s)", pose_age=age)
-        x = self._observe(obs.t, q, dq, pose)
+        x = self.observer(obs.t, q, dq, pose)
         if x is None:
             return Command(np.zeros(7), False, "no object pose yet")
-        age = obs.t - self._pose_t
+        age = obs.t - self.observer.pose_t
         contacts = self._query(np.asarray(x.qpos()))
         u, ps, info = self.mpc.plan(self._plan_state, x, contacts, self.task)
         u, ok, cost = np.asarray(u), bool(info["ok"]), float(info["cost"])
         ms = 1000 * (time.perf_counter() - t0)
         if not ok or not np.all(np.isfinite(u)):
-            self._remember(obs.t, x, contacts, np.zeros(7))
+            self.observer.remember(obs.t, x, contacts, np.zeros(7))
             return Command(np.zeros(7), False, "the optimizer failed (non-finite cost or plan)", cost, ms, age)
         self._plan_state = ps
-        u = np.clip(u, -self.limit, self.limit)
-        self._remember(obs.t, x, contacts, u)
+        u = np.clip(u, -self.limit, self.limit)  # the robot's boundary: never a command past the limits
+        self.observer.remember(obs.t, x, contacts, u)
         return Command(u, True, "", cost, ms, age)
-
-    def _remember(self, t, x, contacts, u):
-        self._buf = (self._buf + [(t, x, contacts, u)])[-10:]
 
     def _check(self, obs: Observation):
         """Validated (q, dq, pose); raises ValueError naming the bad value."""
@@ -184,75 +167,3 @@ class Controller:
         if abs(n - 1.0) > 1e-9:
             self.renormalised += 1
         return q, dq, (tp, p, quat / n)
-
-    def _observe(self, t, q, dq, pose) -> model.State | None:
-        """The state estimate at time ``t``.
-
-        The estimates of the last calls are kept with the contacts and commands of those calls.
-        The newest is stepped through the predictor to ``t``; a new pose corrects the estimate of
-        the call nearest its capture time (position and orientation by ``gain`` of the difference,
-        velocity by ``velocity_gain`` of it per second since the previous pose), and the predictor
-        replays the commands sent since then.
-        """
-        new = pose is not None and (self._pose_t is None or pose[0] > self._pose_t)
-        if not self._buf or not 0.0 < t - self._buf[-1][0] < 5 * self.period:  # (re)start from a pose
-            self._buf = []
-            if not new:
-                return None
-            self._pose_t = pose[0]
-            return model.State(q_o=jnp.asarray(np.r_[pose[1], pose[2]]), v_o=jnp.zeros(6), q_r=jnp.asarray(q), v_r=jnp.asarray(dq))
-        if not new:
-            return self._replay(len(self._buf) - 1, self._buf[-1][1], t, q, dq)
-        if self._jumped(pose):  # knocked or re-acquired: a new start, not a correction
-            self._buf = []
-            return self._observe(t, q, dq, pose)
-        tp = pose[0]
-        i = min(range(len(self._buf) + 1), key=lambda j: abs((self._buf[j][0] if j < len(self._buf) else t) - tp))
-        if i == len(self._buf):  # captured now: correct the prediction for now
-            x = self._correct(self._replay(i - 1, self._buf[-1][1], t, q, dq), pose)
-        else:  # captured earlier: correct the estimate then, and replay the commands since
-            self._buf[i] = (self._buf[i][0], self._correct(self._buf[i][1], pose), *self._buf[i][2:])
-            x = self._replay(i, self._buf[i][1], t, q, dq)
-        self._pose_t = tp
-        return x
-
-    def _jumped(self, pose) -> bool:
-        """Whether ``pose`` is further than ``jump`` (m, rad) from the estimate at its capture time."""
-        tp, p_m, q_m = pose
-        x = min(self._buf, key=lambda e: abs(e[0] - tp))[1]
-        angle = float(quat_angle(jnp.asarray(q_m), x.q_o[3:]))
-        return bool(np.linalg.norm(p_m - np.asarray(x.q_o[:3])) > self.jump[0] or angle > self.jump[1])
-
-    def _correct(self, x: model.State, pose) -> model.State:
-        tp, p_m, q_m = pose
-        e_p = p_m - np.asarray(x.q_o[:3])
-        dq = np.asarray(quat_mul(jnp.asarray(q_m), quat_conj(x.q_o[3:])))
-        e_r = 2 * np.sign(dq[0] or 1.0) * dq[1:]  # world-frame rotation vector (small angles)
-        quat = quat_mul(axis_angle(e_r + 1e-12, self.gain * np.linalg.norm(e_r)), x.q_o[3:])
-        R = np.asarray(quat_to_mat(quat))
-        dv = self.velocity_gain * np.r_[e_p, R.T @ e_r] / max(tp - self._pose_t, self.period)
-        return x.replace(q_o=jnp.concatenate([x.q_o[:3] + self.gain * e_p, quat / jnp.linalg.norm(quat)]), v_o=x.v_o + dv)
-
-    def _predict(self, x: model.State, u, contacts) -> model.State:
-        """``x`` one period later under command ``u``."""
-        if self.predictor == "cf":
-            return self._cf_step(self.mpc.params, self.mpc.body, x, jnp.asarray(u), contacts)
-        self._sim.reset(np.asarray(x.qpos()), np.asarray(x.qvel()))
-        self._sim.step(u, self.period)
-        return jax.tree.map(jnp.asarray, self._sim.state())  # JAX's dtypes, so the planner never recompiles
-
-    def _replay(self, k, x, t, q, dq) -> model.State:
-        """Step estimate ``x`` of call ``k`` to time ``t`` with the commands sent since, refreshing
-        the kept estimates on the way; the joints are those read at each call (``q``, ``dq`` now)."""
-        for j in range(k, len(self._buf)):
-            t_j, _, c_j, u_j = self._buf[j]
-            last = j + 1 == len(self._buf)
-            t_next = t if last else self._buf[j + 1][0]
-            for _ in range(max(1, round((t_next - t_j) / self.period))):
-                x = self._predict(x, u_j, c_j)
-            if last:
-                x = x.replace(q_r=jnp.asarray(q), v_r=jnp.asarray(dq))
-            else:
-                x = x.replace(q_r=self._buf[j + 1][1].q_r, v_r=self._buf[j + 1][1].v_r)
-                self._buf[j + 1] = (t_next, x, *self._buf[j + 1][2:])
-        return x

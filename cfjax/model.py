@@ -25,12 +25,41 @@ import jax.numpy as jnp
 
 from cfjax import checks
 from cfjax._pytree import pytree_dataclass, static
-from cfjax.contacts import Contacts
 from cfjax.rotations import quat_integrate
-from cfjax.scene import KV
 
 GRAVITY = (0.0, 0.0, -9.81)
 SCALINGS = ("rowsum", "diagonal", "literal")
+#: Velocity dimension: the object's 6, the arm's 7.
+NV = 13
+#: φ̃ of a padding row (m): far enough that it never acts.
+PAD_DIST = 1.0
+
+
+@pytree_dataclass
+class Contacts:
+    """Padded contact description (a pytree; batch it with vmap), made by ``cfjax.contacts``.
+
+    Attributes:
+      phi: (n_contacts * n_d,) φ̃: signed distance of each row's contact (m); padding rows
+        :data:`PAD_DIST`.
+      J: (n_contacts * n_d, 13) J̃ over [v_o, v_r]; zero for padding.
+      normal: (n_contacts, 13) normal Jacobian J_n of each contact (zero for padding).
+      active: (n_contacts,) whether a slot holds a real contact.
+      n_found: contacts found within the margin (may exceed n_contacts).
+      n_d: cone faces per contact.
+    """
+
+    phi: jax.Array
+    J: jax.Array
+    normal: jax.Array
+    active: jax.Array
+    n_found: jax.Array
+    n_d: int = static(4)
+
+    @property
+    def n_dropped(self):
+        """Contacts found but not kept (beyond the padded size)."""
+        return jnp.maximum(self.n_found - self.active.shape[-1], 0)
 
 
 @pytree_dataclass
@@ -38,9 +67,9 @@ class Params:
     """Model parameters.
 
     Attributes:
-      h: time step (s).
-      K_v: joint velocity-impedance gain of eq. (1), N m s/rad (scalar: times I). The default
-        is the plant's velocity-actuator gains: with h K_v ≫ the arm's inertia, eq. (1) is the
+      h: time step (s), the scene's control period (:meth:`of`).
+      K_v: joint velocity-impedance gain of eq. (1), N m s/rad (scalar: times I); :meth:`of`
+        takes the plant's velocity-actuator gains: with h K_v ≫ the arm's inertia, eq. (1) is the
         quasi-static response of that controller. (The paper's 0.5 makes the arm yield ~1 rad/s
         under a 0.1 kg object here.)
       kappa: stiffness κ (dimensionless unless ``scaling="literal"``).
@@ -49,12 +78,17 @@ class Params:
       scaling: how K and D are built, one of :data:`SCALINGS`.
     """
 
-    h: float = 0.02
-    K_v: tuple = tuple(KV)
+    h: float
+    K_v: tuple
     kappa: float = 2.0
     damping: float = 0.0
     smoothing: float | None = static(None)
     scaling: str = static("rowsum")
+
+    @staticmethod
+    def of(scene, **kw) -> "Params":
+        """The parameters for ``scene``: its control period and its arm's gains; ``kw`` override."""
+        return Params(**({"h": scene.period, "K_v": tuple(scene.kv)} | kw))
 
 
 @pytree_dataclass

@@ -1,16 +1,19 @@
 """Optimizers over command sequences, in the style of optax: ``init`` and ``update`` over pytrees.
 
-Each optimizer is a pair of pure functions. ``init(key, horizon) -> PlanState``;
-``update(state, problem) -> (state, cost)`` improves ``state.plan`` (H, 7) for ``problem`` and
-carries the PRNG key, so a plan is a pure function of its inputs and jit-compiles once.
+Each optimizer is a pair of pure functions with a state type of its own:
+``init(key, horizon) -> state``; ``update(state, problem) -> (state, cost)`` improves
+``state.plan`` (H, 7) for ``problem``. Every state has a ``plan`` and ``with_plan(plan)``, which
+is how the planner warm-starts it; whatever else it carries (a PRNG key, Adam's moments) stays
+between calls, so a plan is a pure function of its inputs and jit-compiles once.
 
 * :func:`mppi`: sampling (model predictive path integral), rollouts in parallel with ``vmap``;
 * :func:`gradient`: gradient descent through the smooth model with an optax optimizer;
-* :func:`hybrid`: sampling to find the basin, then gradient steps to refine it.
+* :func:`hybrid`: sampling to find the basin, then gradient steps to refine it;
+* :func:`multistart`: any of them from several starts at once, the best kept.
 """
 
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -21,14 +24,9 @@ from cfjax import checks
 from cfjax._pytree import pytree_dataclass
 
 OPTIMIZERS = ("mppi", "gradient", "hybrid")
-
-
-@pytree_dataclass
-class PlanState:
-    """plan: (H, 7) joint-velocity commands (rad/s); key: the PRNG key."""
-
-    plan: jax.Array
-    key: jax.Array
+#: Per-joint sampling std (rad/s): small on the arm's joints, large on joint 7, which turns the
+#: tray in its plane (the sliding and twisting motions).
+NOISE = (0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.6)
 
 
 class Problem(NamedTuple):
@@ -48,13 +46,56 @@ class Optimizer(NamedTuple):
     update: Callable
 
 
-def _init(key, horizon, n_u=7):
-    return PlanState(plan=jnp.zeros((horizon, n_u)), key=key)
+@pytree_dataclass
+class MPPIState:
+    """plan: (H, 7) joint-velocity commands (rad/s); key: the sampler's PRNG key."""
+
+    plan: jax.Array
+    key: jax.Array
+
+    def with_plan(self, plan) -> "MPPIState":
+        return self.replace(plan=plan)
 
 
-#: Per-joint sampling std (rad/s): small on the arm's joints, large on joint 7, which turns the
-#: tray in its plane (the sliding and twisting motions).
-NOISE = (0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.6)
+@pytree_dataclass
+class GradientState:
+    """plan: (H, 7) commands (rad/s); opt_state: the optax optimizer's state (Adam's moments)."""
+
+    plan: jax.Array
+    opt_state: Any
+
+    def with_plan(self, plan) -> "GradientState":
+        return self.replace(plan=plan)
+
+
+@pytree_dataclass
+class HybridState:
+    """The sampler's state and the refiner's; both hold the same plan."""
+
+    sampler: Any
+    refiner: Any
+
+    @property
+    def plan(self):
+        return self.sampler.plan
+
+    def with_plan(self, plan) -> "HybridState":
+        return HybridState(self.sampler.with_plan(plan), self.refiner.with_plan(plan))
+
+
+@pytree_dataclass
+class MultistartState:
+    """The inner optimizer's state (its plan the best so far) and the key of the perturbed starts."""
+
+    inner: Any
+    key: jax.Array
+
+    @property
+    def plan(self):
+        return self.inner.plan
+
+    def with_plan(self, plan) -> "MultistartState":
+        return self.replace(inner=self.inner.with_plan(plan))
 
 
 def mppi(n_samples: int = 256, n_iters: int = 2, noise=NOISE, temperature: float = 0.3, knots: int | None = None) -> Optimizer:
@@ -74,7 +115,10 @@ def mppi(n_samples: int = 256, n_iters: int = 2, noise=NOISE, temperature: float
         frac = (at - lo)[None, :, None]
         return xi[:, lo] * (1 - frac) + xi[:, lo + 1] * frac
 
-    def update(state: PlanState, problem: Problem):
+    def init(key, horizon, n_u=7):
+        return MPPIState(plan=jnp.zeros((horizon, n_u)), key=key)
+
+    def update(state: MPPIState, problem: Problem):
         def iteration(plan, key):
             eps = perturbations(key, plan.shape[0])
             if problem.basis is not None:
@@ -90,16 +134,23 @@ def mppi(n_samples: int = 256, n_iters: int = 2, noise=NOISE, temperature: float
 
         key, *keys = jax.random.split(state.key, n_iters + 1)
         plan, _ = jax.lax.scan(iteration, state.plan, jnp.stack(keys))
-        return PlanState(plan=plan, key=key), problem.cost(plan)
+        return MPPIState(plan=plan, key=key), problem.cost(plan)
 
-    return Optimizer(_init, update)
+    return Optimizer(init, update)
 
 
-def gradient(n_steps: int = 10, optimizer: optax.GradientTransformation | None = None) -> Optimizer:
-    """Gradient descent on ``problem.smooth_cost`` (default optax.adam(0.05)), clipped to the limits."""
+def gradient(n_steps: int = 10, optimizer: optax.GradientTransformation | None = None,
+             keep_moments: bool = False) -> Optimizer:
+    """Gradient descent on ``problem.smooth_cost`` (default optax.adam(0.05)), clipped to the
+    limits. ``keep_moments``: carry the optax state (Adam's moments) from one update to the next
+    (a receding horizon's problems are alike); by default each update starts it afresh."""
     opt = optimizer or optax.adam(0.05)
 
-    def update(state: PlanState, problem: Problem):
+    def init(key, horizon, n_u=7):
+        plan = jnp.zeros((horizon, n_u))
+        return GradientState(plan=plan, opt_state=opt.init(plan))
+
+    def update(state: GradientState, problem: Problem):
         def step(carry, _):
             plan, opt_state = carry
             g = jax.grad(problem.smooth_cost)(plan)
@@ -108,10 +159,11 @@ def gradient(n_steps: int = 10, optimizer: optax.GradientTransformation | None =
             plan = jnp.clip(optax.apply_updates(plan, updates), -problem.limit, problem.limit)
             return (plan, opt_state), None
 
-        (plan, _), _ = jax.lax.scan(step, (state.plan, opt.init(state.plan)), None, length=n_steps)
-        return state.replace(plan=plan), problem.cost(plan)
+        start = state.opt_state if keep_moments else opt.init(state.plan)
+        (plan, opt_state), _ = jax.lax.scan(step, (state.plan, start), None, length=n_steps)
+        return GradientState(plan=plan, opt_state=opt_state), problem.cost(plan)
 
-    return Optimizer(_init, update)
+    return Optimizer(init, update)
 
 
 def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None) -> Optimizer:
@@ -119,14 +171,17 @@ def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None) -
     sampler = sampler or mppi()
     refiner = refiner or gradient(n_steps=3)
 
-    def update(state: PlanState, problem: Problem):
-        state, c_sampled = sampler.update(state, problem)
-        refined, c_refined = refiner.update(state, problem)
-        better = c_refined < c_sampled
-        plan = jnp.where(better, refined.plan, state.plan)
-        return state.replace(plan=plan), jnp.minimum(c_refined, c_sampled)
+    def init(key, horizon):
+        return HybridState(sampler.init(key, horizon), refiner.init(key, horizon))
 
-    return Optimizer(_init, update)
+    def update(state: HybridState, problem: Problem):
+        sampled, c_sampled = sampler.update(state.sampler, problem)
+        refined, c_refined = refiner.update(state.refiner.with_plan(sampled.plan), problem)
+        better = c_refined < c_sampled
+        plan = jnp.where(better, refined.plan, sampled.plan)
+        return HybridState(sampled.with_plan(plan), refined.with_plan(plan)), jnp.minimum(c_refined, c_sampled)
+
+    return Optimizer(init, update)
 
 
 def multistart(inner: Optimizer, n_starts: int = 8, spread: float = 0.6) -> Optimizer:
@@ -134,15 +189,20 @@ def multistart(inner: Optimizer, n_starts: int = 8, spread: float = 0.6) -> Opti
     perturbed by N(0, spread²) rad/s (clipped to the limits); keeps the plan of least exact cost.
     For non-convex problems where one descent stops in a poorer local minimum."""
 
-    def update(state: PlanState, problem: Problem):
-        key, sub = jax.random.split(state.key)
-        noise = spread * jax.random.normal(sub, (n_starts - 1, *state.plan.shape))
-        starts = jnp.concatenate([state.plan[None], jnp.clip(state.plan + noise, -problem.limit, problem.limit)])
-        runs, costs = jax.vmap(lambda p: inner.update(state.replace(plan=p), problem))(starts)
-        best = jnp.argmin(jnp.where(jnp.isfinite(costs), costs, jnp.inf))
-        return state.replace(plan=runs.plan[best], key=key), costs[best]
+    def init(key, horizon):
+        key, sub = jax.random.split(key)
+        return MultistartState(inner.init(sub, horizon), key)
 
-    return Optimizer(_init, update)
+    def update(state: MultistartState, problem: Problem):
+        key, sub = jax.random.split(state.key)
+        plan = state.inner.plan
+        noise = spread * jax.random.normal(sub, (n_starts - 1, *plan.shape))
+        starts = jnp.concatenate([plan[None], jnp.clip(plan + noise, -problem.limit, problem.limit)])
+        runs, costs = jax.vmap(lambda p: inner.update(state.inner.with_plan(p), problem))(starts)
+        best = jnp.argmin(jnp.where(jnp.isfinite(costs), costs, jnp.inf))
+        return MultistartState(jax.tree.map(lambda a: a[best], runs), key), costs[best]
+
+    return Optimizer(init, update)
 
 
 def by_name(name: str, **sampling) -> Optimizer:

@@ -19,7 +19,7 @@ def available() -> bool:
 class Recorder:
     """Offscreen frames of a trial (every ``every``-th control step), saved as an animated GIF.
 
-    Pass it as ``record`` to :func:`cfjax.evaluation.run_trial`; then :meth:`save`.
+    Pass it as a hook to :func:`cfjax.loop.run_trial` (it renders the first plant); then :meth:`save`.
     """
 
     def __init__(self, scene, every=3):
@@ -31,9 +31,9 @@ class Recorder:
         self.camera.distance, self.camera.azimuth, self.camera.elevation = 0.75, -60.0, -35.0
         self.every, self.k, self.frames = every, 0, []
 
-    def __call__(self, plant):
+    def __call__(self, plants):
         if self.k % self.every == 0:
-            self.renderer.update_scene(plant.data, camera=self.camera)
+            self.renderer.update_scene(plants[0].data, camera=self.camera)
             self.frames.append(self.renderer.render().copy())
         self.k += 1
 

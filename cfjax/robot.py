@@ -1,9 +1,11 @@
 """The Franka Research 3: kinematics from Franka's published (modified) DH parameters, limits, MJCF.
 
-The chain is exact (the controller's Jacobians come from it); link inertias are plausible
+The chain is exact (the planner's Jacobians come from it); link inertias are plausible
 approximations and the geometry is primitive, for looks only (the arm collides with nothing).
+Everything here is numpy or jax.numpy: the MuJoCo side only places the chain in its world.
 """
 
+import jax.numpy as jnp
 import numpy as np
 
 #: Modified (Craig) DH rows (a_{i-1} [m], d_i [m], alpha_{i-1} [rad]) of joints 1..7.
@@ -25,6 +27,8 @@ Q_MAX = np.array([2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159])
 DQ_MAX = np.array([2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26])
 #: Joint torque limits (N m).
 TAU_MAX = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
+#: Velocity-actuator gains (N m s/rad) of the arm's impedance controller.
+KV = np.array([300.0, 300.0, 300.0, 300.0, 60.0, 60.0, 60.0])
 #: Approximate link masses (kg).
 LINK_MASS = (2.74, 2.74, 2.38, 2.38, 2.74, 1.55, 0.54)
 #: The paper's start configuration (rad): the tray is level there.
@@ -56,6 +60,24 @@ def joint_axes(q, xp=np):
 def flange_pose(q, xp=np) -> np.ndarray:
     """(4, 4) pose of the flange in the base frame at joint angles ``q`` (7,)."""
     return joint_axes(q, xp)[2]
+
+
+def tray_kinematics(base, flange_to_tray):
+    """A pure ``kin(q) -> (T (4, 4), jacp (3, 7), jacr (3, 7))``: the tray's pose in the world at
+    joint angles ``q`` (7,), the linear velocity Jacobian of its origin and its angular one.
+
+    ``base`` (4, 4) is the arm's base in the world; ``flange_to_tray`` (4, 4) the tray in the
+    flange's frame (``cfjax.scene.Scene.mount``).
+    """
+    W, F = jnp.asarray(base), jnp.asarray(flange_to_tray)
+
+    def kin(q):
+        z, o, flange = joint_axes(q, jnp)
+        T = W @ flange @ F
+        z, o = z @ W[:3, :3].T, o @ W[:3, :3].T + W[:3, 3]
+        return T, jnp.cross(z, T[:3, 3] - o).T, z.T  # revolute joints: ω_k = z_k
+
+    return kin
 
 
 def _fmt(v):

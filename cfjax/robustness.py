@@ -10,11 +10,11 @@ import dataclasses
 
 import numpy as np
 
+from cfjax import loop
 from cfjax.controller import Controller, Observation
-from cfjax.evaluation import Tracker, initial_qpos, outcome, track
+from cfjax.plant import Plant
 from cfjax.rotations import axis_angle, quat_mul
 from cfjax.scene import Scene
-from cfjax.sim import Plant
 
 
 @dataclasses.dataclass
@@ -74,32 +74,35 @@ def mismatched(scene: Scene, friction=1.0, mass=1.0, inertia=1.0) -> Scene:
     return dataclasses.replace(scene, plant=m)
 
 
-def observation(plant: Plant, camera: Camera, t) -> Observation:
-    """What the controller sees at time ``t``: the plant's joint readings and the camera's latest pose."""
-    qpos, qvel = plant.qpos, plant.qvel
-    camera.capture(t, qpos[7:10], qpos[10:14])
-    return Observation(t=t, q=qpos[:7], dq=qvel[:7], pose=camera.latest(t))
+class BehindCamera:
+    """The controller as a :func:`cfjax.loop.run` policy (one plant): at step k (time k times the
+    period) it sees the plant's joint readings and the camera's latest pose. ``refused`` counts
+    its zero commands, ``plan_ms`` the planning times of the others."""
+
+    def __init__(self, controller: Controller, camera: Camera, start: int = 0):
+        self.controller, self.camera, self.start = controller, camera, start
+        self.refused, self.plan_ms = 0, []
+
+    def __call__(self, k, qpos, qvel):
+        t = (self.start + k) * self.controller.period
+        self.camera.capture(t, qpos[0, 7:10], qpos[0, 10:14])
+        cmd = self.controller(Observation(t=t, q=qpos[0, :7], dq=qvel[0, :7], pose=self.camera.latest(t)))
+        self.refused += not cmd.ok
+        if cmd.ok:
+            self.plan_ms.append(cmd.plan_ms)
+        return cmd.u[None]
 
 
 def run_trial(scene: Scene, controller: Controller, camera: Camera, target, seed=0, steps=500, plant_scene=None) -> dict:
     """One trial of the paper's protocol with the controller behind ``camera``; the success
     bookkeeping sees the true state. ``plant_scene`` (default ``scene``) may differ from the model."""
     plant = Plant(plant_scene or scene)
-    plant.reset(initial_qpos(scene, np.random.default_rng(seed)))
+    plant.reset(scene.start_qpos(seed))
     controller.reset(target, seed)
     camera.reset(seed)
-    tr, ms, refused = Tracker.new(), [], 0
-    for k in range(steps):
-        t = k * controller.period
-        tr = track(tr, k, controller.task, plant.state(), scene.tray_top)
-        if bool(tr.done):
-            break
-        cmd = controller(observation(plant, camera, t))
-        refused += not cmd.ok
-        if cmd.ok:
-            ms.append(cmd.plan_ms)
-        plant.step(cmd.u, controller.period)
-    return outcome(tr) | {"plan_ms": ms, "zero_commands": refused}
+    policy = BehindCamera(controller, camera)
+    r = loop.run(scene, [plant], policy, loop.stack([controller.task]), steps)
+    return r.outcomes[0] | {"plan_ms": policy.plan_ms, "zero_commands": policy.refused}
 
 
 def random_pose_on_tray(scene: Scene, rng, offset=0.04):
@@ -128,37 +131,24 @@ def perturbation_run(scene: Scene, controller: Controller, camera: Camera, kind=
     camera.reset(seed)
     h, n = controller.period, round(duration / controller.period)
     per = round(every / h)
-    cost, events, tr, start = np.zeros(n), [], Tracker.new(), 0
-    for k in range(n):
-        if k % per == 0:
-            if k > 0:
-                events.append(_event(tr, h))
-            qpos, qvel = plant.qpos, plant.qvel
-            if int(tr.status) != 0:  # lost: restart the setup
-                qpos, qvel = scene.initial_qpos(), np.zeros_like(qvel)
-            if kind == "knock" or int(tr.status) != 0:
-                qpos[7:10], qpos[10:14] = random_pose_on_tray(scene, rng)
-                qvel[7:] = 0.0
-            if kind == "push" and int(tr.status) == 0:
-                a = rng.uniform(0, 2 * np.pi)
-                qvel[7:9] += rng.uniform(0.2, 0.4) * np.array([np.cos(a), np.sin(a)])
-                qvel[12] += rng.uniform(-4.0, 4.0)
-            plant.reset(qpos, qvel)
-            tr, start = Tracker.new(), k
-        x = plant.state()
-        cost[k] = float(controller.task.running_cost(x, np.zeros(7)))
-        tr = track(tr, k - start, controller.task, x, scene.tray_top)
-        cmd = controller(observation(plant, camera, k * h))
-        plant.step(cmd.u, h)
-        if progress:
-            progress(1)
-    events.append(_event(tr, h))
-    return {"cost": cost, "h": h, "every": every, "kind": kind,
-            "events": [e | {"t": i * every} for i, e in enumerate(events)]}
-
-
-def _event(tr: Tracker, h):
-    """Outcome of the perturbation that started at step ``start``: recovered, seconds to recover."""
-    o = outcome(tr)
-    return {"recovered": bool(o["success"]), "recover_s": o["steps"] * h if o["success"] else None,
-            "reason": o["reason"]}
+    task, costs, events, lost = loop.stack([controller.task]), [], [], False
+    hooks = [lambda plants: progress(1)] if progress else []
+    for start in range(0, n, per):
+        qpos, qvel = plant.qpos, plant.qvel
+        if lost:  # restart the setup
+            qpos, qvel = scene.initial_qpos(), np.zeros_like(qvel)
+        if kind == "knock" or lost:
+            qpos[7:10], qpos[10:14] = random_pose_on_tray(scene, rng)
+            qvel[7:] = 0.0
+        if kind == "push" and not lost:
+            a = rng.uniform(0, 2 * np.pi)
+            qvel[7:9] += rng.uniform(0.2, 0.4) * np.array([np.cos(a), np.sin(a)])
+            qvel[12] += rng.uniform(-4.0, 4.0)
+        plant.reset(qpos, qvel)
+        r = loop.run(scene, [plant], BehindCamera(controller, camera, start), task, min(per, n - start), hooks, until_done=False)
+        costs.append(r.cost[:, 0])
+        o = r.outcomes[0]
+        lost = "fell" in o["reason"] or "non-finite" in o["reason"]
+        events.append({"recovered": bool(o["success"]), "recover_s": o["steps"] * h if o["success"] else None,
+                       "reason": o["reason"], "t": len(events) * every})
+    return {"cost": np.concatenate(costs), "h": h, "every": every, "kind": kind, "events": events}

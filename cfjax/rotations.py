@@ -1,4 +1,5 @@
-"""Quaternion helpers (w, x, y, z), written with jax.numpy so they trace and run on numpy input."""
+"""Rotations: quaternions (w, x, y, z) and small matrix helpers, written with jax.numpy so they
+trace and run on numpy input."""
 
 import jax.numpy as jnp
 
@@ -63,3 +64,25 @@ def quat_angle(q, q_ref):
     """Angle (rad) of the rotation between two unit quaternions."""
     c = jnp.clip(jnp.abs(jnp.sum(q * q_ref, axis=-1)), 0.0, 1.0)
     return 2.0 * jnp.arccos(c)
+
+
+def skew(r):
+    """(3, 3) cross-product matrix of r (3,): skew(r) @ v = r × v."""
+    return jnp.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+
+
+def small_matmul(a, b):
+    """a @ b for small matrices as a broadcast product: under vmap, XLA's CPU backend runs tiny
+    batched dots an order of magnitude slower than this."""
+    return (a[..., :, None] * b).sum(-2)
+
+
+def rodrigues(w):
+    """exp(skew(w)) (3, 3): the rotation by the rotation vector w (3,), smooth at w = 0."""
+    th2 = w @ w
+    th = jnp.sqrt(th2 + 1e-24)
+    small = th2 < 1e-12
+    a = jnp.where(small, 1.0 - th2 / 6, jnp.sin(th) / th)
+    b = jnp.where(small, 0.5 - th2 / 24, (1 - jnp.cos(th)) / (th2 + 1e-24))
+    K = skew(w)
+    return jnp.eye(3) + a * K + b * small_matmul(K, K)

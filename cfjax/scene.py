@@ -4,6 +4,9 @@ cfjax writes the MJCF itself; users pick an object by name (``cube``, ``duck``, 
 give a mesh path and a mass. The object's body frame is put at its centre of mass with its
 principal axes, so its mass matrix in MuJoCo's free-joint coordinates is the constant
 ``diag(m, m, m, I1, I2, I3)`` that the contact model uses.
+
+The :class:`Scene` is where the setup's physical constants live (friction, the tray's size, the
+arm's gains and mount, the control period): the planner and the contact queries read them there.
 """
 
 import dataclasses
@@ -15,6 +18,7 @@ import numpy as np
 
 from cfjax import robot
 from cfjax.checks import InvalidInput, positive
+from cfjax.rotations import axis_angle, quat_mul
 
 #: The paper's reference object position (m): the cube's centre when resting at the tray's centre.
 P_REF = np.array([0.1, 0.55, 0.623])
@@ -23,9 +27,10 @@ CUBE_SIDE = float(np.sqrt(6 * 2e-4 / 0.1))
 #: Tray side lengths (m) by default, and its thickness (m).
 TRAY_SIZE = (0.3, 0.3)
 TRAY_THICKNESS = 0.01
+#: Sliding friction of every surface (tray, floor, object).
 FRICTION = 0.6
-#: Velocity-actuator gains (N m s/rad) of the arm's impedance controller.
-KV = np.array([300.0, 300.0, 300.0, 300.0, 60.0, 60.0, 60.0])
+#: Control period (s): how long each joint-velocity command holds.
+PERIOD = 0.02
 #: Vertex cap of mesh collision hulls (MJX's convex collider slows with hull size).
 MAX_HULL_VERT = 32
 
@@ -105,6 +110,12 @@ class Scene:
       p_ref: (3,) object centre when resting upright at the tray's centre at ``q_ref`` (m).
       q_ref: (7,) the arm's start configuration (rad).
       tray_top: height of the tray's surface at ``q_ref`` (m).
+      vertices: (V, 3) the object's collision hull in its body frame (the box's 8 corners).
+      tray_half: (3,) the tray's half extents (m); its top face is at +z in its frame.
+      mount: ((4, 4) the arm's base in the world, (4, 4) the tray in the flange's frame), for
+        ``cfjax.robot.tray_kinematics``.
+      friction: μ of every surface. kv: (7,) the arm's velocity gains (N m s/rad).
+      period: the control period (s).
     """
 
     obj: ObjectSpec
@@ -115,6 +126,12 @@ class Scene:
     p_ref: np.ndarray
     q_ref: np.ndarray
     tray_top: float
+    vertices: np.ndarray
+    tray_half: np.ndarray
+    mount: tuple
+    friction: float = FRICTION
+    kv: np.ndarray = dataclasses.field(default_factory=lambda: robot.KV.copy())
+    period: float = PERIOD
 
     @property
     def object_body(self) -> int:
@@ -133,6 +150,15 @@ class Scene:
         p = self.p_ref if p is None else p
         quat = self.q_up if quat is None else quat
         return np.concatenate([self.q_ref, p, quat])
+
+    def start_qpos(self, seed: int, pos_noise=0.01, yaw_noise_deg=5.0) -> np.ndarray:
+        """(14,) the paper's start of trial ``seed``: upright at ``p_ref`` with uniform noise of
+        ``pos_noise`` (m) on the position (x, y) and of ``yaw_noise_deg`` on the yaw."""
+        rng = np.random.default_rng(seed)
+        p = self.p_ref + np.r_[rng.uniform(-pos_noise, pos_noise, 2), 0.0]
+        yaw = np.deg2rad(rng.uniform(-yaw_noise_deg, yaw_noise_deg))
+        quat = np.asarray(quat_mul(axis_angle([0, 0, 1.0], yaw), self.q_up))
+        return self.initial_qpos(p=p, quat=quat)
 
 
 def _tray_mount(tray_top: float) -> tuple[np.ndarray, np.ndarray]:
@@ -155,7 +181,7 @@ def _xml(obj: ObjectSpec, geom_pose=("0 0 0", "1 0 0 0"), tray_top: float = 0.5,
         f'<geom name="tray" type="box" size="{robot._fmt(half)}" mass="0.3" rgba="0.75 0.75 0.8 1" '
         f'contype="1" conaffinity="0" friction="{FRICTION} 0.005 0.0001"/></body>'
     )
-    world, act = robot.mjcf_chain(tray, KV)
+    world, act = robot.mjcf_chain(tray, robot.KV)
     return f"""
 <mujoco model="cfjax_on_palm">
   <compiler angle="radian" autolimits="true"/>
@@ -227,4 +253,26 @@ def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, as
     p_ref = np.array([P_REF[0], P_REF[1], tray_top + rest])
 
     plant = _compile(_xml(obj, geom_pose, tray_top, tray_size), obj.name)
-    return Scene(obj, plant, mass, inertia, q_up, p_ref, robot.Q_REF.copy(), float(tray_top))
+    tray_half = plant.geom_size[plant.geom("tray").id].copy()
+    return Scene(obj, plant, mass, inertia, q_up, p_ref, robot.Q_REF.copy(), float(tray_top),
+                 _object_vertices(plant), tray_half, _mount(plant, np.concatenate([robot.Q_REF, p_ref, q_up])))
+
+
+def _object_vertices(plant: mujoco.MjModel) -> np.ndarray:
+    """(V, 3) vertices of the object's collision hull in its body frame (the box's 8 corners)."""
+    g = plant.geom("object").id
+    if plant.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+        s = plant.geom_size[g]
+        return np.array([[x, y, z] for x in (-s[0], s[0]) for y in (-s[1], s[1]) for z in (-s[2], s[2])])
+    return hull_vertices(plant, plant.geom_dataid[g])
+
+
+def _mount(plant: mujoco.MjModel, qpos) -> tuple[np.ndarray, np.ndarray]:
+    """(the arm's base in the world, the tray in the flange's frame), both (4, 4), from MuJoCo's
+    kinematics at ``qpos``."""
+    d = mujoco.MjData(plant)
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(plant, d)
+    pose = lambda b: np.block([[d.xmat[b].reshape(3, 3), d.xpos[b][:, None]], [np.zeros((1, 3)), np.ones((1, 1))]])
+    flange = pose(plant.body("flange").id)
+    return flange @ np.linalg.inv(robot.flange_pose(qpos[:7])), np.linalg.inv(flange) @ pose(plant.body("tray").id)

@@ -4,8 +4,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from cfjax import model
-from cfjax.contacts import PAD_DIST, MujocoContacts, mjx_contacts
+from cfjax import model, robot
+from cfjax.contacts import face_contacts
+from cfjax.model import PAD_DIST
+from cfjax.queries import MujocoContacts, mjx_contacts
 from cfjax.rotations import axis_angle, quat_mul
 
 
@@ -81,7 +83,7 @@ def test_mujoco_and_mjx_agree(scene_name, rtol, request):
     query = jax.jit(jax.vmap(mjx_contacts(scene)))
     states = [_tilted(scene, dz, ang) for dz, ang in [(-0.002, 0.05), (0.004, 0.1), (-0.001, -0.08)]]
     batch = query(jnp.asarray(np.array(states)))
-    params, body = model.Params(), model.Body.of(scene)
+    params, body = model.Params.of(scene), model.Body.of(scene)
     x = model.State(q_o=None, v_o=jnp.zeros(6), q_r=None, v_r=jnp.zeros(7))
     u = jnp.asarray([0.1, -0.2, 0.1, 0.2, 0.0, 0.3, 0.0])
     for i, q in enumerate(states):
@@ -104,9 +106,7 @@ def _sorted_rows(c):
 
 
 def test_tray_kinematics_match_mujoco(cube):
-    from cfjax.contacts import tray_kinematics
-
-    kin, d = jax.jit(tray_kinematics(cube)), mujoco.MjData(cube.plant)
+    kin, d = jax.jit(robot.tray_kinematics(*cube.mount)), mujoco.MjData(cube.plant)
     jacp, jacr = np.zeros((3, cube.plant.nv)), np.zeros((3, cube.plant.nv))
     for seed in range(3):
         d.qpos[:] = cube.initial_qpos()
@@ -121,9 +121,8 @@ def test_tray_kinematics_match_mujoco(cube):
 
 
 def test_face_contacts_equal_mujoco_at_the_linearisation_point_and_follow_motion(cube):
-    from cfjax.contacts import face_contacts, tray_kinematics
-
-    around = face_contacts(cube)
+    kin = robot.tray_kinematics(*cube.mount)
+    around = face_contacts(cube.vertices, cube.tray_half, kin, cube.friction)
     q = _tilted(cube)
     q[:7] += np.random.default_rng(0).normal(0, 0.05, 7)
     for got, want in zip(_sorted_rows(around(jnp.asarray(q))(jnp.asarray(q))), _sorted_rows(MujocoContacts(cube)(q))):
@@ -131,7 +130,7 @@ def test_face_contacts_equal_mujoco_at_the_linearisation_point_and_follow_motion
     # the object lifted by 1 cm along the tray's normal (the arm still): every distance grows by
     # 1 cm and the rows are MuJoCo's there
     lifted = q.copy()
-    lifted[7:10] += 0.01 * np.asarray(tray_kinematics(cube)(jnp.asarray(q[:7]))[0][:3, 2])
+    lifted[7:10] += 0.01 * np.asarray(kin(jnp.asarray(q[:7]))[0][:3, 2])
     phi0, _ = _sorted_rows(around(jnp.asarray(q))(jnp.asarray(q)))
     phi1, J1 = _sorted_rows(around(jnp.asarray(q))(jnp.asarray(lifted)))
     np.testing.assert_allclose(phi1 - phi0, 0.01, atol=1e-9)

@@ -72,35 +72,47 @@ def test_camera_rate_latency_and_drops():
             assert f[0] <= t - 0.025 + 1e-9
             got.append(f[0])
     assert 38 <= len(got) <= 41  # frames every 25 ms, taken on the 20 ms grid
-    lossy = Camera(rate=40.0, drop=0.5, seed=1)
-    n = sum(lossy.capture(0.02 * k, np.zeros(3), np.array([1.0, 0, 0, 0])) is None and lossy.latest(0.02 * k) is not None for k in range(500))
-    assert 150 < n < 250
+
+
+def test_a_lossy_camera_delivers_about_half_of_its_frames():
+    def delivered(drop):
+        cam = Camera(rate=40.0, drop=drop, seed=1)
+        n = 0
+        for k in range(500):  # 10 s: 400 frames
+            cam.capture(0.02 * k, np.zeros(3), np.array([1.0, 0, 0, 0]))
+            n += cam.latest(0.02 * k) is not None
+        return n
+
+    assert 398 <= delivered(0.0) <= 401
+    assert 150 < delivered(0.5) < 250
 
 
 def test_perturbation_run_reports_each_knock(cube, ctrl):
     r = perturbation_run(cube, ctrl, Camera(), duration=4.0, every=2.0)
     assert [e["t"] for e in r["events"]] == [0.0, 2.0] and len(r["cost"]) == 200
-    assert all(isinstance(e["recovered"], bool) for e in r["events"])
+    for e in r["events"]:  # recovered exactly when the criterion held, with the time it took
+        assert e["recovered"] == e["reason"].startswith("success") == (e["recover_s"] is not None), e
+        assert e["recover_s"] is None or 15 * ctrl.period <= e["recover_s"] <= 2.0
+    assert abs(r["cost"][100] - r["cost"][99]) > 10 * abs(r["cost"][99] - r["cost"][98])  # the knock at 2 s
 
 
 @pytest.mark.parametrize("predictor, bound", [("mujoco", 0.002), ("cf", 0.01)])
 def test_observer_tracks_the_object_through_camera_latency(cube, ctrl, predictor, bound):
-    from cfjax.evaluation import initial_qpos
-    from cfjax.robustness import observation
-    from cfjax.sim import Plant
+    from cfjax.plant import Plant
+    from cfjax.robustness import BehindCamera
 
-    ctrl.predictor, errors = predictor, {}
+    ctrl.observer.predictor, errors = predictor, {}
     for latency in (0.0, 0.025):
         plant, camera = Plant(cube), Camera(rate=50.0 if latency == 0 else 40.0, latency=latency)
-        plant.reset(initial_qpos(cube, np.random.default_rng(3)))
+        plant.reset(cube.start_qpos(3))
         ctrl.reset("z+90", 3)
-        err = []
+        err, policy = [], BehindCamera(ctrl, camera)
         for k in range(60):
-            cmd = ctrl(observation(plant, camera, k * ctrl.period))
+            u = policy(k, plant.qpos[None], plant.qvel[None])[0]
             if ctrl.estimate is not None:
                 err.append(np.linalg.norm(np.asarray(ctrl.estimate.q_o[:3]) - plant.qpos[7:10]))
-            plant.step(cmd.u, ctrl.period)
+            plant.step(u)
         errors[latency] = np.array(err)
     assert errors[0.0].max() < 1e-9  # a fresh exact pose every period: the estimate is the pose
     assert np.median(errors[0.025]) < bound  # 25-65 ms old poses, replayed through the predictor
-    ctrl.predictor = "mujoco"
+    ctrl.observer.predictor = "mujoco"

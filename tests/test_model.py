@@ -1,3 +1,5 @@
+import copy
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -6,8 +8,8 @@ import pytest
 
 from cfjax import model
 from cfjax.checks import InvalidInput
-from cfjax.contacts import MujocoContacts
-from cfjax.evaluation import hold_arm, simulate_model
+from cfjax.loop import hold_arm, simulate_model
+from cfjax.queries import MujocoContacts
 from cfjax.scene import build_scene
 
 
@@ -48,7 +50,7 @@ def test_next_velocity_gain_forms_agree():
 
 
 def test_free_fall_is_exact(cube):
-    params, body = model.Params(), model.Body.of(cube)
+    params, body = model.Params.of(cube), model.Body.of(cube)
     v0 = np.array([0.3, -0.2, 1.0, 0.0, 0.0, 2.0])  # spinning about a principal axis
     s = _state(cube, p=[0.5, 0.0, 2.0], v_o=v0)
     traj = simulate_model(cube, params, body, s, lambda k, x: np.zeros(7), 30)
@@ -60,11 +62,40 @@ def test_free_fall_is_exact(cube):
     np.testing.assert_allclose(jnp.linalg.norm(traj.q_o[:, 3:], axis=1), 1.0, atol=1e-12)
 
 
+def test_free_flight_off_the_principal_axes_matches_mujoco():
+    """A brick (three distinct moments) spinning about no principal axis, far from everything: the
+    model's −ω × Iω and its quaternion update against MuJoCo's over 0.3 s, both semi-implicit Euler
+    (MuJoCo's ``Euler`` integrator) at MuJoCo's 2 ms step. The rates change by ~1 rad/s, so the
+    term's sign flipped or removed fails this."""
+    import dataclasses
+
+    from cfjax.plant import Plant
+    from cfjax.scene import ObjectSpec
+
+    brick = build_scene(ObjectSpec("brick", 0.2, half_size=(0.06, 0.03, 0.015)))
+    euler = dataclasses.replace(brick, plant=copy.deepcopy(brick.plant))
+    euler.plant.opt.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    assert np.ptp(brick.inertia) > 0.5 * brick.inertia.max()  # far from isotropic
+    h, n = brick.plant.opt.timestep, 150
+    params, body = model.Params.of(brick, h=h), model.Body.of(brick)
+    qvel = np.r_[np.zeros(7), 0.3, -0.2, 1.0, 4.0, -3.0, 6.0]  # body rates about no principal axis
+    plant = Plant(euler)
+    plant.reset(brick.initial_qpos(p=[0.5, 0.0, 2.0]), qvel)
+    s = model.State.from_mujoco(jnp.asarray(plant.qpos), jnp.asarray(plant.qvel))
+    traj = simulate_model(brick, params, body, s, lambda k, x: np.zeros(7), n)
+    for _ in range(n):
+        plant.step(np.zeros(7), h)
+    np.testing.assert_allclose(traj.v_o[-1, 3:], plant.qvel[10:13], atol=1e-8)
+    np.testing.assert_allclose(np.abs(traj.q_o[-1, 3:] @ plant.qpos[10:14]), 1.0, atol=1e-12)
+    np.testing.assert_allclose(traj.q_o[-1, :3], plant.qpos[7:10], atol=1e-9)
+    assert np.abs(plant.qvel[10:13] - qvel[10:13]).max() > 0.5  # the rates did change: the term matters
+
+
 def test_rest_on_level_tray(cube):
     """The cube stays (the duck's figures, which are worse, are in benchmarks/incline.py)."""
     scene = cube
     s = _state(scene)
-    traj = simulate_model(scene, model.Params(), model.Body.of(scene), s, _hold(scene), 100)  # 2 s
+    traj = simulate_model(scene, model.Params.of(scene), model.Body.of(scene), s, _hold(scene), 100)  # 2 s
     # in the tray's frame: under load the velocity-controlled arm itself yields slowly
     rel = [_in_tray_frame(scene, np.asarray(x)) for x in np.asarray(jnp.concatenate([traj.q_r, traj.q_o], 1))]
     p0, R0 = _in_tray_frame(scene, np.asarray(s.qpos()))
@@ -89,13 +120,13 @@ def _in_tray_frame(scene, qpos):
     return Rt.T @ (d.xpos[scene.object_body] - d.xpos[scene.tray_body]), Rt.T @ Ro
 
 
-def _incline_run(scene, tilt_deg, steps, params=model.Params()):
+def _incline_run(scene, tilt_deg, steps):
     """The cube at rest on the level tray with gravity tilted about the tray's y axis by
     ``tilt_deg`` (the same as tilting the tray); returns its x position at each step."""
     t = np.deg2rad(tilt_deg)
     body = model.Body.of(scene, gravity=9.81 * np.array([np.sin(t), 0.0, -np.cos(t)]))
     s = _state(scene)
-    traj = simulate_model(scene, params, body, s, _hold(scene), steps)
+    traj = simulate_model(scene, model.Params.of(scene), body, s, _hold(scene), steps)
     return np.asarray(traj.q_o[:, 0])
 
 
@@ -106,7 +137,7 @@ def test_slides_with_coulomb_acceleration_above_friction_angle(long_tray, tilt):
     half of 0.6 s: at low speed the model's friction is viscous (see the creep benchmark), and
     a sliding object hovers h μ |v_t| above the surface, within the contact margin up to ~2.5 m/s."""
     x = _incline_run(long_tray, tilt, steps=30)
-    h = model.Params().h
+    h = long_tray.period
     t = h * np.arange(1, len(x) + 1)
     acc = 2 * np.polyfit(t[15:], x[15:], 2)[0]
     th = np.deg2rad(tilt)
@@ -131,13 +162,13 @@ def test_tray_moved_sideways_carries_object_iff_friction_suffices(cube, accel_g,
     """Ramp the tray's velocity along y at ``accel_g`` g for 0.2 s, then hold it for 0.3 s (μ = 0.6);
     the tray keeps its orientation. Carried: the object ends moving with the tray. Not carried:
     it accelerates at most at μ g."""
-    h, ramp, hold = model.Params().h, 10, 15
+    h, ramp, hold = cube.period, 10, 15
     v_tray = accel_g * 9.81 * h * np.r_[np.arange(1, ramp + 1), np.full(hold, ramp)]
 
     def policy(k, x):
         return np.linalg.lstsq(_tray_jacobian(cube, np.asarray(x.q_r)), [0, v_tray[k], 0, 0, 0, 0], rcond=None)[0]
 
-    traj = simulate_model(cube, model.Params(), model.Body.of(cube), _state(cube), policy, ramp + hold)
+    traj = simulate_model(cube, model.Params.of(cube), model.Body.of(cube), _state(cube), policy, ramp + hold)
     v_obj = np.asarray(traj.v_o[:, 1])
     if carried:
         assert abs(v_obj[-1] - v_tray[-1]) < 0.05 * v_tray[-1], (v_obj[-1], v_tray[-1])
@@ -148,7 +179,7 @@ def test_tray_moved_sideways_carries_object_iff_friction_suffices(cube, accel_g,
 
 
 def test_gradient_matches_finite_differences(cube):
-    params = model.Params(smoothing=2000.0)
+    params = model.Params.of(cube, smoothing=2000.0)
     body = model.Body.of(cube)
     s = _state(cube, p=cube.p_ref - [0, 0, 0.001])
     contacts = MujocoContacts(cube)(np.asarray(s.qpos()))

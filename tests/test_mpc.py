@@ -5,17 +5,17 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from cfjax import cli, model, optimizers, robot, tasks
+from cfjax import cli, model, optimizers, presets, robot, tasks
 from cfjax.checks import InvalidInput
-from cfjax.contacts import MujocoContacts
-from cfjax.evaluation import initial_qpos, run_trial
+from cfjax.loop import run_trial
 from cfjax.mpc import MPC, horizon_cost
-from cfjax.sim import Plant
+from cfjax.plant import Plant
+from cfjax.queries import MujocoContacts
 
 
 @pytest.fixture(scope="module")
 def setup(cube):
-    task = tasks.sliding(cube, "z+90")
+    task = presets.get("sliding", "cube").task(cube, "z+90")
     x = model.State.from_mujoco(jnp.asarray(cube.initial_qpos()), jnp.zeros(13))
     contacts = MujocoContacts(cube)(cube.initial_qpos())
     return cube, task, x, contacts
@@ -24,7 +24,7 @@ def setup(cube):
 @pytest.mark.parametrize("name", optimizers.OPTIMIZERS)
 def test_each_optimizer_lowers_the_horizon_cost(setup, name):
     scene, task, x, contacts = setup
-    mpc = MPC(model.Params(), model.Body.of(scene), optimizer=optimizers.by_name(name))
+    mpc = MPC(model.Params.of(scene), model.Body.of(scene), optimizer=optimizers.by_name(name))
     ps = mpc.init(jax.random.PRNGKey(0))
     before = horizon_cost(mpc.params, mpc.body, task, x, contacts, ps.plan)
     for _ in range(5):
@@ -36,16 +36,16 @@ def test_each_optimizer_lowers_the_horizon_cost(setup, name):
 
 def test_control_loop_never_recompiles_and_stays_within_limits(setup):
     scene, task, _, _ = setup
-    mpc = MPC(model.Params(), model.Body.of(scene))
+    mpc = MPC(model.Params.of(scene), model.Body.of(scene))
     plant, query = Plant(scene), MujocoContacts(scene)
-    plant.reset(initial_qpos(scene, np.random.default_rng(0)))
+    plant.reset(scene.start_qpos(0))
     ps = mpc.init(jax.random.PRNGKey(0))
     for t in range(200):
         x = model.State.from_mujoco(jnp.asarray(plant.qpos), jnp.asarray(plant.qvel))
         u, ps, _ = mpc.plan(ps, x, query(plant.qpos), task)
         u = np.asarray(u)
         assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= robot.DQ_MAX + 1e-12)
-        plant.step(u, mpc.params.h)
+        plant.step(u)
     assert mpc.plan._cache_size() == 1
 
 
@@ -53,7 +53,7 @@ def test_plan_fn_first_traced_inside_a_jit_serves_a_second_jit(setup):
     """Nothing the planner builds on first use may hold a tracer of the trace it was built in: a
     sweep traces one MPC's plan_fn into several compiled batches."""
     scene, task, x, contacts = setup
-    mpc = MPC(model.Params(), model.Body.of(scene), optimizer=optimizers.by_name("mppi"))
+    mpc = MPC(model.Params.of(scene), model.Body.of(scene), optimizer=optimizers.by_name("mppi"))
     ps = mpc.init(jax.random.PRNGKey(0))
     first, second = (jax.jit(lambda ps, x: mpc.plan_fn(ps, x, contacts, task)[0]) for _ in range(2))
     np.testing.assert_array_equal(first(ps, x), second(ps, x))
@@ -61,30 +61,37 @@ def test_plan_fn_first_traced_inside_a_jit_serves_a_second_jit(setup):
 
 def test_non_finite_state_gives_a_safe_command(setup):
     scene, task, x, contacts = setup
-    mpc = MPC(model.Params(), model.Body.of(scene))
+    mpc = MPC(model.Params.of(scene), model.Body.of(scene))
     bad = x.replace(v_o=x.v_o.at[0].set(jnp.nan))
     u, ps, info = mpc.plan(mpc.init(jax.random.PRNGKey(0)), bad, contacts, task)
     assert not bool(info["ok"]) and np.all(np.asarray(u) == 0.0) and np.all(np.isfinite(np.asarray(ps.plan)))
 
 
 def test_short_sliding_trial_succeeds(cube):
-    mpc = MPC(model.Params(), model.Body.of(cube))
-    r = run_trial(cube, tasks.sliding(cube, "z+90"), mpc, seed=0, steps=120)
+    task, mpc = presets.build(cube, "sliding", "z+90")
+    r = run_trial(cube, task, mpc, seed=0, steps=120)
     assert r.success, r.reason
     assert r.pos_err <= 0.1 and r.quat_err <= 0.05
 
 
-def test_short_flipping_run_improves_the_cost(cube):
-    mpc = MPC(model.Params(), model.Body.of(cube))
-    r = run_trial(cube, tasks.flipping(cube, "y+90"), mpc, seed=0, steps=40)
-    assert np.all(np.isfinite(r.cost))
-    assert min(r.cost) < r.cost[0]
+def test_tuned_flipping_planner_flips_the_cube_in_a_short_trial(cube):
+    """The flipping preset (H = 20, face contacts re-queried, tray-space sampling) turns the cube
+    over about y in closed loop by the paper's criterion (flips take ~45 steps; rolling over an
+    edge moves the cube by about its side, so the strict 2 cm is not met this soon)."""
+    task, mpc = presets.build(cube, "flipping", "y+90")
+    assert mpc.horizon == 20 and mpc.requery is not None and mpc.noise_basis is not None
+    r = run_trial(cube, task, mpc, seed=1, steps=90)
+    assert r.success, r.reason
+    assert r.steps <= 60 and r.final_quat_err <= 0.05
 
 
 @pytest.mark.parametrize(
     "call, message",
     [
         (lambda s: optimizers.by_name("newton"), "accepted: mppi, gradient, hybrid"),
+        (lambda s: presets.get("juggling", "cube"), "accepted: sliding, flipping"),
+        (lambda s: presets.get("sliding", "cube").mpc(s, horizn=3), "unknown planner setting 'horizn'"),
+        (lambda s: presets.PlannerPreset(sampling="grid"), "accepted: joint, tray"),
         (lambda s: tasks.target_quaternion(s, "z+45"), "accepted: z\\+90"),
         (lambda s: tasks.target_quaternion(s, "1,0,0"), "accepted"),
         (lambda s: tasks.target_quaternion(s, "1,1,0,0"), "unit quaternion"),
@@ -168,7 +175,7 @@ def test_cli_video_needs_a_gif_path():
 
 
 def test_tracker_marks_a_non_finite_state_failed_and_says_why(setup):
-    from cfjax.evaluation import Tracker, outcome, track
+    from cfjax.success import Tracker, outcome, track
 
     scene, task, x, _ = setup
     tr = track(Tracker.new(), 0, task, x, scene.tray_top)
@@ -186,7 +193,6 @@ def test_cli_video_without_a_display_says_how_to_render(monkeypatch, capsys):
 
 
 def test_knot_sampling_is_piecewise_linear_and_tray_basis_inverts_the_jacobian(cube):
-    from cfjax.contacts import tray_kinematics
     from cfjax.mpc import tray_space_basis
 
     # with knots the sampled plan moves in straight segments: second differences vanish within them
@@ -198,8 +204,9 @@ def test_knot_sampling_is_piecewise_linear_and_tray_basis_inverts_the_jacobian(c
     assert np.abs(d2[3]).max() > 1e-6  # the kink at the middle knot
     # the basis's first six columns turn a twist at the object into joint velocities
     x = model.State.from_mujoco(jnp.asarray(cube.initial_qpos()), jnp.zeros(13))
-    B = np.asarray(tray_space_basis(cube)(x))
-    T, jacp, jacr = (np.asarray(a) for a in tray_kinematics(cube)(x.q_r))
+    kin = robot.tray_kinematics(*cube.mount)
+    B = np.asarray(tray_space_basis(kin)(x))
+    T, jacp, jacr = (np.asarray(a) for a in kin(x.q_r))
     r = np.asarray(x.q_o[:3]) - T[:3, 3]
     for k in range(6):
         w = jacr @ B[:, k]
@@ -207,48 +214,36 @@ def test_knot_sampling_is_piecewise_linear_and_tray_basis_inverts_the_jacobian(c
         np.testing.assert_allclose(np.r_[v, w], np.eye(6)[k], atol=1e-9)
 
 
-def test_half_angle_cost_keeps_its_slope_at_180_degrees(cube):
-    from cfjax.rotations import axis_angle, quat_mul
-
-    task = tasks.flipping(cube, "x180")
-    assert float(task.half_angle) == 1.0 and float(tasks.flipping(cube, "x+90").half_angle) == 0.0
-    quat = lambda deg: quat_mul(axis_angle((1.0, 0, 0), np.deg2rad(deg)), jnp.asarray(cube.q_up))
-    x = lambda deg: model.State.from_mujoco(jnp.asarray(cube.initial_qpos()).at[10:14].set(quat(deg)), jnp.zeros(13))
-    c_quat = lambda t, deg: float(t.terms(x(deg), jnp.zeros(7))[1])
-    paper = task.replace(half_angle=jnp.asarray(0.0))
-    # a 30° turn from upside down: the paper's cost barely moves, the half-angle one 4x more
-    assert c_quat(paper, 0) - c_quat(paper, 30) < 0.07 < 0.25 < c_quat(task, 0) - c_quat(task, 30)
-    # the success criterion is the paper's either way
-    np.testing.assert_allclose(task.to_goal(x(60))[1], paper.to_goal(x(60))[1])
-
-
 def test_a_180_degree_flip_heads_for_a_90_degree_waypoint_first(cube):
     from cfjax.rotations import axis_angle, quat_distance, quat_mul
 
     quat = lambda deg: quat_mul(axis_angle((1.0, 0, 0), np.deg2rad(deg)), jnp.asarray(cube.q_up))
-    task = tasks.flipping(cube, "x180")
+    flipping = presets.get("flipping", "cube")
+    task = flipping.task(cube, "x180")
     via = [tasks.target_quaternion(cube, t) for t in ("x+90", "x-90")]
-    start = task.toward(quat(0))  # upright: through x+90 or x-90, with the paper's c_quat
-    assert min(float(quat_distance(start.quat_ref, v)) for v in via) < 1e-6 and float(start.half_angle) == 0.0
+    start = task.toward(quat(0))  # upright: through x+90 or x-90
+    assert min(float(quat_distance(start.quat_ref, v)) for v in via) < 1e-6
     assert float(quat_distance(task.toward(quat(60)).quat_ref, via[0])) < 1e-6  # on the way to x+90
     landed = task.toward(quat(90))  # resting on the waypoint's face: on to the target
     np.testing.assert_allclose(landed.quat_ref, task.quat_ref)
-    plain = tasks.flipping(cube, "x+90")  # no waypoints: unchanged
+    plain = flipping.task(cube, "x+90")  # no waypoints: unchanged
     np.testing.assert_allclose(plain.toward(quat(0)).quat_ref, plain.quat_ref)
-    assert float(plain.toward(quat(0)).half_angle) == float(plain.half_angle)
+    # the same 180° target given as a quaternion gets the same waypoints
+    as_quat = flipping.task(cube, ",".join(str(v) for v in tasks.target_quaternion(cube, "x180")))
+    np.testing.assert_allclose(np.abs(np.asarray(as_quat.waypoints)), np.abs(np.asarray(task.waypoints)), atol=1e-6)
     with pytest.raises(ValueError, match="at most 2 waypoints"):
-        tasks.make_task(cube, "x180", waypoints=["x+90", "x-90", "y+90"])
+        tasks.make_task(cube, "x180", np.ones(6), waypoints=["x+90", "x-90", "y+90"])
 
 
 def test_a_180_degree_slide_turns_through_90_degrees_first(cube):
     from cfjax.rotations import quat_distance
 
-    task = tasks.sliding(cube, "z180")
+    task = presets.get("sliding", "cube").task(cube, "z180")
     via = [tasks.target_quaternion(cube, t) for t in ("z+90", "z-90")]
     start = task.toward(jnp.asarray(cube.q_up))
     assert min(float(quat_distance(start.quat_ref, v)) for v in via) < 1e-6
     np.testing.assert_allclose(task.toward(jnp.asarray(via[1])).quat_ref, task.quat_ref)  # half way: on
-    plain = tasks.sliding(cube, "z+90")
+    plain = presets.get("sliding", "cube").task(cube, "z+90")
     np.testing.assert_allclose(plain.toward(jnp.asarray(cube.q_up)).quat_ref, plain.quat_ref)
 
 
@@ -256,19 +251,43 @@ def test_multistart_escapes_the_local_minimum_a_single_descent_stops_in():
     # a double well per entry: minima at -1 (cost 0) and near +1 (cost 0.5 each); start at +1
     well = lambda p: jnp.sum((p**2 - 1.0) ** 2 + 0.25 * (p + 1.0))
     problem = optimizers.Problem(well, well, jnp.full(7, 3.0))
-    start = optimizers.PlanState(plan=jnp.ones((2, 7)), key=jax.random.PRNGKey(0))
     single = optimizers.gradient(200)
     multi = optimizers.multistart(single, n_starts=64, spread=1.5)
-    _, c_single = single.update(start, problem)
-    state, c_multi = multi.update(start, problem)
+    _, c_single = single.update(single.init(None, 2).with_plan(jnp.ones((2, 7))), problem)
+    state, c_multi = multi.update(multi.init(jax.random.PRNGKey(0), 2).with_plan(jnp.ones((2, 7))), problem)
     assert float(c_multi) < float(c_single) - 0.5
     np.testing.assert_allclose(float(well(state.plan)), float(c_multi), rtol=1e-5)
     assert np.all(np.abs(np.asarray(state.plan)) <= 3.0)
 
 
 def test_flipping_x_plus_90_uses_the_second_weight_set_and_the_others_the_first(cube):
-    second = tasks.TUNED[("flipping", "cube")]["weights_by_target"]["x+90"]
-    np.testing.assert_allclose(tasks.flipping(cube, "x+90").weights, second)
+    preset = presets.get("flipping", "cube")
+    (name, second), = preset.task_preset.weights_by_target
+    assert name == "x+90"
+    np.testing.assert_allclose(preset.task(cube, "x+90").weights, second.as_tuple())
+    # the same target given as a quaternion gets the same weights
+    q = ",".join(str(v) for v in tasks.target_quaternion(cube, "x+90"))
+    np.testing.assert_allclose(preset.task(cube, q).weights, second.as_tuple())
     for target in ("x-90", "x180", "y+90", "y-90", "y180"):
-        np.testing.assert_allclose(tasks.flipping(cube, target).weights, tasks.TUNED[("flipping", "cube")]["weights"])
-    np.testing.assert_allclose(tasks.flipping(cube, "x+90", weights=(1, 1, 1, 1, 1, 1)).weights, np.ones(6))
+        np.testing.assert_allclose(preset.task(cube, target).weights, preset.task_preset.weights.as_tuple())
+    np.testing.assert_allclose(preset.task(cube, "x+90", weights=(1, 1, 1, 1, 1, 1)).weights, np.ones(6))
+
+
+def test_objects_nobody_tuned_get_their_tasks_fallback_planner(cube):
+    """A flipping task always comes with the flipping planner, a sliding task with the sliding one."""
+    for task_name in presets.TASKS:
+        assert presets.get(task_name, "brick") is presets.FALLBACK[task_name]
+        assert presets.get(task_name, "brick").planner == presets.get(task_name, "cube").planner
+    assert presets.FALLBACK["flipping"].planner.horizon_contacts == "face"
+    assert presets.FALLBACK["sliding"].planner.horizon_contacts == "first_order"
+
+
+def test_gradient_keeps_adams_moments_between_updates_only_when_asked():
+    quadratic = lambda p: jnp.sum((p - 1.0) ** 2)
+    problem = optimizers.Problem(quadratic, quadratic, jnp.full(7, 3.0))
+    for keep in (False, True):
+        opt = optimizers.gradient(5, keep_moments=keep)
+        s1, _ = opt.update(opt.init(None, 3), problem)
+        s2, _ = opt.update(s1, problem)
+        count = int(s2.opt_state[0].count)
+        assert count == (10 if keep else 5), (keep, count)

@@ -1,4 +1,5 @@
-"""Every notebook runs top to bottom (at small sizes: CFJAX_NOTEBOOK_QUICK=1) without a cell error."""
+"""Every notebook runs top to bottom (at small sizes: CFJAX_NOTEBOOK_QUICK=1): nbclient raises on
+the first cell that fails, and every code cell must have run, in order."""
 
 from pathlib import Path
 
@@ -18,5 +19,5 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
     monkeypatch.setenv("CFJAX_NOTEBOOK_QUICK", "1")
     nb = nbformat.read(path, as_version=4)
     nbclient.NotebookClient(nb, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
-    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
-    assert not errors
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert [c.execution_count for c in code] == list(range(1, len(code) + 1))

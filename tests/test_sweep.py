@@ -86,11 +86,25 @@ def test_sharded_sweep_gives_the_same_outcomes_on_4_virtual_devices():
         (dict(solver_caps=(10, 0)), "two positive iteration counts, got \\(10, 0\\)"),
         (dict(backend="mujoco", solver_caps=(10, 10)), "mjx backend only"),
         (dict(backend="mujoco", concurrent=True), "need the mjx backend"),
+        (dict(seed=-1), "seed must be in \\[0, "),
     ],
 )
 def test_bad_selections_are_refused(kw, message):
     with pytest.raises(InvalidInput, match=message):
         sweep.run(**(dict(SMALL, targets=["z+90"]) | kw))
+
+
+def test_batches_cut_each_group_and_collect_gives_the_rows_back():
+    rows = sweep.selection("all", ["cube"], ["z+90", "x+90"])
+    assert rows == [("sliding", "cube", "z+90"), ("sliding", "cube", "x+90"), ("flipping", "cube", "z+90"), ("flipping", "cube", "x+90")]
+    batches = sweep.make_batches(rows, trials=3, batch_size=4, seed=10)
+    assert [(b.task_name, len(b.jobs)) for b in batches] == [("sliding", 4), ("sliding", 2), ("flipping", 4), ("flipping", 2)]
+    fake = [[{"success": s % 2 == 0, "success_strict": False, "steps": s, "pos_err": 0.0, "pos_err_std": 0.0, "quat_err": 0.0,
+              "quat_err_std": 0.0} for _, s in b.jobs] for b in batches]
+    out = sweep.collect(batches, fake)
+    assert [(r["task"], r["target"]) for r in out] == [(t, g) for t, _, g in rows]
+    assert [[o["seed"] for o in r["outcomes"]] for r in out] == [[10, 11, 12]] * 4
+    assert [r["success_rate"] for r in out] == [2 / 3, 2 / 3, 2 / 3, 2 / 3]
 
 
 def test_capped_mjx_solver_follows_the_default_plant():
@@ -101,15 +115,15 @@ def test_capped_mjx_solver_follows_the_default_plant():
     import numpy as np
     from mujoco import mjx
 
-    from cfjax.evaluation import initial_qpos
+    from cfjax.plant import mjx_plant
     from cfjax.scene import build_scene
 
     scene = build_scene("cube")
-    q0 = jnp.asarray(np.stack([initial_qpos(scene, np.random.default_rng(i)) for i in range(2)]))
+    q0 = jnp.asarray(np.stack([scene.start_qpos(i) for i in range(2)]))
     u = jnp.asarray([[0.0, 0.4, 0.0, -0.4, 0.0, 0.6, 0.3], [0.2, -0.3, 0.1, 0.3, 0.5, -0.6, 0.0]])
     finals = []
     for caps in (None, sweep.MJX_SOLVER_CAPS):
-        m = sweep.mjx_plant(scene, caps)
+        m = mjx_plant(scene, caps)
         step = lambda d, _, m=m: (jax.vmap(lambda d, u: mjx.step(m, d.replace(ctrl=u)))(d, u), None)
         d = jax.vmap(lambda q, m=m: mjx.forward(m, mjx.make_data(m).replace(qpos=q)))(q0)
         finals.append(np.asarray(jax.jit(lambda d: jax.lax.scan(step, d, None, length=100)[0])(d).qpos))

@@ -1,11 +1,9 @@
-"""Closed-loop trials: MuJoCo as the plant, the MPC in the loop, the paper's success criterion.
+"""Success: the paper's criterion and a strict one, tracked step by step as one pure function.
 
-The success bookkeeping is one pure function, :func:`track`, shared by the trial loop here and the
-batched sweep (:mod:`cfjax.sweep`).
+:func:`track` is shared by every loop (the CPU loop of :mod:`cfjax.loop` and the batched MJX sweep
+of :mod:`cfjax.sweep`); :func:`outcome` reads a trial's result from its tracker, and
+:func:`summarize` makes one row of the paper's table from outcomes.
 """
-
-import dataclasses
-import time
 
 import jax
 import jax.numpy as jnp
@@ -13,11 +11,7 @@ import numpy as np
 
 from cfjax import model
 from cfjax._pytree import pytree_dataclass
-from cfjax.contacts import MujocoContacts
-from cfjax.mpc import MPC
-from cfjax.rotations import axis_angle, quat_angle, quat_mul
-from cfjax.scene import Scene
-from cfjax.sim import Plant
+from cfjax.rotations import quat_angle
 from cfjax.tasks import Task
 
 #: The paper's criterion: c_pos ≤ 0.1 and c_quat ≤ 0.05 for 15 consecutive steps.
@@ -104,89 +98,6 @@ def outcome(tr: Tracker) -> dict:
         "final_pos_err": float(tr.final[0]), "final_quat_err": float(tr.final[1]),
         "reason": reason,
     }
-
-
-@dataclasses.dataclass
-class Trial:
-    """One trial's outcome. Errors are over the first 15-step success window (Table I's columns)."""
-
-    success: bool
-    success_strict: bool
-    steps: int | None  # control steps until the success window completed
-    steps_strict: int | None
-    pos_err: float | None  # mean ‖p_o − p_ref‖ over the window (m)
-    pos_err_std: float | None
-    quat_err: float | None  # mean 1 − (q·q_ref)² over the window
-    quat_err_std: float | None
-    final_pos_err: float  # c_pos and c_quat at the trial's end (or when it was lost)
-    final_quat_err: float
-    reason: str
-    plan_ms: list
-    cost: list  # to-goal cost (eq. 11 without the command term) per step
-
-    def summary(self) -> dict:
-        d = dataclasses.asdict(self)
-        d.pop("plan_ms"), d.pop("cost")
-        d["plan_ms_median"] = float(np.median(self.plan_ms)) if self.plan_ms else None
-        return d
-
-
-def initial_qpos(scene: Scene, rng: np.random.Generator, pos_noise=0.01, yaw_noise_deg=5.0) -> np.ndarray:
-    """The paper's start with small random noise on the object's position (x, y) and yaw."""
-    p = scene.p_ref + np.r_[rng.uniform(-pos_noise, pos_noise, 2), 0.0]
-    yaw = np.deg2rad(rng.uniform(-yaw_noise_deg, yaw_noise_deg))
-    quat = np.asarray(quat_mul(axis_angle([0, 0, 1.0], yaw), jnp.asarray(scene.q_up)))
-    return scene.initial_qpos(p=p, quat=quat)
-
-
-@jax.jit
-def _observe(tr, t, task, x, tray_top):
-    return track(tr, t, task, x, tray_top), task.running_cost(x, jnp.zeros(7))
-
-
-def run_trial(scene: Scene, task: Task, mpc: MPC, seed: int = 0, steps: int = 500, record=None) -> Trial:
-    """Run one trial of ``steps`` control steps of length ``mpc.params.h``; it ends early once both
-    criteria are met or the object is lost. ``record(plant)``, if given, runs after every step."""
-    rng = np.random.default_rng(seed)
-    plant, query = Plant(scene), MujocoContacts(scene)
-    plant.reset(initial_qpos(scene, rng))
-    ps = mpc.init(jax.random.PRNGKey(seed))
-    tr, plan_ms, costs = Tracker.new(), [], []
-    for t in range(steps):
-        qpos, qvel = plant.qpos, plant.qvel
-        x = model.State.from_mujoco(jnp.asarray(qpos), jnp.asarray(qvel))
-        tr, c = _observe(tr, t, task, x, scene.tray_top)
-        costs.append(float(c))
-        if bool(tr.done):
-            break
-        t0 = time.perf_counter()
-        u, ps, _ = mpc.plan(ps, x, query(qpos), task)
-        u = np.asarray(u)
-        plan_ms.append(1000 * (time.perf_counter() - t0))
-        plant.step(u, mpc.params.h)
-        if record is not None:
-            record(plant)
-    return Trial(**outcome(tr), plan_ms=plan_ms, cost=costs)
-
-
-def simulate_model(scene: Scene, params: model.Params, body: model.Body, state: model.State, policy, steps: int):
-    """The CF model as a simulator, contacts re-queried with MuJoCo at every step.
-
-    ``policy(k, state) -> u`` (7,) gives step k's command. Returns the stacked states after each step.
-    """
-    query = MujocoContacts(scene)
-    step = jax.jit(model.step)
-    traj = []
-    for k in range(steps):
-        u = jnp.asarray(policy(k, state), float)
-        state = step(params, body, state, u, query(np.asarray(state.qpos())))
-        traj.append(state)
-    return jax.tree.map(lambda *x: jnp.stack(x), *traj)
-
-
-def hold_arm(scene: Scene, tau: float = 0.1):
-    """A policy holding the arm at ``scene.q_ref`` (joint-velocity feedback, time constant ``tau`` s)."""
-    return lambda k, state: (scene.q_ref - np.asarray(state.q_r)) / tau
 
 
 def summarize(outcomes: list[dict]) -> dict:

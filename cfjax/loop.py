@@ -1,0 +1,168 @@
+"""The closed loop on the CPU: MuJoCo plants, a policy, the success bookkeeping, hooks.
+
+:func:`run` is the one loop that every CPU trial goes through (``cfjax run``, the sweep's
+``mujoco`` backend, the robustness study, the benchmarks). A batch of ``n`` plants advances
+together; each control period the policy maps the plants' states to commands
+(``policy(k, qpos (n, 14), qvel (n, 13)) -> u (n, 7)``), the plants hold them for the scene's
+period (clipped there, see :class:`cfjax.plant.Plant`), and each hook runs (``hook(plants)``:
+a recorder, a logger). :class:`MPCPolicy` is the MPC as such a policy; the controller behind a
+camera is another (``cfjax.robustness``).
+"""
+
+import dataclasses
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from cfjax import model
+from cfjax.mpc import MPC
+from cfjax.plant import Plant
+from cfjax.queries import MujocoContacts
+from cfjax.scene import Scene
+from cfjax.success import Tracker, outcome, track
+from cfjax.tasks import Task
+
+
+def stack(trees):
+    """One pytree of the (same-shaped) ``trees``, stacked along a new leading axis."""
+    return jax.tree.map(lambda *x: np.stack(x), *trees)
+
+
+@jax.jit
+def _observe(tr, t, tasks, x, tray_top):
+    """The trackers after observing the batch ``x`` at step ``t``, and its to-goal costs."""
+    tr = jax.vmap(track, in_axes=(0, None, 0, 0, None))(tr, t, tasks, x, tray_top)
+    return tr, jax.vmap(lambda task, x: task.running_cost(x, jnp.zeros(7)))(tasks, x)
+
+
+@dataclasses.dataclass
+class Run:
+    """What :func:`run` returns.
+
+    Attributes:
+      outcomes: one :func:`cfjax.success.outcome` dict per trial.
+      cost: (k, n) to-goal cost (eq. 11 without the command term) at each observed step.
+      policy_ms: (steps run,) wall time of each policy call (ms), the first with its compilation.
+      steps: control steps run. first_s: wall time of the first step (s); run_s: of the others.
+    """
+
+    outcomes: list
+    cost: np.ndarray
+    policy_ms: np.ndarray
+    steps: int
+    first_s: float
+    run_s: float
+
+
+def run(scene: Scene, plants: list[Plant], policy, tasks: Task, steps: int, hooks=(), until_done=True) -> Run:
+    """Step ``plants`` under ``policy`` for at most ``steps`` control periods.
+
+    ``tasks`` is a batched Task (one per plant) for the success bookkeeping, which sees the true
+    state before each step. With ``until_done`` (trials) a trial that is done (both criteria met,
+    or the object lost) gets zero commands and the loop ends when every trial is done; without,
+    every step runs with the policy's commands (a long run with perturbations).
+    """
+    n = len(plants)
+    tr = jax.vmap(lambda _: Tracker.new())(jnp.arange(n))
+    costs, ms, t_start, first_s = [], [], time.perf_counter(), 0.0
+    ran = 0
+    for k in range(steps):
+        qpos, qvel = np.stack([p.qpos for p in plants]), np.stack([p.qvel for p in plants])
+        tr, c = _observe(tr, k, tasks, model.State.from_mujoco(jnp.asarray(qpos), jnp.asarray(qvel)), scene.tray_top)
+        costs.append(np.asarray(c))
+        done = np.asarray(tr.done) if until_done else np.zeros(n, bool)
+        if done.all():
+            break
+        t0 = time.perf_counter()
+        u = np.asarray(policy(k, qpos, qvel))
+        ms.append(1000 * (time.perf_counter() - t0))
+        for p, u_i, d in zip(plants, u, done):
+            p.step(np.zeros(7) if d else u_i)
+        for hook in hooks:
+            hook(plants)
+        ran += 1
+        if k == 0:
+            first_s = time.perf_counter() - t_start
+    trackers = jax.device_get(tr)
+    return Run([outcome(jax.tree.map(lambda a: a[i], trackers)) for i in range(n)], np.array(costs),
+               np.array(ms), ran, first_s, time.perf_counter() - t_start - first_s)
+
+
+class MPCPolicy:
+    """The MPC as a policy for a batch of trials: a MuJoCo contact query per plant, then one
+    vmapped plan call for all. ``tasks``: a batched Task; ``seeds``: the sampler's, one per trial."""
+
+    def __init__(self, scene: Scene, mpc: MPC, tasks: Task, seeds):
+        self.query = MujocoContacts(scene)
+        self.plan = jax.jit(jax.vmap(mpc.plan_fn))
+        self.state = jax.vmap(mpc.init)(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
+        self.tasks = tasks
+
+    def __call__(self, k, qpos, qvel):
+        x = model.State.from_mujoco(jnp.asarray(qpos), jnp.asarray(qvel))
+        u, self.state, self.info = self.plan(self.state, x, stack([self.query(q) for q in qpos]), self.tasks)
+        return u
+
+
+def run_trials(scene: Scene, mpc: MPC, tasks: list[Task], seeds, steps: int, hooks=()) -> Run:
+    """Trials of the paper's protocol, one per (task, seed), from ``scene.start_qpos(seed)``."""
+    plants = [Plant(scene) for _ in seeds]
+    for p, s in zip(plants, seeds):
+        p.reset(scene.start_qpos(s))
+    batch = stack(tasks)
+    return run(scene, plants, MPCPolicy(scene, mpc, batch, seeds), batch, steps, hooks)
+
+
+@dataclasses.dataclass
+class Trial:
+    """One trial's outcome. Errors are over the first 15-step success window (Table I's columns)."""
+
+    success: bool
+    success_strict: bool
+    steps: int | None  # control steps until the success window completed
+    steps_strict: int | None
+    pos_err: float | None  # mean ‖p_o − p_ref‖ over the window (m)
+    pos_err_std: float | None
+    quat_err: float | None  # mean 1 − (q·q_ref)² over the window
+    quat_err_std: float | None
+    final_pos_err: float  # c_pos and c_quat at the trial's end (or when it was lost)
+    final_quat_err: float
+    reason: str
+    plan_ms: list  # per step: the contact query and the plan (ms)
+    cost: list  # to-goal cost (eq. 11 without the command term) per step
+
+    def summary(self) -> dict:
+        d = dataclasses.asdict(self)
+        d.pop("plan_ms"), d.pop("cost")
+        d["plan_ms_median"] = float(np.median(self.plan_ms)) if self.plan_ms else None
+        return d
+
+
+def run_trial(scene: Scene, task: Task, mpc: MPC, seed: int = 0, steps: int = 500, hooks=()) -> Trial:
+    """One trial of ``steps`` control steps; it ends early once both criteria are met or the
+    object is lost. ``hooks``: see :func:`run` (e.g. ``cfjax.render.Recorder``)."""
+    r = run_trials(scene, mpc, [task], [seed], steps, hooks)
+    return Trial(**r.outcomes[0], plan_ms=r.policy_ms.tolist(), cost=r.cost[:, 0].tolist())
+
+
+def simulate_model(scene: Scene, params: model.Params, body: model.Body, state: model.State, policy, steps: int):
+    """The CF model as the simulator, contacts re-queried with MuJoCo at every step.
+
+    ``policy(k, state) -> u`` (7,) gives step k's command. Returns the stacked states after each step.
+    """
+    query = MujocoContacts(scene)
+    step = jax.jit(model.step)
+    traj = []
+    for k in range(steps):
+        u = jnp.asarray(policy(k, state), float)
+        state = step(params, body, state, u, query(np.asarray(state.qpos())))
+        traj.append(state)
+    return jax.tree.map(lambda *x: jnp.stack(x), *traj)
+
+
+def hold_arm(scene: Scene, tau: float = 0.1):
+    """A policy for :func:`simulate_model` holding the arm at ``scene.q_ref`` (joint-velocity
+    feedback, time constant ``tau`` s)."""
+    return lambda k, state: (scene.q_ref - np.asarray(state.q_r)) / tau

@@ -1,0 +1,134 @@
+"""The controller's observer: an estimate of the object's state between late, slow poses.
+
+Every period the estimate is stepped with the command that was sent through a predictor (what the
+tray does to the object between poses, velocity included): MuJoCo's physics of the scene
+(``"mujoco"``: the camera's latency is replayed with the simulator's accuracy, ~0.14 ms a period)
+or the CF model (``"cf"``: the planner's own model, but its 40–60 ms predictions of the duck are
+off by ~3°, which the velocity estimate then amplifies). A new pose corrects the estimate where it
+was at the pose's capture time: the position and orientation by ``gain`` of the difference, the
+velocity by ``velocity_gain`` of the difference per second since the last pose; the correction is
+carried forward to now by replaying the commands sent since. A pose further than ``jump`` from the
+estimate restarts it there at rest (a knock, or the tracker re-acquiring).
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from cfjax import checks, model
+from cfjax.plant import Plant
+from cfjax.rotations import axis_angle, quat_angle, quat_conj, quat_mul, quat_to_mat
+from cfjax.scene import Scene
+
+PREDICTORS = ("mujoco", "cf")
+#: Estimates (and the contacts and commands of their calls) kept for replaying late poses.
+HISTORY = 10
+
+
+class Observer:
+    """The object's state estimate, from joint readings every period and poses when they come.
+
+    Args:
+      scene: the scene. params, body: the CF model (for ``predictor="cf"``).
+      predictor: ``"mujoco"`` or ``"cf"`` (see the module docstring). gain, velocity_gain: the
+        corrections (1 trusts the camera fully). jump: (m, rad) see the module docstring.
+    """
+
+    def __init__(self, scene: Scene, params: model.Params, body: model.Body, predictor="mujoco", gain=1.0,
+                 velocity_gain=0.5, jump=(0.03, 0.5)):
+        self.predictor = checks.one_of("predictor", predictor, PREDICTORS)
+        self.params, self.body, self.period = params, body, scene.period
+        self.gain, self.velocity_gain, self.jump = gain, velocity_gain, jump
+        self._cf_step = jax.jit(model.step)
+        self._sim = Plant(scene)
+        self.reset()
+
+    def reset(self):
+        """Forget every pose and estimate."""
+        self.pose_t = None  # capture time of the last pose used
+        self._buf = []  # (t, State estimate, contacts there, command sent) of the last calls
+
+    def forget(self):
+        """Drop the estimates (the next pose starts afresh) but keep the pose clock."""
+        self._buf = []
+
+    @property
+    def estimate(self) -> model.State | None:
+        """The latest estimate, or None."""
+        return self._buf[-1][1] if self._buf else None
+
+    def remember(self, t, x, contacts, u):
+        """Keep the estimate ``x`` of time ``t``, the contacts there and the command ``u`` sent."""
+        self._buf = (self._buf + [(t, x, contacts, u)])[-HISTORY:]
+
+    def __call__(self, t, q, dq, pose) -> model.State | None:
+        """The state estimate at time ``t``.
+
+        The estimates of the last calls are kept with the contacts and commands of those calls.
+        The newest is stepped through the predictor to ``t``; a new pose corrects the estimate of
+        the call nearest its capture time (position and orientation by ``gain`` of the difference,
+        velocity by ``velocity_gain`` of it per second since the previous pose), and the predictor
+        replays the commands sent since then.
+        """
+        new = pose is not None and (self.pose_t is None or pose[0] > self.pose_t)
+        if not self._buf or not 0.0 < t - self._buf[-1][0] < 5 * self.period:  # (re)start from a pose
+            self._buf = []
+            if not new:
+                return None
+            self.pose_t = pose[0]
+            return model.State(q_o=jnp.asarray(np.r_[pose[1], pose[2]]), v_o=jnp.zeros(6), q_r=jnp.asarray(q), v_r=jnp.asarray(dq))
+        if not new:
+            return self._replay(len(self._buf) - 1, self._buf[-1][1], t, q, dq)
+        if self._jumped(pose):  # knocked or re-acquired: a new start, not a correction
+            self._buf = []
+            return self(t, q, dq, pose)
+        tp = pose[0]
+        i = min(range(len(self._buf) + 1), key=lambda j: abs((self._buf[j][0] if j < len(self._buf) else t) - tp))
+        if i == len(self._buf):  # captured now: correct the prediction for now
+            x = self._correct(self._replay(i - 1, self._buf[-1][1], t, q, dq), pose)
+        else:  # captured earlier: correct the estimate then, and replay the commands since
+            self._buf[i] = (self._buf[i][0], self._correct(self._buf[i][1], pose), *self._buf[i][2:])
+            x = self._replay(i, self._buf[i][1], t, q, dq)
+        self.pose_t = tp
+        return x
+
+    def _jumped(self, pose) -> bool:
+        """Whether ``pose`` is further than ``jump`` (m, rad) from the estimate at its capture time."""
+        tp, p_m, q_m = pose
+        x = min(self._buf, key=lambda e: abs(e[0] - tp))[1]
+        angle = float(quat_angle(jnp.asarray(q_m), x.q_o[3:]))
+        return bool(np.linalg.norm(p_m - np.asarray(x.q_o[:3])) > self.jump[0] or angle > self.jump[1])
+
+    def _correct(self, x: model.State, pose) -> model.State:
+        tp, p_m, q_m = pose
+        e_p = p_m - np.asarray(x.q_o[:3])
+        dq = np.asarray(quat_mul(jnp.asarray(q_m), quat_conj(x.q_o[3:])))
+        e_r = 2 * np.sign(dq[0] or 1.0) * dq[1:]  # world-frame rotation vector (small angles)
+        quat = quat_mul(axis_angle(e_r + 1e-12, self.gain * np.linalg.norm(e_r)), x.q_o[3:])
+        R = np.asarray(quat_to_mat(quat))
+        dv = self.velocity_gain * np.r_[e_p, R.T @ e_r] / max(tp - self.pose_t, self.period)
+        return x.replace(q_o=jnp.concatenate([x.q_o[:3] + self.gain * e_p, quat / jnp.linalg.norm(quat)]), v_o=x.v_o + dv)
+
+    def _predict(self, x: model.State, u, contacts) -> model.State:
+        """``x`` one period later under command ``u``."""
+        if self.predictor == "cf":
+            return self._cf_step(self.params, self.body, x, jnp.asarray(u), contacts)
+        self._sim.reset(np.asarray(x.qpos()), np.asarray(x.qvel()))
+        self._sim.step(u, self.period)
+        return jax.tree.map(jnp.asarray, self._sim.state())  # JAX's dtypes, so the planner never recompiles
+
+    def _replay(self, k, x, t, q, dq) -> model.State:
+        """Step estimate ``x`` of call ``k`` to time ``t`` with the commands sent since, refreshing
+        the kept estimates on the way; the joints are those read at each call (``q``, ``dq`` now)."""
+        for j in range(k, len(self._buf)):
+            t_j, _, c_j, u_j = self._buf[j]
+            last = j + 1 == len(self._buf)
+            t_next = t if last else self._buf[j + 1][0]
+            for _ in range(max(1, round((t_next - t_j) / self.period))):
+                x = self._predict(x, u_j, c_j)
+            if last:
+                x = x.replace(q_r=jnp.asarray(q), v_r=jnp.asarray(dq))
+            else:
+                x = x.replace(q_r=self._buf[j + 1][1].q_r, v_r=self._buf[j + 1][1].v_r)
+                self._buf[j + 1] = (t_next, x, *self._buf[j + 1][2:])
+        return x

@@ -1,0 +1,83 @@
+"""MuJoCo as the plant: the arm tracks joint-velocity commands through its velocity actuators.
+
+* :class:`Plant`: one CPU simulation, stepped one control period at a time;
+* :func:`mjx_plant`, :func:`mjx_control_step`: the same plant in MJX, pure, to batch with vmap.
+
+A command is bounded here, at the plant: :class:`Plant` clips it to the FR3's limits, and in MJX
+the actuators' ``ctrlrange`` (the same limits, ``cfjax.robot.mjcf_chain``) clamps it.
+"""
+
+import copy
+
+import jax
+import mujoco
+import numpy as np
+
+from cfjax import robot
+from cfjax.model import State
+from cfjax.scene import Scene
+
+
+class Plant:
+    """A MuJoCo simulation of ``scene``, stepped one control period at a time."""
+
+    def __init__(self, scene: Scene):
+        self.scene = scene
+        self.model = scene.plant
+        self.data = mujoco.MjData(self.model)
+
+    def reset(self, qpos, qvel=None):
+        """Set the state: ``qpos`` (14,), ``qvel`` (13,) in MuJoCo order (arm first)."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = qpos
+        self.data.qvel[:] = 0.0 if qvel is None else qvel
+        mujoco.mj_forward(self.model, self.data)
+
+    def step(self, u, h: float | None = None):
+        """Command joint velocities ``u`` (7,) (clipped to the FR3's limits) for ``h`` seconds
+        (default: the scene's control period)."""
+        h = self.scene.period if h is None else h
+        self.data.ctrl[:] = np.clip(u, -robot.DQ_MAX, robot.DQ_MAX)
+        for _ in range(max(1, round(h / self.model.opt.timestep))):
+            self.substep()
+
+    def substep(self):
+        """One step of MuJoCo's own timestep under the current command."""
+        mujoco.mj_step(self.model, self.data)
+
+    @property
+    def qpos(self) -> np.ndarray:
+        return self.data.qpos.copy()
+
+    @property
+    def qvel(self) -> np.ndarray:
+        return self.data.qvel.copy()
+
+    def state(self) -> State:
+        return State.from_mujoco(self.qpos, self.qvel)
+
+
+def mjx_plant(scene: Scene, solver_caps=None):
+    """The MJX model of ``scene``'s plant; ``solver_caps`` = (iterations, ls_iterations) replaces
+    the model's caps on its Newton solver (100, 50). Under vmap MJX runs every line-search
+    iteration up to the cap, where MuJoCo stops after a few (``benchmarks/mjx_solver.py``)."""
+    from mujoco import mjx
+
+    plant = scene.plant
+    if solver_caps is not None:
+        plant = copy.deepcopy(plant)
+        plant.opt.iterations, plant.opt.ls_iterations = solver_caps
+    return mjx.put_model(plant)
+
+
+def mjx_control_step(scene: Scene, m):
+    """``step(d, u) -> d``: one control period of the MJX plant ``m`` (of ``scene``) under the
+    joint-velocity command ``u`` (7,) rad/s, its ``mjx.step`` calls in a ``lax.scan``."""
+    from mujoco import mjx
+
+    substeps = max(1, round(scene.period / scene.plant.opt.timestep))
+
+    def step(d, u):
+        return jax.lax.scan(lambda d, _: (mjx.step(m, d.replace(ctrl=u)), None), d, None, length=substeps)[0]
+
+    return step
