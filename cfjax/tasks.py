@@ -148,4 +148,5 @@ def half_turn_axis(scene, target):
 
 def same_target(scene, a, b) -> bool:
     """Whether targets ``a`` and ``b`` (names, pairs or quaternions) are the same orientation."""
-    return abs(float(np.dot(target_quaternion(scene, a), target_quaternion(scene, b)))) > 1 - 1e-9
+    qa, qb = (np.asarray(target_quaternion(scene, t), float) for t in (a, b))
+    return abs(float(qa @ qb)) > 1 - 1e-6  # float32 rounding of the same target: ~1e-7

@@ -268,6 +268,9 @@ def test_flipping_x_plus_90_uses_the_second_weight_set_and_the_others_the_first(
     # the same target given as a quaternion gets the same weights
     q = ",".join(str(v) for v in tasks.target_quaternion(cube, "x+90"))
     np.testing.assert_allclose(preset.task(cube, q).weights, second.as_tuple())
+    with jax.enable_x64(False):  # as cfjax runs by default: targets computed in float32
+        np.testing.assert_allclose(preset.task(cube, "x+90").weights, second.as_tuple())
+        np.testing.assert_allclose(preset.task(cube, q).weights, second.as_tuple())
     for target in ("x-90", "x180", "y+90", "y-90", "y180"):
         np.testing.assert_allclose(preset.task(cube, target).weights, preset.task_preset.weights.as_tuple())
     np.testing.assert_allclose(preset.task(cube, "x+90", weights=(1, 1, 1, 1, 1, 1)).weights, np.ones(6))
