@@ -99,6 +99,7 @@ class MPCPolicy:
         self.plan = jax.jit(jax.vmap(mpc.plan_fn))
         self.state = jax.vmap(mpc.init)(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
         self.tasks = tasks
+        self.info = None  # the last plans' {"cost", "ok"}
 
     def __call__(self, k, qpos, qvel):
         x = model.State.from_mujoco(jnp.asarray(qpos), jnp.asarray(qvel))

@@ -13,7 +13,7 @@ SMALL = dict(task="sliding", objects=["cube"], targets=["z+90", "z-90"], trials=
 
 @pytest.mark.timeout(900)
 def test_mjx_and_mujoco_backends_agree():
-    """Same seeds, both plants: success rates within 10 points per row (the bar of the sweep)."""
+    """Same seeds, both plants: success rates within 10 points per row."""
     a = sweep.run(backend="mjx", **SMALL)
     b = sweep.run(backend="mujoco", **SMALL)
     for ra, rb in zip(a["rows"], b["rows"]):
