@@ -96,7 +96,7 @@ class MPCPolicy:
 
     def __init__(self, scene: Scene, mpc: MPC, tasks: Task, seeds):
         self.query = MujocoContacts(scene)
-        self.plan = jax.jit(jax.vmap(mpc.plan_fn))
+        self.plan = mpc.batched_plan  # compiled once per MPC, not per trial
         self.state = jax.vmap(mpc.init)(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
         self.tasks = tasks
         self.info = None  # the last plans' {"cost", "ok"}

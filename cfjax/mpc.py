@@ -73,6 +73,11 @@ class MPC:
         return jax.jit(self.plan_fn)
 
     @functools.cached_property
+    def batched_plan(self):
+        """jit-compiled :attr:`plan_fn` vmapped over a batch of trials (every argument batched)."""
+        return jax.jit(jax.vmap(self.plan_fn))
+
+    @functools.cached_property
     def plan_fn(self):
         """``plan_fn(opt_state, state, contacts, task) -> (u, opt_state, info)``, pure.
 
