@@ -1,5 +1,9 @@
 """Input validation: every error names the bad value."""
 
+import os
+import tempfile
+from pathlib import Path
+
 import numpy as np
 
 
@@ -44,3 +48,36 @@ def one_of(name: str, value: str, accepted) -> str:
     if value not in accepted:
         raise InvalidInput(f"unknown {name} {value!r}; accepted: {', '.join(map(str, accepted))}")
     return value
+
+
+#: The largest seed: JAX's and numpy's generators both take it.
+MAX_SEED = 2**31 - 1
+
+
+def seeds(name: str, first, count: int) -> int:
+    """Check that the ``count`` seeds ``first``, ``first + 1``, ... are integers in [0, MAX_SEED]."""
+    try:
+        v = int(first)
+    except (TypeError, ValueError, OverflowError):
+        raise InvalidInput(f"{name} must be an integer, got {first!r}") from None
+    if not 0 <= v <= MAX_SEED - max(count - 1, 0):
+        raise InvalidInput(f"{name} must be in [0, {MAX_SEED - max(count - 1, 0)}] for {count} trial(s), got {first}")
+    return v
+
+
+def writable(name: str, path, suffixes=None):
+    """Check, before any work, that a file can be written at ``path`` (its folder made if needed)
+    and that it ends in one of ``suffixes``; returns it as a ``Path``."""
+    p = Path(path)
+    if p.is_dir():
+        raise InvalidInput(f"{name} {str(path)!r} is a folder; give a file name in it")
+    if suffixes and p.suffix.lower() not in suffixes:
+        raise InvalidInput(f"{name} {str(path)!r}: the file name must end in {' or '.join(suffixes)}")
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=p.parent, prefix=".cfjax-probe-")
+    except OSError as e:
+        raise InvalidInput(f"{name} {str(path)!r}: cannot write in {str(p.parent.resolve())!r} ({e.strerror or e})") from None
+    os.close(fd)
+    os.unlink(probe)
+    return p

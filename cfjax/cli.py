@@ -13,12 +13,29 @@ import time
 import numpy as np
 
 
+PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
+EXAMPLES_RUN = """examples:
+  cfjax run                                          slide the cube by +90 deg about z, one trial
+  cfjax run --task flipping --target x+90 --trials 5 --json out.json --plot cost.png
+  cfjax run --object my.stl --mass 0.15 --target z180"""
+EXAMPLES_SWEEP = """examples:
+  cfjax sweep --task all --trials 20 --json sweep.json --plot sweep.png
+  cfjax sweep --objects cube,my.stl:0.15 --targets z+90,z180 --backend mujoco"""
+
+
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """``--help`` with each option's default, and the examples as written."""
+
+
 def _parser():
+    import cfjax
     from cfjax.optimizers import OPTIMIZERS
 
     ap = argparse.ArgumentParser(prog="cfjax", description="Contact-implicit MPC with the dynamic CF model.")
+    ap.add_argument("--version", action="version", version=f"cfjax {cfjax.__version__}")
     sub = ap.add_subparsers(dest="command", required=True)
-    run = sub.add_parser("run", help="closed-loop trials against the MuJoCo plant")
+    run = sub.add_parser("run", help="closed-loop trials against the MuJoCo plant", epilog=EXAMPLES_RUN,
+                         formatter_class=_HelpFormatter)
     run.add_argument("--task", default="sliding", help="sliding | flipping")
     run.add_argument("--object", default="cube", help="cube | duck | teapot | PATH.stl (with --mass)")
     run.add_argument("--mass", type=float, default=None, help="object mass (kg); required for a mesh path")
@@ -28,12 +45,14 @@ def _parser():
     run.add_argument("--steps", type=int, default=500, help="control steps per trial")
     run.add_argument("--optimizer", default="hybrid", help=" | ".join(OPTIMIZERS))
     run.add_argument("--json", default=None, help="write the results here")
-    run.add_argument("--plot", default=None, help="save the to-goal cost over time (PNG)")
-    run.add_argument("--video", default=None, help="render the first trial offscreen (GIF)")
+    run.add_argument("--plot", default=None, help="save the to-goal cost over time (.png, .pdf, .svg, .jpg)")
+    run.add_argument("--video", default=None, help="render the first trial offscreen (.gif)")
 
-    sw = sub.add_parser("sweep", help="the paper's protocol, many trials at once (MJX or MuJoCo plant)")
+    sw = sub.add_parser("sweep", help="the paper's protocol, many trials at once (MJX or MuJoCo plant)", epilog=EXAMPLES_SWEEP,
+                        formatter_class=_HelpFormatter)
     sw.add_argument("--task", default="sliding", help="sliding | flipping | all")
-    sw.add_argument("--objects", default=None, help="comma-separated (default: cube,duck,teapot; flipping: cube)")
+    sw.add_argument("--objects", default=None,
+                    help="comma-separated cube | duck | teapot | PATH.stl:KG (default: cube,duck,teapot; flipping: cube)")
     sw.add_argument("--targets", default=None, help="comma-separated (default: the task's targets)")
     sw.add_argument("--trials", type=int, default=20, help="trials per row (seeds S..S+N-1)")
     sw.add_argument("--seed", type=int, default=0, help="seed S of each row's first trial")
@@ -45,9 +64,52 @@ def _parser():
                     help="caps on the MJX plant's Newton and line-search iterations (default: 10:10; the model's own: 100:50)")
     sw.add_argument("--one-at-a-time", action="store_true",
                     help="mjx: compile and step the batches one after another (default: all at once)")
-    sw.add_argument("--json", default=None)
-    sw.add_argument("--plot", default=None, help="save success rates per row and the final errors (PNG)")
+    sw.add_argument("--json", default=None, help="write the results here")
+    sw.add_argument("--plot", default=None, help="save success rates per row and the final errors (.png, .pdf, .svg, .jpg)")
     return ap
+
+
+def _check_outputs(args, video=False):
+    """Refuse, before any work, an output path that cannot be written or has the wrong suffix."""
+    from cfjax import checks, render
+
+    if args.json:
+        checks.writable("--json", args.json, (".json",))
+    if args.plot:
+        checks.writable("--plot", args.plot, PLOT_SUFFIXES)
+    if video and args.video:
+        checks.writable("--video", args.video, (".gif",))
+        problem = render.problem()
+        if problem:
+            raise checks.InvalidInput(f"--video: {problem}")
+
+
+def _save(out, json_path, later=()):
+    """Write the results JSON first (atomically), then each ``(flag, path, write)`` of ``later``;
+    a failure is reported, names where the results are, and the other outputs are still written.
+    Returns whether everything was written."""
+    from cfjax import report
+
+    ok, where = True, "the table above"
+    if json_path:
+        try:
+            report.write_json(json_path, out)
+            print(f"wrote {json_path}")
+            where = json_path
+        except OSError as e:
+            import tempfile
+
+            fallback = tempfile.NamedTemporaryFile(prefix="cfjax-results-", suffix=".json", delete=False).name
+            report.write_json(fallback, out)
+            print(f"cfjax: could not write --json {json_path} ({e.strerror or e}); the results are in {fallback}", file=sys.stderr)
+            ok, where = False, fallback
+    for flag, path, write in later:
+        try:
+            write(path)
+        except Exception as e:  # a plot or a video must never lose the results
+            print(f"cfjax: could not write {flag} {path} ({type(e).__name__}: {e}); the results are in {where}", file=sys.stderr)
+            ok = False
+    return ok
 
 
 def run(args) -> dict:
@@ -61,10 +123,8 @@ def run(args) -> dict:
     checks.one_of("optimizer", args.optimizer, optimizers.OPTIMIZERS)
     if args.trials <= 0 or args.steps <= 0:
         raise checks.InvalidInput(f"--trials and --steps must be > 0, got {args.trials} and {args.steps}")
-    if args.video and not args.video.endswith(".gif"):
-        raise checks.InvalidInput(f"--video writes an animated GIF; give a path ending in .gif, got {args.video!r}")
-    if args.video and not render.available():
-        raise checks.InvalidInput(f"--video: {render.UNAVAILABLE}")
+    checks.seeds("--seed", args.seed, args.trials)
+    _check_outputs(args, video=True)
     scene = build_scene(args.object, mass=args.mass)
     target = args.target or presets.DEFAULT_TARGET[args.task]
     task, mpc = presets.build(scene, args.task, target, args.optimizer)
@@ -72,17 +132,17 @@ def run(args) -> dict:
     print(report.describe(info))
 
     results, t0 = [], time.time()
+    recorder = render.Recorder(scene) if args.video else None
     bar = tqdm(range(args.trials), desc=f"{args.task} {scene.obj.name} {target}", unit="trial")
     for i in bar:
-        recorder = render.Recorder(scene) if (args.video and i == 0) else None
-        trial = run_trial(scene, task, mpc, seed=args.seed + i, steps=args.steps, hooks=[recorder] if recorder else ())
-        if recorder:
-            recorder.save(args.video)
+        trial = run_trial(scene, task, mpc, seed=args.seed + i, steps=args.steps, hooks=[recorder] if recorder and i == 0 else ())
         results.append(trial)
         bar.set_postfix(success=f"{sum(r.success for r in results)}/{len(results)}")
 
-    plan_ms = np.concatenate([r.plan_ms[1:] for r in results if len(r.plan_ms) > 1] or [np.zeros(0)])
+    compile_ms = results[0].plan_ms[0]  # the first plan call compiles; the MPC keeps it for the other trials
+    plan_ms = np.concatenate([results[0].plan_ms[1:]] + [r.plan_ms for r in results[1:]])
     ok = [r for r in results if r.success]
+    spread = report.spread(plan_ms)
     out = {
         "task": args.task, "object": scene.obj.name, "target": target, "optimizer": args.optimizer,
         "trials": [r.summary() | {"seed": args.seed + i} for i, r in enumerate(results)],
@@ -90,22 +150,26 @@ def run(args) -> dict:
         "success_rate_strict": sum(r.success_strict for r in results) / len(results),
         "pos_err_mean": float(np.mean([r.pos_err for r in ok])) if ok else None,
         "quat_err_mean": float(np.mean([r.quat_err for r in ok])) if ok else None,
-        "mpc_ms": report.spread(plan_ms), "mpc_ms_median": report.spread(plan_ms)["median"],
+        "first_plan_s": compile_ms / 1000, "mpc_ms": spread, "mpc_ms_median": spread["median"],
         "wall_s": time.time() - t0, "machine": info,
     }
+    trial_ms = lambda i, r: r.plan_ms[1:] if i == 0 else r.plan_ms
     print(report.table(
         ["trial", "seed", "success", "strict", "steps", "‖p−p_ref‖", "1−(q·q_ref)²", "plan ms", "outcome"],
         [(i, args.seed + i, r.success, r.success_strict, r.steps or "-",
           "-" if r.pos_err is None else f"{r.pos_err:.3f}", "-" if r.quat_err is None else f"{r.quat_err:.3f}",
-          f"{np.median(r.plan_ms):.2f}" if r.plan_ms else "-", r.reason) for i, r in enumerate(results)],
+          f"{np.median(trial_ms(i, r)):.2f}" if len(trial_ms(i, r)) else "-", r.reason) for i, r in enumerate(results)],
     ))
-    print(f"success {100 * out['success_rate']:.1f} % (strict {100 * out['success_rate_strict']:.1f} %), "
-          f"plan {out['mpc_ms']['median']:.2f} ms median [p10 {out['mpc_ms']['p10']:.2f}, p90 {out['mpc_ms']['p90']:.2f}]")
+    timing = (f"plan {spread['median']:.2f} ms median [p10 {spread['p10']:.2f}, p90 {spread['p90']:.2f}]" if spread["n"]
+              else "no plan after the first")
+    print(f"success {100 * out['success_rate']:.1f} % (strict {100 * out['success_rate_strict']:.1f} %), {timing}; "
+          f"the first plan, with its compilation, {compile_ms / 1000:.1f} s")
+    later = []
     if args.plot:
-        _plot(results, args.plot, f"{args.task} {scene.obj.name} {target}", scene.period)
-    if args.json:
-        report.write_json(args.json, out)
-        print(f"wrote {args.json}")
+        later.append(("--plot", args.plot, lambda p: _plot(results, p, f"{args.task} {scene.obj.name} {target}", scene.period)))
+    if recorder:
+        later.append(("--video", args.video, recorder.save))
+    out["written"] = _save(out, args.json, later)
     return out
 
 
@@ -133,9 +197,10 @@ def sweep(args) -> dict:
     from cfjax.success import TABLE_HEADERS, table_row
 
     split = lambda v: None if v is None else [x for x in v.split(",") if x]
+    _check_outputs(args)
     info = report.machine()
     print(report.describe(info) + f" | {len(__import__('jax').devices())} device(s)")
-    out = engine.run(args.task, split(args.objects), split(args.targets), args.trials, args.steps, args.backend,
+    out = engine.run(args.task, _objects(split(args.objects)), split(args.targets), args.trials, args.steps, args.backend,
                      args.batch_size, args.optimizer, solver_caps=_caps(args.mjx_solver),
                      concurrent=False if args.one_at_a_time else None, seed=args.seed)
     print(report.table(["task", "object", "target", *TABLE_HEADERS], [table_row((r["task"], r["object"], r["target"]), r) for r in out["rows"]]))
@@ -147,11 +212,26 @@ def sweep(args) -> dict:
               f"{b['steps']} steps in {b['run_s']:.1f} s")
     if out["peak_memory_bytes"] is not None:
         print(f"peak device memory: {out['peak_memory_bytes'] / 2**30:.2f} GiB")
-    if args.plot:
-        _plot_sweep(out, args.plot)
-    if args.json:
-        report.write_json(args.json, out)
-        print(f"wrote {args.json}")
+    out["written"] = _save(out, args.json, [("--plot", args.plot, lambda p: _plot_sweep(out, p))] if args.plot else [])
+    return out
+
+
+def _objects(names):
+    """``--objects`` entries: a name, or ``PATH:KG`` (a mesh and its mass) as (path, mass)."""
+    from cfjax import checks
+
+    if names is None:
+        return None
+    out = []
+    for n in names:
+        path, _, mass = n.rpartition(":")
+        if not path:
+            out.append(n)
+            continue
+        try:
+            out.append((path, float(mass)))
+        except ValueError:
+            raise checks.InvalidInput(f"--objects entry {n!r}: give a mesh as PATH:KG, e.g. my.stl:0.15") from None
     return out
 
 
@@ -200,17 +280,14 @@ def main(argv=None):
 
     args = _parser().parse_args(argv)
     try:
-        if args.command == "run":
-            run(args)
-        elif args.command == "sweep":
-            sweep(args)
+        out = run(args) if args.command == "run" else sweep(args)
     except InvalidInput as e:
         print(f"cfjax: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("cfjax: interrupted; no partial JSON was written", file=sys.stderr)
         return 130
-    return 0
+    return 0 if out["written"] else 1
 
 
 if __name__ == "__main__":

@@ -1,19 +1,48 @@
 """Offscreen rendering of a trial as an animated GIF (MuJoCo's renderer).
 
 Rendering needs an OpenGL backend: ``MUJOCO_GL=egl`` on a GPU machine, ``MUJOCO_GL=osmesa`` on a
-CPU (Debian's ``libosmesa6``), or a display. Without one MuJoCo aborts the process rather than
-raising, so check :func:`available` first.
+CPU (Debian's ``libosmesa6``), or a display. Without a working one MuJoCo may abort the process
+rather than raise, so :func:`problem` tries it in a subprocess first.
 """
 
+import functools
 import os
+import subprocess
+import sys
 
+#: The values of ``MUJOCO_GL`` that MuJoCo knows.
+GL_BACKENDS = ("egl", "osmesa", "glfw")
 UNAVAILABLE = ("rendering needs an OpenGL backend and this machine has no display: set MUJOCO_GL=egl (GPU) "
                "or MUJOCO_GL=osmesa (CPU, with Debian's libosmesa6)")
+_PROBE = "import mujoco; mujoco.Renderer(mujoco.MjModel.from_xml_string('<mujoco/>'), 8, 8)"
+
+
+def problem() -> str | None:
+    """Why offscreen rendering cannot work here (``MUJOCO_GL`` unset without a display, an
+    unknown value, or a backend whose OpenGL context MuJoCo cannot create), or None."""
+    return _problem(os.environ.get("MUJOCO_GL"), os.environ.get("DISPLAY"))
+
+
+@functools.lru_cache
+def _problem(gl, display) -> str | None:
+    if gl is None and not display:
+        return UNAVAILABLE
+    if gl is not None and gl not in GL_BACKENDS:
+        return f"MUJOCO_GL={gl!r} is not a backend MuJoCo knows; accepted: {', '.join(GL_BACKENDS)}"
+    try:
+        res = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True, timeout=120)
+    except subprocess.TimeoutExpired:
+        return f"MuJoCo's renderer did not start within 120 s (MUJOCO_GL={gl})"
+    if res.returncode != 0:
+        why = (res.stderr.strip().splitlines() or ["it exited with " + str(res.returncode)])[-1]
+        hint = {"osmesa": "install Debian's libosmesa6", "egl": "EGL needs a GPU driver"}.get(gl, "check the display")
+        return f"MuJoCo could not create an OpenGL context with MUJOCO_GL={gl} ({why}); {hint}"
+    return None
 
 
 def available() -> bool:
-    """Whether an offscreen (or on-screen) OpenGL backend is configured."""
-    return os.environ.get("MUJOCO_GL") in ("egl", "osmesa") or bool(os.environ.get("DISPLAY"))
+    """Whether offscreen (or on-screen) rendering works here (see :func:`problem`)."""
+    return problem() is None
 
 
 class Recorder:

@@ -33,6 +33,8 @@ FRICTION = 0.6
 PERIOD = 0.02
 #: Vertex cap of mesh collision hulls (MJX's convex collider slows with hull size).
 MAX_HULL_VERT = 32
+#: The smallest object (its longest side, m) a tray can plausibly hold; the largest is the tray.
+MIN_OBJECT_SIZE = 0.005
 
 BUILTIN_MESHES = {"duck": ("contactdb/rubber_duck.stl", 0.2), "teapot": ("contactdb/teapot.stl", 0.1)}
 OBJECTS = ("cube", *BUILTIN_MESHES)
@@ -85,7 +87,9 @@ def get_object(name: str, mass: float | None = None, assets: str | os.PathLike |
         path = asset_dir(assets) / rel
         if not path.is_file():
             raise InvalidInput(
-                f"mesh for {name!r} not found at {path}; set CFJAX_ASSETS (or pass assets=) to the folder holding {rel}"
+                f"the {name} mesh is not at {path.resolve()}. The duck and the teapot come from ContactDB and are not "
+                f"part of cfjax: put {Path(rel).name} in a folder named {Path(rel).parent}/ and set CFJAX_ASSETS to the "
+                f"folder above it (from Python: build_scene({name!r}, assets=FOLDER))"
             )
         return ObjectSpec(name, mass or default_mass, mesh=path)
     path = Path(name)
@@ -93,7 +97,7 @@ def get_object(name: str, mass: float | None = None, assets: str | os.PathLike |
         if not path.is_file():
             raise InvalidInput(f"mesh file {str(path)!r} does not exist")
         if mass is None:
-            raise InvalidInput(f"a mesh object ({path}) needs a mass in kg (--mass)")
+            raise InvalidInput(f"a mesh object ({path}) needs a mass in kg (cfjax run --mass KG; cfjax sweep --objects PATH:KG)")
         return ObjectSpec(path.stem, mass, mesh=path.resolve())
     raise InvalidInput(f"unknown object {name!r}; accepted: {', '.join(OBJECTS)}, or a mesh PATH.stl|.obj|.msh with --mass")
 
@@ -249,6 +253,11 @@ def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, as
     else:
         # compiled vertices are in the mesh's inertial frame = the body frame after pass 2
         rest = -np.min((hull_vertices(m0) @ R_up.reshape(3, 3).T)[:, 2])
+    extent = float(np.ptp(_object_vertices(m0), axis=0).max())
+    if not MIN_OBJECT_SIZE <= extent <= min(tray_size):
+        unit = " A mesh in millimetres would be 1000 times too big: scale it by 0.001." if extent > min(tray_size) else ""
+        raise InvalidInput(f"object {obj.name!r} is {extent:.3g} m across, where the tray is {min(tray_size):g} m and cfjax "
+                           f"takes {MIN_OBJECT_SIZE:g}–{min(tray_size):g} m (mesh files are read in metres).{unit}")
     tray_top = P_REF[2] - CUBE_SIDE / 2
     p_ref = np.array([P_REF[0], P_REF[1], tray_top + rest])
 

@@ -182,8 +182,7 @@ def _check(backend, trials, steps, seed, batch_size, solver_caps, concurrent):
     checks.one_of("backend", backend, BACKENDS)
     if trials <= 0 or steps <= 0:
         raise checks.InvalidInput(f"trials and steps must be > 0, got {trials} and {steps}")
-    if not 0 <= seed <= 2**31 - 1 - trials:
-        raise checks.InvalidInput(f"seed must be in [0, {2**31 - 1 - trials}] for {trials} trials, got {seed}")
+    checks.seeds("seed", seed, trials)
     if batch_size is not None and batch_size <= 0:
         raise checks.InvalidInput(f"batch size must be > 0, got {batch_size}")
     if concurrent and backend != "mjx":
@@ -234,7 +233,8 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
         optimizer="hybrid", chunk=25, assets=None, progress=True, solver_caps=None, concurrent=None, seed=0) -> dict:
     """Run a sweep; returns the result dict (``rows``, ``wall_s``, ``compile_s``, ``device``, ...).
 
-    Trials of one (task, object) group run as one batch (at most ``batch_size`` trials at a time);
+    ``objects``: names, mesh paths, or (mesh path, mass in kg) pairs. Trials of one (task, object)
+    group run as one batch (at most ``batch_size`` trials at a time);
     trial i of a row uses seed ``seed + i``. ``solver_caps``: see :func:`cfjax.plant.mjx_plant` (``mjx``
     backend only; default :data:`MJX_SOLVER_CAPS`; (100, 50) gives the model's own).
     ``concurrent`` (``mjx`` backend, default True): step the compiled batches at once (see the
@@ -246,9 +246,10 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
 
     solver_caps = _check(backend, trials, steps, seed, batch_size, solver_caps, concurrent)
     concurrent = backend == "mjx" and concurrent is not False
-    rows = selection(task, objects, targets)
+    masses = dict((o, None) if isinstance(o, str) else tuple(o) for o in objects or ())  # object -> kg or None
+    rows = selection(task, None if objects is None else list(masses), targets)
     batches = make_batches(rows, trials, batch_size, seed)
-    scenes = {b.object_name: build_scene(b.object_name, assets=assets) for b in batches}
+    scenes = {b.object_name: build_scene(b.object_name, mass=masses.get(b.object_name), assets=assets) for b in batches}
     group = {(b.task_name, b.object_name): presets.get(b.task_name, b.object_name) for b in batches}
     mpcs = {key: p.mpc(scenes[key[1]], optimizer) for key, p in group.items()}
     info = report.machine()

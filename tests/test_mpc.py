@@ -1,11 +1,9 @@
-import json
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from cfjax import cli, model, optimizers, presets, robot, tasks
+from cfjax import model, optimizers, presets, robot, tasks
 from cfjax.checks import InvalidInput
 from cfjax.loop import run_trial
 from cfjax.mpc import MPC, horizon_cost
@@ -108,72 +106,6 @@ def test_custom_targets(cube):
     np.testing.assert_allclose(tasks.target_quaternion(cube, "0,1,0,0"), [0, 1, 0, 0])
 
 
-def test_cli_writes_json_and_equal_seeds_give_equal_results(tmp_path):
-    paths = [tmp_path / "a.json", tmp_path / "b.json"]
-    for p in paths:
-        assert cli.main(["run", "--steps", "25", "--trials", "2", "--seed", "3", "--optimizer", "mppi", "--json", str(p)]) == 0
-    a, b = (json.loads(p.read_text()) for p in paths)
-    for key in ("success_rate", "success_rate_strict", "mpc_ms_median", "trials"):
-        assert key in a
-    assert [t["seed"] for t in a["trials"]] == [3, 4]
-    strip = lambda d: [{k: v for k, v in t.items() if k != "plan_ms_median"} for t in d["trials"]]
-    assert strip(a) == strip(b)
-
-
-@pytest.mark.parametrize(
-    "argv, message",
-    [
-        (["run", "--object", "banana"], "accepted: cube, duck, teapot"),
-        (["run", "--object", "/no/such.stl", "--mass", "0.1"], "does not exist"),
-        (["run", "--mass", "-1"], "mass must be > 0"),
-        (["run", "--optimizer", "adam"], "accepted: mppi"),
-        (["run", "--task", "juggling"], "accepted: sliding, flipping"),
-        (["run", "--target", "1,2"], "accepted"),
-        (["run", "--trials", "0"], "must be > 0"),
-    ],
-)
-def test_cli_refuses_bad_input(argv, message, capsys):
-    assert cli.main(argv) == 2
-    assert message.replace("\\", "") in capsys.readouterr().err
-
-
-@pytest.mark.slow
-def test_default_run_succeeds(tmp_path):
-    out = tmp_path / "run.json"
-    assert cli.main(["run", "--json", str(out)]) == 0
-    assert json.loads(out.read_text())["success_rate"] == 1.0
-
-
-def _can_render():
-    """Whether MuJoCo's offscreen renderer works here. Probed in a subprocess: without a usable
-    OpenGL backend, creating a renderer aborts the process rather than raising."""
-    import subprocess
-    import sys
-
-    probe = "import mujoco; mujoco.Renderer(mujoco.MjModel.from_xml_string('<mujoco/>'), 8, 8)"
-    return subprocess.run([sys.executable, "-c", probe], capture_output=True, timeout=120).returncode == 0
-
-
-def test_cli_video_and_plot(cube, tmp_path):
-    plot = tmp_path / "cost.png"
-    argv = ["run", "--steps", "12", "--optimizer", "mppi", "--plot", str(plot)]
-    video = tmp_path / "run.gif"
-    can_render = _can_render()
-    if can_render:
-        argv += ["--video", str(video)]
-    assert cli.main(argv) == 0
-    assert plot.stat().st_size > 1000
-    if not can_render:
-        pytest.skip("no OpenGL backend for MuJoCo's renderer (set MUJOCO_GL=osmesa with libosmesa6)")
-    from PIL import Image
-
-    assert Image.open(video).n_frames >= 3
-
-
-def test_cli_video_needs_a_gif_path():
-    assert cli.main(["run", "--steps", "5", "--video", "out.mp4"]) == 2
-
-
 def test_tracker_marks_a_non_finite_state_failed_and_says_why(setup):
     from cfjax.success import Tracker, outcome, track
 
@@ -183,13 +115,6 @@ def test_tracker_marks_a_non_finite_state_failed_and_says_why(setup):
     tr = track(tr, 2, task, x, scene.tray_top)  # nothing after the failure counts
     o = outcome(tr)
     assert not o["success"] and o["reason"] == "non-finite state at step 1"
-
-
-def test_cli_video_without_a_display_says_how_to_render(monkeypatch, capsys):
-    monkeypatch.delenv("MUJOCO_GL", raising=False)
-    monkeypatch.delenv("DISPLAY", raising=False)
-    assert cli.main(["run", "--steps", "5", "--video", "out.gif"]) == 2
-    assert "MUJOCO_GL=osmesa" in capsys.readouterr().err
 
 
 def test_knot_sampling_is_piecewise_linear_and_tray_basis_inverts_the_jacobian(cube):

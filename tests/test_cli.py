@@ -1,0 +1,164 @@
+"""The command line: results, outputs, and every bad input refused before any work with a message
+that names it (exit 2), never a traceback; a failed plot or video never loses the results."""
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+
+from cfjax import cli, render
+
+QUICK = ["--steps", "5", "--optimizer", "mppi"]
+
+
+def _box_stl(path, sides):
+    """A binary STL (what MuJoCo reads) of a box with the given side lengths (m), centred at the origin."""
+    h = np.asarray(sides, float) / 2
+    tris = []
+    for axis, sign in itertools.product(range(3), (-1, 1)):
+        u, v = [a for a in range(3) if a != axis]
+        quad = []
+        for su, sv in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+            s = np.zeros(3)
+            s[axis], s[u], s[v] = sign, su, sv
+            quad.append(h * s)
+        tris += [(quad[0], quad[1], quad[2]), (quad[0], quad[2], quad[3])]
+    data = np.zeros(len(tris), dtype=[("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
+    data["v"] = np.array(tris)
+    path.write_bytes(b"\0" * 80 + np.uint32(len(tris)).tobytes() + data.tobytes())
+    return path
+
+
+def test_cli_writes_json_and_equal_seeds_give_equal_results(tmp_path):
+    paths = [tmp_path / "a.json", tmp_path / "b.json"]
+    for p in paths:
+        assert cli.main(["run", "--steps", "25", "--trials", "2", "--seed", "3", "--optimizer", "mppi", "--json", str(p)]) == 0
+    a, b = (json.loads(p.read_text()) for p in paths)
+    for key in ("success_rate", "success_rate_strict", "mpc_ms_median", "first_plan_s", "trials"):
+        assert key in a
+    assert [t["seed"] for t in a["trials"]] == [3, 4]
+    strip = lambda d: [{k: v for k, v in t.items() if k != "plan_ms_median"} for t in d["trials"]]
+    assert strip(a) == strip(b)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["run", "--object", "banana"], "accepted: cube, duck, teapot"),
+        (["run", "--object", "/no/such.stl", "--mass", "0.1"], "does not exist"),
+        (["run", "--mass", "-1"], "mass must be > 0"),
+        (["run", "--optimizer", "adam"], "accepted: mppi"),
+        (["run", "--task", "juggling"], "accepted: sliding, flipping"),
+        (["run", "--target", "1,2"], "accepted"),
+        (["run", "--trials", "0"], "must be > 0"),
+        (["run", "--seed", "-1"], "--seed must be in [0, 2147483647]"),
+        (["run", "--seed", "99999999999999999999"], "--seed must be in [0, 2147483647]"),
+        (["run", "--seed", "2147483647", "--trials", "2"], "--seed must be in [0, 2147483646] for 2 trial(s)"),
+        (["sweep", "--seed", "-5", "--trials", "1"], "seed must be in"),
+        (["run", "--json", "/proc/x.json"], "cannot write in '/proc'"),
+        (["sweep", "--json", "/proc/x.json", "--trials", "1"], "cannot write in '/proc'"),
+        (["run", "--json", "results.txt"], "must end in .json"),
+        (["run", "--plot", "/proc/x.png"], "cannot write in '/proc'"),
+        (["run", "--plot", "cost.xyz"], "must end in .png or .pdf"),
+        (["run", "--video", "out.mp4"], "must end in .gif"),
+        (["sweep", "--objects", "thing.stl:heavy"], "PATH:KG"),
+    ],
+)
+def test_cli_refuses_bad_input(argv, message, capsys):
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+def test_a_folder_given_as_json_is_refused_before_any_trial(tmp_path, capsys):
+    assert cli.main(["run", "--json", str(tmp_path)] + QUICK) == 2
+    out = capsys.readouterr()
+    assert "is a folder" in out.err and "success" not in out.out  # refused before the first trial
+
+
+def test_a_failing_plot_keeps_the_json(tmp_path, monkeypatch, capsys):
+    def broken(*a, **k):
+        raise RuntimeError("no space left for the figure")
+
+    monkeypatch.setattr(cli, "_plot", broken)
+    out = tmp_path / "ok.json"
+    assert cli.main(["run", "--json", str(out), "--plot", str(tmp_path / "cost.png")] + QUICK) == 1
+    assert json.loads(out.read_text())["trials"]
+    assert f"could not write --plot {tmp_path / 'cost.png'}" in capsys.readouterr().err
+
+
+def test_one_step_reports_the_compiling_call_apart(capsys, tmp_path):
+    out = tmp_path / "one.json"
+    assert cli.main(["run", "--steps", "1", "--json", str(out), "--optimizer", "mppi"]) == 0
+    text = capsys.readouterr().out
+    assert "nan" not in text and "no plan after the first" in text and "with its compilation" in text
+    assert json.loads(out.read_text())["first_plan_s"] > 0
+
+
+@pytest.mark.parametrize("side, message", [(10.0, "1000 times too big"), (5e-5, "mesh files are read in metres")])
+def test_implausible_mesh_sizes_are_refused(tmp_path, side, message, capsys):
+    path = _box_stl(tmp_path / "box.stl", (side, side, side))
+    assert cli.main(["run", "--object", str(path), "--mass", "0.1"] + QUICK) == 2
+    err = capsys.readouterr().err
+    assert message in err and f"{side:.3g} m across" in err
+
+
+def test_the_missing_mesh_message_says_where_the_meshes_come_from(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("CFJAX_ASSETS", str(tmp_path / "nowhere"))
+    assert cli.main(["run", "--object", "duck"] + QUICK) == 2
+    err = capsys.readouterr().err
+    assert "ContactDB" in err and "CFJAX_ASSETS" in err and str((tmp_path / "nowhere").resolve()) in err
+
+
+def test_sweep_takes_a_user_mesh_with_its_mass(tmp_path, capsys):
+    path = _box_stl(tmp_path / "brick.stl", (0.08, 0.05, 0.03))
+    out = tmp_path / "sweep.json"
+    argv = ["sweep", "--objects", f"{path}:0.12", "--targets", "z+90", "--trials", "1", "--steps", "3", "--backend", "mujoco"]
+    assert cli.main(argv + ["--json", str(out)]) == 0
+    row, = json.loads(out.read_text())["rows"]
+    assert row["object"] == str(path) and row["trials"] == 1
+
+
+def test_version_and_help_show_defaults_and_examples(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["--version"])
+    assert capsys.readouterr().out.startswith("cfjax ")
+    with pytest.raises(SystemExit):
+        cli.main(["run", "--help"])
+    text = capsys.readouterr().out
+    assert "(default: 500)" in text and "examples:" in text
+
+
+@pytest.mark.slow
+def test_default_run_succeeds(tmp_path):
+    out = tmp_path / "run.json"
+    assert cli.main(["run", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["success_rate"] == 1.0
+
+
+def test_cli_video_and_plot(cube, tmp_path):
+    plot = tmp_path / "cost.png"
+    argv = ["run", "--steps", "12", "--optimizer", "mppi", "--plot", str(plot)]
+    video = tmp_path / "run.gif"
+    can_render = render.problem() is None
+    if can_render:
+        argv += ["--video", str(video)]
+    assert cli.main(argv) == 0
+    assert plot.stat().st_size > 1000
+    if not can_render:
+        pytest.skip(f"no offscreen rendering here: {render.problem()}")
+    from PIL import Image
+
+    assert Image.open(video).n_frames >= 3
+
+
+@pytest.mark.parametrize("env, message", [({}, "MUJOCO_GL=osmesa"), ({"MUJOCO_GL": "bogus"}, "MUJOCO_GL='bogus' is not a backend")])
+def test_cli_video_without_a_usable_backend_says_how_to_render(monkeypatch, capsys, env, message):
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    for k, v in env.items():
+        monkeypatch.setenv(k, v)
+    assert cli.main(["run", "--steps", "5", "--video", "out.gif"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
