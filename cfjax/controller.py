@@ -13,12 +13,16 @@ Poses may come slower than the controller plans (a 40 Hz camera) and late (laten
 capture time. The :class:`cfjax.observer.Observer` keeps an estimate of the object's state between
 poses; a pose older than ``pose_timeout`` stops the robot (zero command) until a fresh one comes.
 
-Bad input never reaches the planner. The command is zero, ``cmd.ok`` is False and ``cmd.reason``
-names the problem, and the controller's memory (warm start, pose history, clock) is left as it was
-for: a non-finite value, joint positions outside the FR3's limits, a time going backwards, a
-quaternion whose norm is off by more than ``quat_tol``. A quaternion within ``quat_tol`` is
-renormalised and counted in ``renormalised``. A failed optimisation also gives a zero command.
-The command is always within the FR3's joint-velocity limits.
+The controller never raises on an observation and never sends a command outside the FR3's
+joint-velocity limits. Bad input never reaches the planner: the command is zero, ``cmd.ok`` is
+False and ``cmd.reason`` names the problem, and the controller's memory (warm start, pose history,
+clock) is left as it was, for an observation of the wrong shape or type, a value that is not finite
+in float32, joint positions outside the FR3's limits, joint velocities beyond ``DQ_MARGIN`` times
+its limits, a time going backwards, a quaternion whose norm is off by more than ``quat_tol``. A
+quaternion within ``quat_tol`` is renormalised and counted in ``renormalised``. A pose far from
+the tray (off its sides, below it, far above it: ``LOST``) means the object is lost: zero commands
+until a pose near the tray comes back. A failed optimisation also gives a zero command. Everything
+the controller runs is compiled in its constructor.
 """
 
 import dataclasses
@@ -28,10 +32,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cfjax import model, presets, robot
+from cfjax import checks, model, presets, robot
 from cfjax.observer import Observer
 from cfjax.queries import MujocoContacts
 from cfjax.scene import Scene
+
+
+#: Joint velocity readings beyond this multiple of the FR3's limits are refused.
+DQ_MARGIN = 1.5
+#: An object pose further than this from the tray (m: beyond its sides; below its surface; above
+#: it) is an object lost.
+LOST = {"side": 0.05, "below": 0.05, "above": 0.5}
+_F32_MAX = float(np.finfo(np.float32).max)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,30 +85,40 @@ class Controller:
       target: the task's target (a name in ``cfjax.tasks.TARGETS`` or a quaternion).
       optimizer: ``"hybrid"``, ``"mppi"`` or ``"gradient"``. seed: the sampler's PRNG seed.
       predictor, gain, velocity_gain, jump: the observer's (:class:`cfjax.observer.Observer`).
-      pose_timeout: stop when the pose is older than this (s). quat_tol: the largest |‖q‖ − 1|
-        renormalised rather than refused.
+      pose_timeout: stop when the pose is older than this (s, > 0). quat_tol: the largest
+        |‖q‖ − 1| renormalised rather than refused (in (0, 0.5)).
       planner: overrides of the preset's planner (``cfjax.presets.PlannerPreset`` fields).
     """
 
     def __init__(self, scene: Scene, task: str = "sliding", target=None, optimizer: str = "hybrid", seed: int = 0,
                  predictor: str = "mujoco", pose_timeout: float = 0.25, gain: float = 1.0, velocity_gain: float = 0.5,
                  jump=(0.03, 0.5), quat_tol: float = 0.05, **planner):
+        self.pose_timeout = checks.positive("pose_timeout", pose_timeout)
+        self.quat_tol = checks.positive("quat_tol", quat_tol)
+        if self.quat_tol >= 0.5:
+            raise checks.InvalidInput(f"quat_tol must be < 0.5, got {quat_tol}")
+        gain, velocity_gain = checks.positive("gain", gain), float(checks.finite("velocity_gain", velocity_gain, ()))
+        if gain > 1 or not 0 <= velocity_gain <= 1:
+            raise checks.InvalidInput(f"gain must be in (0, 1] and velocity_gain in [0, 1], got {gain} and {velocity_gain}")
+        jump = checks.finite("jump", jump, (2,))
+        if np.any(jump <= 0):
+            raise checks.InvalidInput(f"jump must be two distances > 0 (m, rad), got {jump.tolist()}")
         self.scene, self.preset = scene, presets.get(task, scene.obj.name)
         self.mpc = self.preset.mpc(scene, optimizer, **planner)
         self.period = scene.period
-        self.pose_timeout, self.quat_tol = pose_timeout, quat_tol
-        self.observer = Observer(scene, self.mpc.params, self.mpc.body, predictor, gain, velocity_gain, jump)
+        self.observer = Observer(scene, self.mpc.params, self.mpc.body, predictor, gain, velocity_gain, tuple(jump))
         self.limit = np.asarray(self.mpc.limit)
         self._query = MujocoContacts(scene)
+        self._tray = jax.jit(robot.tray_kinematics(*scene.mount))
         self.renormalised = 0
-        self.reset(target, seed)
-        self._warm_up()
+        self._warm_up(target, seed)
 
     def reset(self, target=None, seed: int = 0):
         """Start over (a new target, a fresh warm start); forgets the poses and the clock."""
         self.task = self.preset.task(self.scene, target)
         self._plan_state = self.mpc.init(jax.random.PRNGKey(seed))
         self._t = -np.inf
+        self._lost = None  # why the object is lost, until a pose near the tray comes back
         self.observer.reset()
 
     @property
@@ -104,61 +126,98 @@ class Controller:
         """The state the last plan started from (the observer's estimate), or None."""
         return self.observer.estimate
 
-    def _warm_up(self):
-        """Compile the planner now, so that the first call in the loop is as fast as the others."""
-        qpos = self.scene.initial_qpos()
-        x = model.State.from_mujoco(jnp.asarray(qpos), jnp.zeros(13))
-        jax.block_until_ready(self.mpc.plan(self._plan_state, x, self._query(qpos), self.task))
+    def _warm_up(self, target, seed):
+        """Run every path of a call once (the first pose, a period without one, a late pose, a
+        repeated time, a jump, a refused and a lost pose) so that nothing compiles in the loop;
+        then start afresh."""
+        q, p, quat = self.scene.q_ref, self.scene.p_ref, self.scene.q_up
+        h = self.period
+        for t, pose in ((0.0, (0.0, p, quat)), (h, None), (2 * h, (1.5 * h, p + 0.001, quat)), (2 * h, None),
+                        (3 * h, (3 * h, p + 0.1, quat)), (4 * h, (4 * h, p - 1.0, quat)), (5 * h, (5 * h, p, 2 * quat))):
+            self.reset(target, seed)  # each from a fresh start, so that every path runs
+            for k in range(int(round(t / h)) + 1):
+                self(Observation(t=k * h, q=q, dq=np.zeros(7), pose=(k * h, p, quat)))
+            self(Observation(t=t, q=q, dq=np.zeros(7), pose=pose))
+        self.reset(target, seed)
+        self.renormalised = 0
 
     def __call__(self, obs: Observation) -> Command:
+        try:
+            return self._command(obs)
+        except Exception as e:  # never raise on an observation: refuse it
+            return Command(np.zeros(7), False, f"observation refused: {type(e).__name__}: {e}")
+
+    def _command(self, obs: Observation) -> Command:
         t0 = time.perf_counter()
         try:
-            q, dq, pose = self._check(obs)
-        except ValueError as e:
+            t, q, dq, pose = self._check(obs)
+        except (ValueError, TypeError, IndexError, KeyError, OverflowError) as e:
             return Command(np.zeros(7), False, f"observation refused: {e}")
-        self._t = obs.t
+        self._t = t
+        if pose is not None:
+            self._lost = self._off_tray(q, pose[1])
+            if self._lost:
+                self.observer.forget()
+        if self._lost:
+            return Command(np.zeros(7), False, f"object lost: {self._lost}; waiting for a pose near the tray")
         pose_t = self.observer.pose_t
         latest = max([tp for tp in (pose_t, None if pose is None else pose[0]) if tp is not None], default=None)
-        age = np.nan if latest is None else obs.t - latest
+        age = np.nan if latest is None else t - latest
         if age > self.pose_timeout:
             self.observer.forget()  # start again from the next pose
             return Command(np.zeros(7), False, f"object pose is {age:.3f} s old (pose_timeout {self.pose_timeout} s)", pose_age=age)
-        x = self.observer(obs.t, q, dq, pose)
+        x = self.observer(t, q, dq, pose)
         if x is None:
             return Command(np.zeros(7), False, "no object pose yet")
-        age = obs.t - self.observer.pose_t
+        age = t - self.observer.pose_t
         contacts = self._query(np.asarray(x.qpos()))
         u, ps, info = self.mpc.plan(self._plan_state, x, contacts, self.task)
         u, ok, cost = np.asarray(u), bool(info["ok"]), float(info["cost"])
         ms = 1000 * (time.perf_counter() - t0)
         if not ok or not np.all(np.isfinite(u)):
-            self.observer.remember(obs.t, x, contacts, np.zeros(7))
+            self.observer.remember(t, x, contacts, np.zeros(7))
             return Command(np.zeros(7), False, "the optimizer failed (non-finite cost or plan)", cost, ms, age)
         self._plan_state = ps
         u = np.clip(u, -self.limit, self.limit)  # the robot's boundary: never a command past the limits
-        self.observer.remember(obs.t, x, contacts, u)
+        self.observer.remember(t, x, contacts, u)
         return Command(u, True, "", cost, ms, age)
 
+    def _off_tray(self, q, p) -> str | None:
+        """Why the object at ``p`` (3,) is off the tray at joints ``q``, or None."""
+        T, _, _ = self._tray(jnp.asarray(q))
+        T = np.asarray(T)
+        local = T[:3, :3].T @ (p - T[:3, 3])
+        half = self.scene.tray_half
+        side = np.abs(local[:2]) - half[:2]
+        height = local[2] - half[2]
+        if side.max() > LOST["side"]:
+            return f"it is {side.max():.3f} m beyond the tray's side (pose {np.round(p, 3).tolist()})"
+        if height < -LOST["below"]:
+            return f"it is {-height:.3f} m below the tray's surface (pose {np.round(p, 3).tolist()})"
+        if height > LOST["above"]:
+            return f"it is {height:.3f} m above the tray (pose {np.round(p, 3).tolist()})"
+        return None
+
     def _check(self, obs: Observation):
-        """Validated (q, dq, pose); raises ValueError naming the bad value."""
-        t = float(obs.t)
-        if not np.isfinite(t):
-            raise ValueError(f"time t = {t}")
+        """Validated (t, q, dq, pose); raises ValueError naming the bad value."""
+        t = _number("time t", obs.t)
         if t < self._t:
             raise ValueError(f"time went backwards: t = {t} after {self._t}")
-        q, dq = np.asarray(obs.q, float), np.asarray(obs.dq, float)
-        for name, a in (("q", q), ("dq", dq)):
-            if a.shape != (7,) or not np.all(np.isfinite(a)):
-                raise ValueError(f"joint {'positions' if name == 'q' else 'velocities'} {name} = {a.tolist()}")
+        q, dq = _vector("joint positions q", obs.q, 7), _vector("joint velocities dq", obs.dq, 7)
         out = (q < robot.Q_MIN - 1e-3) | (q > robot.Q_MAX + 1e-3)
         if out.any():
             j = int(np.argmax(out))
             raise ValueError(f"joint {j + 1} at {q[j]:.4f} rad is outside [{robot.Q_MIN[j]}, {robot.Q_MAX[j]}]")
+        fast = np.abs(dq) > DQ_MARGIN * robot.DQ_MAX
+        if fast.any():
+            j = int(np.argmax(fast))
+            raise ValueError(f"joint {j + 1} velocity {dq[j]:.4g} rad/s is beyond {DQ_MARGIN} times its limit {robot.DQ_MAX[j]}")
         if obs.pose is None:
-            return q, dq, None
-        tp, p, quat = float(obs.pose[0]), np.asarray(obs.pose[1], float), np.asarray(obs.pose[2], float)
-        if not np.isfinite(tp) or p.shape != (3,) or quat.shape != (4,) or not (np.all(np.isfinite(p)) and np.all(np.isfinite(quat))):
-            raise ValueError(f"object pose (t={tp}, position={p.tolist()}, quaternion={quat.tolist()})")
+            return t, q, dq, None
+        if not isinstance(obs.pose, (tuple, list)) or len(obs.pose) != 3:
+            raise ValueError(f"object pose must be (t_capture, position (3,), quaternion (4,)), got {obs.pose!r}")
+        tp = _number("pose time", obs.pose[0])
+        p, quat = _vector("object position", obs.pose[1], 3), _vector("object quaternion", obs.pose[2], 4)
         if tp > t:
             raise ValueError(f"pose captured at {tp} s, after the joint reading at {t} s")
         n = np.linalg.norm(quat)
@@ -166,4 +225,28 @@ class Controller:
             raise ValueError(f"object quaternion {quat.tolist()} has norm {n:.4f} (tolerance {self.quat_tol})")
         if abs(n - 1.0) > 1e-9:
             self.renormalised += 1
-        return q, dq, (tp, p, quat / n)
+        return t, q, dq, (tp, p, quat / n)
+
+
+def _number(name, x) -> float:
+    """``x`` as a float that is finite in float32; ValueError naming it otherwise."""
+    try:
+        v = float(x)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{name} = {x!r} is not a number") from None
+    if not abs(v) <= _F32_MAX:
+        raise ValueError(f"{name} = {v} is not finite in float32")
+    return v
+
+
+def _vector(name, x, n) -> np.ndarray:
+    """``x`` as a float array of shape (n,), finite in float32; ValueError naming it otherwise."""
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {x!r} is not numeric") from None
+    if a.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},), got {a.shape}: {a.tolist()}")
+    if not np.all(np.abs(a) <= _F32_MAX):
+        raise ValueError(f"{name} = {a.tolist()} is not finite in float32")
+    return a

@@ -65,14 +65,14 @@ class Observer:
         """The state estimate at time ``t``.
 
         The estimates of the last calls are kept with the contacts and commands of those calls.
-        The newest is stepped through the predictor to ``t``; a new pose corrects the estimate of
+        The newest is stepped through the predictor to ``t`` (not at all for a repeated time; over
+        every period of a gap, with the command that was held); a new pose corrects the estimate of
         the call nearest its capture time (position and orientation by ``gain`` of the difference,
         velocity by ``velocity_gain`` of it per second since the previous pose), and the predictor
         replays the commands sent since then.
         """
         new = pose is not None and (self.pose_t is None or pose[0] > self.pose_t)
-        if not self._buf or not 0.0 < t - self._buf[-1][0] < 5 * self.period:  # (re)start from a pose
-            self._buf = []
+        if not self._buf:  # (re)start from a pose
             if not new:
                 return None
             self.pose_t = pose[0]
@@ -124,7 +124,7 @@ class Observer:
             t_j, _, c_j, u_j = self._buf[j]
             last = j + 1 == len(self._buf)
             t_next = t if last else self._buf[j + 1][0]
-            for _ in range(max(1, round((t_next - t_j) / self.period))):
+            for _ in range(_periods(t_next - t_j, self.period)):
                 x = self._predict(x, u_j, c_j)
             if last:
                 x = x.replace(q_r=jnp.asarray(q), v_r=jnp.asarray(dq))
@@ -132,3 +132,8 @@ class Observer:
                 x = x.replace(q_r=self._buf[j + 1][1].q_r, v_r=self._buf[j + 1][1].v_r)
                 self._buf[j + 1] = (t_next, x, *self._buf[j + 1][2:])
         return x
+
+
+def _periods(dt, period) -> int:
+    """Control periods in ``dt`` (s): none for a repeated time, at least one otherwise."""
+    return 0 if dt <= 0 else max(1, round(dt / period))

@@ -8,6 +8,7 @@ the actuators' ``ctrlrange`` (the same limits, ``cfjax.robot.mjcf_chain``) clamp
 """
 
 import copy
+import warnings
 
 import jax
 import mujoco
@@ -16,6 +17,18 @@ import numpy as np
 from cfjax import robot
 from cfjax.model import State
 from cfjax.scene import Scene
+
+
+class UnstableSimulation(RuntimeWarning):
+    """MuJoCo's warning that a simulation went unstable (a huge or non-finite state), raised as a
+    Python warning instead of a line in ``MUJOCO_LOG.TXT`` in the working directory."""
+
+
+def _warn(message: str):
+    warnings.warn(f"MuJoCo: {message.strip()}", UnstableSimulation, stacklevel=2)
+
+
+mujoco.set_mju_user_warning(_warn)
 
 
 class Plant:

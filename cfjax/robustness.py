@@ -64,11 +64,12 @@ class Camera:
 
 
 def mismatched(scene: Scene, friction=1.0, mass=1.0, inertia=1.0) -> Scene:
-    """A copy of ``scene`` whose plant has the object's friction, mass and inertia scaled (the
-    controller keeps the nominal model)."""
+    """A copy of ``scene`` whose plant has the object–tray friction, the object's mass and its
+    inertia scaled (the controller keeps the nominal model). MuJoCo takes the larger of two
+    geoms' friction for their contact, so both the object's and the tray's are scaled."""
     m = copy.deepcopy(scene.plant)
     g, b = scene.object_geom, scene.object_body
-    m.geom_friction[g, 0] *= friction
+    m.geom_friction[[g, m.geom("tray").id], 0] *= friction
     m.body_mass[b] *= mass
     m.body_inertia[b] *= inertia
     return dataclasses.replace(scene, plant=m)

@@ -22,7 +22,7 @@ def _obs(scene, t=0.0, pose_t=0.0, **kw):
     ({"dq": np.full(7, np.inf)}, "joint velocities"),
     ({"q": robot.Q_MAX + 0.1}, "outside"),
     ({"pose": (0.0, np.zeros(3), np.array([2.0, 0, 0, 0]))}, "norm"),
-    ({"pose": (0.0, np.array([np.nan, 0, 0]), np.array([1.0, 0, 0, 0]))}, "object pose"),
+    ({"pose": (0.0, np.array([np.nan, 0, 0]), np.array([1.0, 0, 0, 0]))}, "object position"),
     ({"pose": (0.5, np.zeros(3), np.array([1.0, 0, 0, 0]))}, "after the joint reading"),
 ])
 def test_bad_observations_get_a_zero_command_and_a_reason(cube, ctrl, bad, words):
@@ -116,3 +116,125 @@ def test_observer_tracks_the_object_through_camera_latency(cube, ctrl, predictor
     assert errors[0.0].max() < 1e-9  # a fresh exact pose every period: the estimate is the pose
     assert np.median(errors[0.025]) < bound  # 25-65 ms old poses, replayed through the predictor
     ctrl.observer.predictor = "mujoco"
+
+
+_F32 = float(np.finfo(np.float32).max)
+
+
+@pytest.mark.parametrize("bad, words", [
+    ({"pose": (0.0, np.zeros(3))}, "object pose must be"),
+    ({"pose": {"t": 0.0, "p": np.zeros(3)}}, "object pose must be"),
+    ({"pose": (None, np.zeros(3), np.array([1.0, 0, 0, 0]))}, "pose time"),
+    ({"t": None}, "time t"),
+    ({"t": "soon"}, "time t"),
+    ({"q": np.zeros(6)}, "shape (7,)"),
+    ({"q": "q"}, "not numeric"),
+    ({"dq": np.full(7, 1e39)}, "not finite in float32"),
+    ({"dq": np.r_[1e6, np.zeros(6)]}, "beyond 1.5 times its limit"),
+    ({"pose": (0.0, np.array([1e39, 0, 0]), np.array([1.0, 0, 0, 0]))}, "not finite in float32"),
+    ({"pose": (0.0, np.zeros(3), [1.0, 0, 0])}, "shape (4,)"),
+])
+def test_no_observation_makes_the_controller_raise(cube, ctrl, bad, words):
+    ctrl.reset("z+90")
+    cmd = ctrl(_obs(cube, **bad))
+    assert not cmd.ok and words in cmd.reason and np.all(cmd.u == 0.0), cmd.reason
+    good = ctrl(_obs(cube))
+    assert good.ok and np.all(np.isfinite(good.u)) and np.all(np.abs(good.u) <= robot.DQ_MAX)
+
+
+@pytest.mark.parametrize("offset, words", [((1.0, 0, 0), "beyond the tray's side"), ((0, 0, -0.6), "below the tray"),
+                                           ((1e6, 0, 0), "beyond the tray's side")])
+def test_an_object_far_from_the_tray_is_lost_until_a_pose_near_it_comes_back(cube, ctrl, offset, words):
+    ctrl.reset("z+90")
+    qpos = cube.initial_qpos()
+    assert ctrl(_obs(cube, t=0.0, pose_t=0.0)).ok
+    lost = ctrl(_obs(cube, t=0.02, pose=(0.02, qpos[7:10] + np.array(offset), qpos[10:14])))
+    assert not lost.ok and "object lost" in lost.reason and words in lost.reason and np.all(lost.u == 0.0)
+    still = ctrl(_obs(cube, t=0.04, pose=None))
+    assert not still.ok and "object lost" in still.reason
+    assert ctrl(_obs(cube, t=0.06, pose_t=0.06)).ok  # back on the tray
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"pose_timeout": float("nan")}, "pose_timeout"), ({"pose_timeout": -1.0}, "pose_timeout must be > 0"),
+    ({"quat_tol": -0.1}, "quat_tol must be > 0"), ({"quat_tol": 0.7}, "quat_tol must be < 0.5"),
+    ({"gain": float("nan")}, "gain"), ({"gain": 2.0}, "gain must be in"), ({"jump": (-1, -1)}, "jump must be two"),
+    ({"jump": (0.1,)}, "jump must have shape"),
+])
+def test_controller_arguments_are_checked_before_anything_is_built(cube, kw, message):
+    from cfjax.checks import InvalidInput
+
+    with pytest.raises(InvalidInput, match=message):
+        Controller(cube, "sliding", "z+90", **kw)
+
+
+def test_repeated_and_gapped_readings_keep_a_recent_estimate(cube, ctrl):
+    ctrl.reset("z+90")
+    h = ctrl.period
+    assert ctrl(_obs(cube, t=0.0, pose_t=0.0)).ok
+    again = ctrl(_obs(cube, t=0.0, pose=None))  # the same reading twice
+    assert again.ok, again.reason
+    gap = ctrl(_obs(cube, t=8 * h, pose=None))  # 8 periods later, the pose still younger than pose_timeout
+    assert gap.ok and gap.pose_age == pytest.approx(8 * h), gap.reason
+    stale = ctrl(_obs(cube, t=20 * h, pose=None))
+    assert not stale.ok and "old" in stale.reason
+
+
+def test_nothing_compiles_after_construction_over_varied_calls(cube):
+    """JAX's compile events, counted over 400 calls: a noisy, late, lossy camera, repeated and
+    gapped times, knocks, a lost object and bad observations."""
+    import jax
+
+    from cfjax.plant import Plant
+    from cfjax.robustness import BehindCamera
+
+    ctrl = Controller(cube, "sliding", "z+90")
+    compiles = []
+    jax.monitoring.register_event_duration_secs_listener(
+        lambda event, secs, **kw: compiles.append(event) if event == "/jax/core/compile/backend_compile_duration" else None)
+    plant, camera = Plant(cube), Camera(pos_noise=0.002, rot_noise_deg=1.0, latency=0.025, drop=0.2, seed=4)
+    plant.reset(cube.start_qpos(4))
+    policy, rng, commands = BehindCamera(ctrl, camera), np.random.default_rng(0), []
+    for k in range(400):
+        qpos, qvel = plant.qpos, plant.qvel
+        if k % 97 == 50:  # a knock
+            qpos[7:9] += rng.uniform(-0.03, 0.03, 2)
+            plant.reset(qpos, qvel)
+        u = policy(k - (k % 61 == 30), plant.qpos[None], plant.qvel[None])[0]  # now and then a repeated time
+        if k % 53 == 7:
+            commands.append(ctrl(_obs(cube, t=(k + 0.5) * ctrl.period, dq=np.full(7, np.nan))).u)
+        if k % 89 == 20:
+            commands.append(ctrl(_obs(cube, t=(k + 0.5) * ctrl.period, pose=((k + 0.5) * ctrl.period, np.array([5.0, 0, 0]),
+                                                                              qpos[10:14]))).u)
+        commands.append(u)
+        plant.step(u)
+    assert compiles == [], compiles
+    u = np.array(commands)
+    assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= robot.DQ_MAX)
+
+
+def test_mismatched_friction_changes_the_friction_mujoco_uses(cube):
+    import mujoco
+
+    from cfjax.robustness import mismatched
+
+    for scale in (0.7, 1.3):
+        scene = mismatched(cube, friction=scale)
+        d = mujoco.MjData(scene.plant)
+        d.qpos[:] = cube.initial_qpos(p=cube.p_ref - [0, 0, 0.001])
+        mujoco.mj_forward(scene.plant, d)
+        mus = {round(float(c.friction[0]), 6) for c in d.contact[: d.ncon]}
+        assert mus == {round(0.6 * scale, 6)}, mus
+
+
+def test_an_unstable_plant_warns_instead_of_writing_a_log_file(cube, tmp_path, monkeypatch):
+    from cfjax.plant import Plant, UnstableSimulation
+
+    monkeypatch.chdir(tmp_path)
+    plant = Plant(cube)
+    qvel = np.zeros(13)
+    qvel[:7] = 1e30
+    plant.reset(cube.initial_qpos(), qvel)
+    with pytest.warns(UnstableSimulation, match="unstable"):
+        plant.step(np.zeros(7))
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
