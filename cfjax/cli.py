@@ -21,6 +21,9 @@ EXAMPLES_RUN = """examples:
 EXAMPLES_SWEEP = """examples:
   cfjax sweep --task all --trials 20 --json sweep.json --plot sweep.png
   cfjax sweep --objects cube,my.stl:0.15 --targets z+90,z180 --backend mujoco"""
+EXAMPLES_REPLAY = """examples:
+  cfjax replay sweep.json --video failed.gif                  the first failed trial, rendered
+  cfjax replay sweep.json --row flipping/cube/x180 --seed 7"""
 
 
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
@@ -66,6 +69,15 @@ def _parser():
                     help="mjx: compile and step the batches one after another (default: all at once)")
     sw.add_argument("--json", default=None, help="write the results here")
     sw.add_argument("--plot", default=None, help="save success rates per row and the final errors (.png, .pdf, .svg, .jpg)")
+
+    rp = sub.add_parser("replay", help="one trial of a sweep again, on the CPU loop (e.g. to render a failure)",
+                        epilog=EXAMPLES_REPLAY, formatter_class=_HelpFormatter)
+    rp.add_argument("sweep_json", help="the JSON that cfjax sweep --json wrote")
+    rp.add_argument("--row", default=None, metavar="TASK/OBJECT/TARGET", help="the trial's row (default: the first failed trial's)")
+    rp.add_argument("--seed", type=int, default=None, help="the trial's seed (default: the first failed trial's in the row)")
+    rp.add_argument("--json", default=None, help="write the replayed trial's results here")
+    rp.add_argument("--plot", default=None, help="save its to-goal cost over time")
+    rp.add_argument("--video", default=None, help="render it offscreen (.gif)")
     return ap
 
 
@@ -216,6 +228,35 @@ def sweep(args) -> dict:
     return out
 
 
+def replay(args) -> dict:
+    """One trial of a sweep's JSON again, through :func:`run` (``cfjax run``'s outputs)."""
+    import json
+
+    from cfjax import checks
+
+    try:
+        with open(args.sweep_json) as f:
+            sw = json.load(f)
+        rows, steps, optimizer, masses = sw["rows"], sw["steps"], sw.get("optimizer", "hybrid"), sw.get("masses", {})
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise checks.InvalidInput(f"{args.sweep_json!r} is not a sweep's JSON ({type(e).__name__}: {e})") from None
+    names = [f"{r['task']}/{r['object']}/{r['target']}" for r in rows]
+    if args.row is not None:
+        checks.one_of("--row", args.row, names)
+    chosen = [(n, o) for n, r in zip(names, rows) for o in r["outcomes"]
+              if (args.row in (None, n)) and (o["seed"] == args.seed if args.seed is not None else not o["success"])]
+    if not chosen:
+        what = f"seed {args.seed}" if args.seed is not None else "failed trial"
+        where = f"{args.sweep_json} row {args.row}" if args.row else args.sweep_json
+        raise checks.InvalidInput(f"no {what} in {where}; give --row and --seed")
+    name, recorded = chosen[0]
+    task, obj, target = name.split("/", 2)
+    print(f"replaying {name}, seed {recorded['seed']}: the sweep ({sw.get('backend')}) recorded {recorded['reason']!r}")
+    ns = argparse.Namespace(task=task, object=obj, mass=masses.get(obj), target=target, trials=1, seed=recorded["seed"],
+                            steps=steps, optimizer=optimizer, json=args.json, plot=args.plot, video=args.video)
+    return run(ns)
+
+
 def _objects(names):
     """``--objects`` entries: a name, or ``PATH:KG`` (a mesh and its mass) as (path, mass)."""
     from cfjax import checks
@@ -280,7 +321,7 @@ def main(argv=None):
 
     args = _parser().parse_args(argv)
     try:
-        out = run(args) if args.command == "run" else sweep(args)
+        out = {"run": run, "sweep": sweep, "replay": replay}[args.command](args)
     except InvalidInput as e:
         print(f"cfjax: error: {e}", file=sys.stderr)
         return 2

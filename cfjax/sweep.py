@@ -17,6 +17,7 @@ A sweep is four stages: :func:`selection` (the rows: task, object, target) → :
 
 import contextlib
 import dataclasses
+import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -196,15 +197,17 @@ def _check(backend, trials, steps, seed, batch_size, solver_caps, concurrent):
     return tuple(solver_caps)
 
 
-def _at_once(batches, build, tick):
+def _at_once(batches, build, shown):
     """Compile every batch (a thread each), then step them all at once. Returns (outcomes,
     timings, compile_s, run_s): the two phases' wall times."""
     t0 = time.perf_counter()
+    shown.phase(f"compiling {len(batches)} batches at once")
     with ThreadPoolExecutor(len(batches)) as pool:
         built = list(pool.map(build, batches))
         compile_s = time.perf_counter() - t0
+        shown.phase(f"compiled in {compile_s:.1f} s; stepping every batch at once")
         stop = threading.Event()
-        runs = [pool.submit(step_batch, c, tick(b), stop) for (c, _), b in zip(built, batches)]
+        runs = [pool.submit(step_batch, c, shown.steps, stop) for c, _ in built]
         try:
             outs, timings = zip(*(r.result() for r in runs))
         except BaseException:
@@ -212,6 +215,36 @@ def _at_once(batches, build, tick):
             raise
     run_s = time.perf_counter() - t0 - compile_s
     return list(outs), [{"compile_s": c, **tm} for (_, c), tm in zip(built, timings)], compile_s, run_s
+
+
+class _Progress:
+    """Progress that tells the truth: a line per phase (compiling, and how long it took), then a
+    bar of whole control steps (over every batch), made when stepping starts, so it gives no ETA
+    before there is one. Thread-safe: batches stepped at once report from their own threads."""
+
+    def __init__(self, total: int, what: str, enabled: bool):
+        self.total, self.what, self.enabled, self.bar = total, what, enabled, None
+        self.lock = threading.Lock()
+
+    def phase(self, text: str):
+        if self.enabled:
+            from tqdm import tqdm
+
+            tqdm.write(f"sweep: {text}", file=sys.stderr)
+
+    def steps(self, k: int):
+        if not self.enabled:
+            return
+        with self.lock:
+            if self.bar is None:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=self.total, desc=f"stepping ({self.what})", unit="step")
+            self.bar.update(k)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
 
 
 def _in_turn(batches, one):
@@ -242,8 +275,6 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     the sum of the batches' own); ``wall_s`` is the whole call; ``batches`` has each batch's
     task, object, trials, ``compile_s``, ``run_s`` and ``steps`` run.
     """
-    from tqdm import tqdm
-
     solver_caps = _check(backend, trials, steps, seed, batch_size, solver_caps, concurrent)
     concurrent = backend == "mjx" and concurrent is not False
     masses = dict((o, None) if isinstance(o, str) else tuple(o) for o in objects or ())  # object -> kg or None
@@ -253,7 +284,7 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     group = {(b.task_name, b.object_name): presets.get(b.task_name, b.object_name) for b in batches}
     mpcs = {key: p.mpc(scenes[key[1]], optimizer) for key, p in group.items()}
     info = report.machine()
-    bar = tqdm(total=len(rows) * trials * steps, desc=f"sweep ({backend})", unit="step", unit_scale=True, disable=not progress)
+    shown = _Progress(len(batches) * steps, f"{len(rows)} rows x {trials} trials, {len(batches)} batches", progress)
 
     def inputs(b: Batch):
         scene, key = scenes[b.object_name], (b.task_name, b.object_name)
@@ -264,26 +295,26 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
         scene, mpc, task_list, seeds = inputs(b)
         return compile_batch(scene, mpc, loop.stack(task_list), seeds, steps, chunk, solver_caps), time.perf_counter() - t0
 
-    def tick(b):
-        return lambda k: bar.update(k * len(b.jobs))
-
     def on_cpu(b):
         scene, mpc, task_list, seeds = inputs(b)
-        r = loop.run_trials(scene, mpc, task_list, seeds, steps, hooks=[lambda plants: bar.update(len(plants))])
-        bar.update((steps - r.steps) * len(b.jobs))
+        shown.phase(f"{b.task_name} {b.object_name}, {len(b.jobs)} trials: the first step compiles the plan")
+        r = loop.run_trials(scene, mpc, task_list, seeds, steps, hooks=[lambda plants: shown.steps(1)])
+        shown.steps(steps - r.steps)
         return r.outcomes, {"compile_s": r.first_s, "run_s": r.run_s, "steps": r.steps}
 
     def in_turn(b):
         if backend == "mujoco":
             return on_cpu(b)
+        shown.phase(f"compiling {b.task_name} {b.object_name}, {len(b.jobs)} trials")
         compiled, c = build(b)
-        o, timing = step_batch(compiled, tick(b))
+        shown.phase(f"compiled in {c:.1f} s")
+        o, timing = step_batch(compiled, shown.steps)
         return o, timing | {"compile_s": c}
 
     t_start = time.perf_counter()
     with _memory_errors(max(len(b.jobs) for b in batches)):
-        outs, timings, compile_s, run_s = _at_once(batches, build, tick) if concurrent else _in_turn(batches, in_turn)
-    bar.close()
+        outs, timings, compile_s, run_s = _at_once(batches, build, shown) if concurrent else _in_turn(batches, in_turn)
+    shown.close()
     wall_s = time.perf_counter() - t_start
     stats = jax.devices()[0].memory_stats() or {}  # None on CPU
     per_batch = [{"task": b.task_name, "object": b.object_name, "trials": len(b.jobs), **tm} for b, tm in zip(batches, timings)]
@@ -291,4 +322,5 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
             "trials_per_s": len(rows) * trials / max(run_s, 1e-9), "device": info["device"],
             "devices": len(jax.devices()), "backend": backend, "solver_caps": solver_caps,
             "concurrent": concurrent, "peak_memory_bytes": stats.get("peak_bytes_in_use"), "steps": steps, "seed": seed,
+            "optimizer": optimizer, "masses": {o: m for o, m in masses.items() if m is not None},
             "machine": info}

@@ -162,3 +162,19 @@ def test_cli_video_without_a_usable_backend_says_how_to_render(monkeypatch, caps
     assert cli.main(["run", "--steps", "5", "--video", "out.gif"]) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_a_failed_sweep_trial_is_replayed_by_one_command(tmp_path, capsys):
+    sweep_json, replay_json = tmp_path / "sweep.json", tmp_path / "replay.json"
+    argv = ["sweep", "--objects", "cube", "--targets", "z180", "--trials", "1", "--steps", "30", "--backend", "mujoco"]
+    assert cli.main(argv + ["--json", str(sweep_json)]) == 0  # a 180° slide takes longer than 30 steps: it fails
+    err = capsys.readouterr().err
+    assert "sweep: sliding cube, 1 trials: the first step compiles the plan" in err and "/30 " in err  # whole control steps
+    recorded = json.loads(sweep_json.read_text())["rows"][0]["outcomes"][0]
+    assert not recorded["success"]
+    assert cli.main(["replay", str(sweep_json), "--json", str(replay_json)]) == 0
+    assert "replaying sliding/cube/z180, seed 0" in capsys.readouterr().out
+    trial, = json.loads(replay_json.read_text())["trials"]
+    assert (trial["seed"], trial["success"], trial["reason"]) == (0, False, recorded["reason"])
+    assert cli.main(["replay", str(sweep_json), "--row", "sliding/cube/z+90"]) == 2
+    assert "accepted: sliding/cube/z180" in capsys.readouterr().err
