@@ -178,3 +178,17 @@ def test_a_failed_sweep_trial_is_replayed_by_one_command(tmp_path, capsys):
     assert (trial["seed"], trial["success"], trial["reason"]) == (0, False, recorded["reason"])
     assert cli.main(["replay", str(sweep_json), "--row", "sliding/cube/z+90"]) == 2
     assert "accepted: sliding/cube/z180" in capsys.readouterr().err
+
+
+def test_an_osmesa_backend_that_cannot_start_is_refused_with_the_fix(monkeypatch, capsys):
+    """The renderer is probed in a subprocess; here the probe fails as it does without Debian's
+    libosmesa6 (pyopengl cannot load the library)."""
+    monkeypatch.setenv("MUJOCO_GL", "osmesa")
+    monkeypatch.setattr(render, "_PROBE", "raise ImportError('Unable to load OpenGL library: OSMesa: cannot open shared object file')")
+    render._problem.cache_clear()
+    try:
+        assert cli.main(["run", "--steps", "5", "--video", "out.gif"]) == 2
+    finally:
+        render._problem.cache_clear()
+    err = capsys.readouterr().err
+    assert "could not create an OpenGL context with MUJOCO_GL=osmesa" in err and "libosmesa6" in err and "Traceback" not in err
