@@ -1,9 +1,14 @@
 """The command line: ``cfjax run`` runs closed-loop trials one after another; ``cfjax sweep`` runs
-a whole protocol as one batch (MJX plant) or with a vmapped planner (MuJoCo plants).
+a whole protocol as batches (MJX plants, or MuJoCo plants with a vmapped planner); ``cfjax
+replay`` runs one trial of a sweep again.
 
     cfjax run                                   # sliding, cube, z+90, one trial
     cfjax run --task flipping --target x+90 --trials 5 --json out.json --plot cost.png
     cfjax sweep --task all --trials 20 --json sweep.json --plot sweep.png
+    cfjax replay sweep.json --video failed.gif
+
+Every argument is checked before any work; a bad one exits with status 2 and a message that names
+it. Results are written first; a plot or video that fails afterwards exits with status 1.
 """
 
 import argparse
