@@ -75,6 +75,11 @@ def _parser():
     sw.add_argument("--json", default=None, help="write the results here")
     sw.add_argument("--plot", default=None, help="save success rates per row and the final errors (.png, .pdf, .svg, .jpg)")
 
+    ps = sub.add_parser("poses", help="the object's resting poses on the tray, from its hull and centre of mass",
+                        formatter_class=_HelpFormatter)
+    ps.add_argument("--object", default="cube", help="cube | duck | teapot | PATH.stl (with --mass)")
+    ps.add_argument("--mass", type=float, default=None, help="object mass (kg); required for a mesh path")
+
     rp = sub.add_parser("replay", help="one trial of a sweep again, on the CPU loop (e.g. to render a failure)",
                         epilog=EXAMPLES_REPLAY, formatter_class=_HelpFormatter)
     rp.add_argument("sweep_json", help="the JSON that cfjax sweep --json wrote")
@@ -233,6 +238,23 @@ def sweep(args) -> dict:
     return out
 
 
+def poses(args) -> dict:
+    """Print the object's resting poses (``cfjax.resting``), each with the target that puts it down."""
+    from cfjax import report, resting
+    from cfjax.scene import build_scene
+
+    scene = build_scene(args.object, mass=args.mass)
+    found = resting.resting_poses(scene.vertices)
+    up = resting.match(found, scene.q_up)
+    print(f"{scene.obj.name}: {len(found)} resting poses on a flat tray, the most stable first (yaw free)")
+    print(report.table(
+        ["face", "down (body frame)", "tips at", "margin mm", "height mm", "area cm²", "--target (w,x,y,z)"],
+        [(f"{i}{' (upright)' if p is up else ''}", ", ".join(f"{c:+.2f}" for c in p.normal), f"{p.tip_deg:.1f}°",
+          f"{1000 * p.margin:.1f}", f"{1000 * p.height:.1f}", f"{1e4 * p.area:.1f}", ",".join(f"{c:.4f}" for c in p.quat))
+         for i, p in enumerate(found)]))
+    return {"poses": found, "written": True}
+
+
 def replay(args) -> dict:
     """One trial of a sweep's JSON again, through :func:`run` (``cfjax run``'s outputs)."""
     import json
@@ -326,7 +348,7 @@ def main(argv=None):
 
     args = _parser().parse_args(argv)
     try:
-        out = {"run": run, "sweep": sweep, "replay": replay}[args.command](args)
+        out = {"run": run, "sweep": sweep, "replay": replay, "poses": poses}[args.command](args)
     except InvalidInput as e:
         print(f"cfjax: error: {e}", file=sys.stderr)
         return 2

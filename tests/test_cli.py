@@ -192,3 +192,15 @@ def test_an_osmesa_backend_that_cannot_start_is_refused_with_the_fix(monkeypatch
         render._problem.cache_clear()
     err = capsys.readouterr().err
     assert "could not create an OpenGL context with MUJOCO_GL=osmesa" in err and "libosmesa6" in err and "Traceback" not in err
+
+
+def test_poses_lists_the_cubes_six_faces_with_their_targets(capsys):
+    assert cli.main(["poses"]) == 0
+    out = capsys.readouterr().out
+    assert "cube: 6 resting poses" in out and out.count("45.0°") == 6 and "0 (upright)" in out
+
+
+def test_poses_refuses_a_needle(tmp_path, capsys):
+    needle = _box_stl(tmp_path / "needle.stl", (0.1, 0.001, 0.001))
+    assert cli.main(["poses", "--object", str(needle), "--mass", "0.01"]) == 2
+    assert "no stable resting face" in capsys.readouterr().err

@@ -1,0 +1,142 @@
+"""Resting poses from geometry: the faces of an object's convex hull it can rest on, on a flat tray.
+
+A face is a resting pose when the centre of mass, projected along the face's normal, falls inside
+it with room to spare: at least :data:`MIN_MARGIN` from every edge, and far enough that the object
+must tilt by :data:`MIN_TIP_DEG` before it tips over (``atan(margin / height)``); and when it is a
+face of the shape rather than one facet of a curved surface's hull (at least
+:data:`MIN_AREA_FRACTION` of the hull's area: each facet of a 32-vertex sphere's hull is 3 %). The
+yaw about the vertical is free. Pure numpy and SciPy's convex hull: the body frame is the object's inertial frame
+(``cfjax.scene.Scene.vertices``), so the centre of mass is the origin.
+"""
+
+import dataclasses
+
+import numpy as np
+
+from cfjax.checks import InvalidInput
+
+#: The least distance (m) from the projected centre of mass to the face's edges.
+MIN_MARGIN = 0.002
+#: The least tilt (deg) that tips a resting object over.
+MIN_TIP_DEG = 10.0
+#: The least share of the hull's surface a face must have.
+MIN_AREA_FRACTION = 0.04
+#: Hull facets whose normals differ by less than this (deg) are one face (a mesh's flat base is
+#: often a few slightly tilted facets).
+COPLANAR_DEG = 5.0
+#: Hull vertices within this distance (m) of the face's plane touch the tray when it rests on it.
+SUPPORT_TOL = 0.002
+
+
+@dataclasses.dataclass(frozen=True)
+class RestingPose:
+    """One face to rest on.
+
+    Attributes:
+      normal: (3,) the face's outward unit normal in the body frame (it points down when resting).
+      quat: (4,) w-x-y-z body orientation that puts the face down (the least rotation from identity).
+      height: the centre of mass above the surface (m).
+      margin: the projected centre of mass's distance to the face's nearest edge (m).
+      tip_deg: the tilt that tips it over, atan(margin / height) (deg).
+      area: the face's area (m²).
+    """
+
+    normal: np.ndarray
+    quat: np.ndarray
+    height: float
+    margin: float
+    tip_deg: float
+    area: float
+
+
+def resting_poses(vertices) -> list[RestingPose]:
+    """The resting poses of the convex hull of ``vertices`` (V, 3) (m, body frame, centre of mass at
+    the origin), the most stable (largest tipping tilt) first. Raises ``InvalidInput`` when there
+    is none (a sphere, a needle)."""
+    from scipy.spatial import ConvexHull
+
+    v = np.asarray(vertices, float)
+    hull = ConvexHull(v)
+    normals, areas = hull.equations[:, :3], np.array([_area(v[t]) for t in hull.simplices])
+    clusters = []  # facet indices whose normals are within COPLANAR_DEG of the cluster's first
+    for i in np.argsort(-areas):
+        c = next((c for c in clusters if normals[c[0]] @ normals[i] > np.cos(np.radians(COPLANAR_DEG))), None)
+        c.append(i) if c is not None else clusters.append([i])
+    poses, seen = [], set()
+    for c in clusters:
+        n = (areas[c, None] * normals[c]).sum(0)
+        n /= np.linalg.norm(n)
+        height = float(np.max(v @ n))
+        support = np.flatnonzero(v @ n >= height - SUPPORT_TOL)
+        if len(support) < 3 or tuple(support) in seen:
+            continue
+        seen.add(tuple(support))
+        if (p := _pose(v[support], n, height)) is not None and p.area >= MIN_AREA_FRACTION * hull.area:
+            poses.append(p)
+    if not poses:
+        raise InvalidInput(f"the object has no stable resting face on a flat tray (none is {100 * MIN_AREA_FRACTION:g} % of "
+                           f"its surface, holds its centre of mass {MIN_MARGIN * 1000:g} mm inside its edges and needs "
+                           f"{MIN_TIP_DEG:g}° to tip): a sphere or a needle?")
+    return sorted(poses, key=lambda p: -p.tip_deg)
+
+
+def _area(tri) -> float:
+    return 0.5 * float(np.linalg.norm(np.cross(tri[1] - tri[0], tri[2] - tri[0])))
+
+
+def _pose(points, n, height) -> RestingPose | None:
+    """The face with outward normal ``n`` through ``points`` at distance ``height`` from the
+    centre of mass, or None when it cannot hold the object."""
+    if height <= 0:
+        return None
+    u = np.cross(n, [1.0, 0, 0] if abs(n[0]) < 0.9 else [0, 1.0, 0])
+    u /= np.linalg.norm(u)
+    w = np.cross(n, u)
+    xy = np.c_[points @ u, points @ w]  # the face in its plane; the centre of mass projects to (0, 0)
+    from scipy.spatial import ConvexHull
+
+    try:
+        poly = xy[ConvexHull(xy).vertices]  # counter-clockwise
+    except Exception:  # collinear support points: an edge, not a face
+        return None
+    edges = np.roll(poly, -1, axis=0) - poly
+    inward = np.c_[-edges[:, 1], edges[:, 0]] / np.linalg.norm(edges, axis=1)[:, None]
+    margin = float(np.min(np.sum(inward * (0.0 - poly), axis=1)))  # signed distance of the origin to each edge
+    tip = float(np.degrees(np.arctan2(margin, height)))
+    if margin < MIN_MARGIN or tip < MIN_TIP_DEG:
+        return None
+    area = 0.5 * float(np.abs(np.sum(poly[:, 0] * np.roll(poly[:, 1], -1) - np.roll(poly[:, 0], -1) * poly[:, 1])))
+    return RestingPose(n, _face_down(n), float(height), margin, tip, area)
+
+
+def _face_down(n) -> np.ndarray:
+    """The least rotation (w, x, y, z) taking the body direction ``n`` to the world's −z."""
+    down = np.array([0.0, 0.0, -1.0])
+    axis, c = np.cross(n, down), float(np.dot(n, down))
+    if np.linalg.norm(axis) < 1e-12:
+        return np.array([1.0, 0, 0, 0]) if c > 0 else np.array([0.0, 1.0, 0, 0])
+    q = np.r_[1.0 + c, axis]
+    return q / np.linalg.norm(q)
+
+
+def body_down(quat) -> np.ndarray:
+    """(3,) the body-frame direction that points down (world −z) at orientation ``quat`` (w, x, y, z)."""
+    w, x, y, z = np.asarray(quat, float) / np.linalg.norm(quat)
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return R.T @ np.array([0.0, 0.0, -1.0])
+
+
+def match(poses: list[RestingPose], quat, tol_deg: float = 10.0) -> RestingPose:
+    """The resting pose whose face is down at orientation ``quat`` (within ``tol_deg``). Raises
+    ``InvalidInput`` naming the nearest ones when the object cannot rest so."""
+    d = body_down(quat)
+    angles = [float(np.degrees(np.arccos(np.clip(p.normal @ d, -1.0, 1.0)))) for p in poses]
+    best = int(np.argmin(angles))
+    if angles[best] <= tol_deg:
+        return poses[best]
+    near = sorted(range(len(poses)), key=lambda i: angles[i])[:3]
+    listed = "; ".join(f"face {i} ({angles[i]:.0f}° away, target {','.join(f'{c:.4g}' for c in poses[i].quat)})" for i in near)
+    raise InvalidInput(f"the object cannot rest in that orientation: no face is within {tol_deg:g}° of down "
+                       f"(the nearest: {listed})")
