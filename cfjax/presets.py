@@ -13,7 +13,7 @@ chose these values is in ``benchmarks/RESULTS.md``.
 
 import dataclasses
 
-from cfjax import checks, model, optimizers, robot, tasks
+from cfjax import checks, model, optimizers, resting, robot, tasks
 from cfjax.contacts import face_contacts
 from cfjax.mpc import MPC, tray_space_basis
 
@@ -61,7 +61,9 @@ class TaskPreset:
         return next((w for t, w in self.weights_by_target if tasks.same_target(scene, t, target)), self.weights)
 
     def make(self, scene, target, weights=None) -> tasks.Task:
-        """The Task for ``target`` (``weights`` (6,), if given, win)."""
+        """The Task for ``target`` (``weights`` (6,), if given, win). A target the object cannot
+        rest in (``cfjax.resting``) is refused."""
+        resting.match(resting.resting_poses(scene.vertices), tasks.target_quaternion(scene, target), what=f"target {target!r}")
         axis = tasks.half_turn_axis(scene, target) if self.via_90 else None
         via = None if axis is None else [(axis, 90.0), (axis, -90.0)]
         w = self.weights_for(scene, target).as_tuple() if weights is None else weights

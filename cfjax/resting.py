@@ -128,9 +128,9 @@ def body_down(quat) -> np.ndarray:
     return R.T @ np.array([0.0, 0.0, -1.0])
 
 
-def match(poses: list[RestingPose], quat, tol_deg: float = 10.0) -> RestingPose:
+def match(poses: list[RestingPose], quat, tol_deg: float = 10.0, what: str = "that orientation") -> RestingPose:
     """The resting pose whose face is down at orientation ``quat`` (within ``tol_deg``). Raises
-    ``InvalidInput`` naming the nearest ones when the object cannot rest so."""
+    ``InvalidInput`` naming ``what`` and the nearest poses when the object cannot rest so."""
     d = body_down(quat)
     angles = [float(np.degrees(np.arccos(np.clip(p.normal @ d, -1.0, 1.0)))) for p in poses]
     best = int(np.argmin(angles))
@@ -138,5 +138,5 @@ def match(poses: list[RestingPose], quat, tol_deg: float = 10.0) -> RestingPose:
         return poses[best]
     near = sorted(range(len(poses)), key=lambda i: angles[i])[:3]
     listed = "; ".join(f"face {i} ({angles[i]:.0f}° away, target {','.join(f'{c:.4g}' for c in poses[i].quat)})" for i in near)
-    raise InvalidInput(f"the object cannot rest in that orientation: no face is within {tol_deg:g}° of down "
+    raise InvalidInput(f"the object cannot rest in {what}: no face is within {tol_deg:g}° of down "
                        f"(the nearest: {listed})")

@@ -64,3 +64,11 @@ def test_the_meshes_rest_upright_and_on_other_faces(name):
     up = resting.match(poses, scene.q_up)
     assert up is poses[0]  # upright is the most stable
     assert up.height == pytest.approx(scene.p_ref[2] - scene.tray_top, abs=2e-3)
+
+
+def test_a_task_for_a_target_the_object_cannot_rest_in_is_refused(cube):
+    from cfjax import presets
+
+    with pytest.raises(InvalidInput, match="cannot rest in target '0.9238795,0.3826834,0,0'.*nearest"):
+        presets.get("flipping", "cube").task(cube, "0.9238795,0.3826834,0,0")  # 45° about x: on an edge
+    presets.get("flipping", "cube").task(cube, "0.7071068,0.7071068,0,0")  # 90° about x: on a face
