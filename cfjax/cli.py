@@ -61,7 +61,9 @@ def _parser():
     sw.add_argument("--task", default="sliding", help="sliding | flipping | all")
     sw.add_argument("--objects", default=None,
                     help="comma-separated cube | duck | teapot | PATH.stl:KG (default: cube,duck,teapot; flipping: cube)")
-    sw.add_argument("--targets", default=None, help="comma-separated (default: the task's targets)")
+    sw.add_argument("--targets", default=None,
+                    help="comma-separated names; with quaternions, ';'-separated (z+90;0.7071,0.7071,0,0); or "
+                         "'resting': every resting pose x 4 yaws (default: the task's targets)")
     sw.add_argument("--trials", type=int, default=20, help="trials per row (seeds S..S+N-1)")
     sw.add_argument("--seed", type=int, default=0, help="seed S of each row's first trial")
     sw.add_argument("--steps", type=int, default=500)
@@ -222,7 +224,8 @@ def sweep(args) -> dict:
     _check_outputs(args)
     info = report.machine()
     print(report.describe(info) + f" | {len(__import__('jax').devices())} device(s)")
-    out = engine.run(args.task, _objects(split(args.objects)), split(args.targets), args.trials, args.steps, args.backend,
+    targets = None if args.targets is None else [t for t in args.targets.split(";" if ";" in args.targets else ",") if t]
+    out = engine.run(args.task, _objects(split(args.objects)), targets, args.trials, args.steps, args.backend,
                      args.batch_size, args.optimizer, solver_caps=_caps(args.mjx_solver),
                      concurrent=False if args.one_at_a_time else None, seed=args.seed)
     print(report.table(["task", "object", "target", *TABLE_HEADERS], [table_row((r["task"], r["object"], r["target"]), r) for r in out["rows"]]))

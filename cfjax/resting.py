@@ -119,13 +119,33 @@ def _face_down(n) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
+def targets(poses: list[RestingPose], q_up, yaws_deg=(0.0, 90.0, 180.0, 270.0)) -> list[str]:
+    """``"w,x,y,z"`` targets for every resting pose at each yaw: from the upright orientation
+    ``q_up``, the least rotation that puts the pose's face down (a tip over an edge), then a turn
+    by the yaw about the vertical."""
+    from cfjax.rotations import axis_angle, quat_mul
+
+    out, up = [], match(poses, q_up)
+    R = _matrix(q_up)
+    for p in poses:
+        tip = np.asarray(q_up) if p is up else quat_mul(_face_down(R @ p.normal), q_up)  # upright is q_up itself
+        for yaw in yaws_deg:
+            q = np.asarray(quat_mul(axis_angle((0.0, 0.0, 1.0), np.radians(yaw)), tip), float)
+            out.append(",".join(f"{c:.7g}" for c in q / np.linalg.norm(q)))
+    return out
+
+
 def body_down(quat) -> np.ndarray:
     """(3,) the body-frame direction that points down (world −z) at orientation ``quat`` (w, x, y, z)."""
+    return _matrix(quat).T @ np.array([0.0, 0.0, -1.0])
+
+
+def _matrix(quat) -> np.ndarray:
+    """(3, 3) rotation matrix of a quaternion (w, x, y, z), in numpy."""
     w, x, y, z = np.asarray(quat, float) / np.linalg.norm(quat)
-    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-    return R.T @ np.array([0.0, 0.0, -1.0])
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
 
 
 def match(poses: list[RestingPose], quat, tol_deg: float = 10.0, what: str = "that orientation") -> RestingPose:

@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cfjax import checks, loop, model, presets, report, tasks
+from cfjax import checks, loop, model, presets, report, resting, tasks
 from cfjax.mpc import MPC
 from cfjax.plant import mjx_control_step, mjx_plant
 from cfjax.queries import mjx_contacts
@@ -34,23 +34,34 @@ from cfjax.scene import OBJECTS, Scene, build_scene
 from cfjax.success import Tracker, outcome, summarize, track
 
 BACKENDS = ("mjx", "mujoco")
+#: The target word for every resting pose of the object at four yaws (``cfjax.resting.targets``).
+RESTING = "resting"
 #: The mjx backend's caps on MJX's Newton and line-search iterations (``benchmarks/mjx_solver.py``).
 MJX_SOLVER_CAPS = (10, 10)
 
 
 def selection(task: str, objects=None, targets=None) -> list[tuple[str, str, str]]:
-    """The (task, object, target) rows of a sweep; defaults follow the paper's protocol."""
+    """The (task, object, target) rows of a sweep; defaults follow the paper's protocol. The
+    target :data:`RESTING` stands for every resting pose × four yaws of each object (see
+    :func:`expand_resting`)."""
     checks.one_of("task", task, (*presets.TASKS, "all"))
     rows = []
     for name in presets.TASKS if task == "all" else (task,):
         objs = objects if objects is not None else (list(OBJECTS) if name == "sliding" else ["cube"])
         tgts = targets if targets is not None else list(presets.PROTOCOL_TARGETS[name])
         for t in tgts:
-            tasks.parse_target(t)
+            if t != RESTING:
+                tasks.parse_target(t)
         rows += [(name, o, t) for o in objs for t in tgts]
     if not rows:
         raise checks.InvalidInput("the selection is empty: give at least one object and one target")
     return rows
+
+
+def expand_resting(rows, scenes) -> list[tuple[str, str, str]]:
+    """``rows`` with each :data:`RESTING` target replaced by its object's resting-pose targets."""
+    return [(n, o, t2) for n, o, t in rows
+            for t2 in (resting.targets(resting.resting_poses(scenes[o].vertices), scenes[o].q_up) if t == RESTING else [t])]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -279,8 +290,9 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     concurrent = backend == "mjx" and concurrent is not False
     masses = dict((o, None) if isinstance(o, str) else tuple(o) for o in objects or ())  # object -> kg or None
     rows = selection(task, None if objects is None else list(masses), targets)
+    scenes = {o: build_scene(o, mass=masses.get(o), assets=assets) for o in dict.fromkeys(o for _, o, _ in rows)}
+    rows = expand_resting(rows, scenes)
     batches = make_batches(rows, trials, batch_size, seed)
-    scenes = {b.object_name: build_scene(b.object_name, mass=masses.get(b.object_name), assets=assets) for b in batches}
     group = {(b.task_name, b.object_name): presets.get(b.task_name, b.object_name) for b in batches}
     mpcs = {key: p.mpc(scenes[key[1]], optimizer) for key, p in group.items()}
     info = report.machine()

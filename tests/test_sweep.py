@@ -3,6 +3,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from cfjax import sweep
@@ -130,3 +131,17 @@ def test_capped_mjx_solver_follows_the_default_plant():
     assert scene.plant.opt.iterations == 100  # the scene's own model is left as it was
     assert np.abs(finals[0][:, 7:10] - q0[:, 7:10]).max() > 0.005  # the cube did move
     np.testing.assert_allclose(finals[1], finals[0], atol=1e-4)
+
+
+def test_the_resting_word_sweeps_every_resting_pose_at_four_yaws(cube):
+    from cfjax import resting, tasks
+
+    rows = sweep.expand_resting(sweep.selection("flipping", ["cube"], [sweep.RESTING]), {"cube": cube})
+    assert len(rows) == 24
+    quats = np.array([tasks.target_quaternion(cube, t) for _, _, t in rows])
+    canonical = [tuple(np.round(q * np.sign(q[np.flatnonzero(np.abs(q) > 1e-6)[0]]), 4)) for q in quats]  # q ~ -q
+    assert len(set(canonical)) == 24  # 24 distinct orientations
+    poses = resting.resting_poses(cube.vertices)
+    for q in quats:  # each puts a face down
+        resting.match(poses, q, tol_deg=1e-3)
+    np.testing.assert_allclose(np.abs(quats[0]), np.abs(cube.q_up), atol=1e-6)  # upright, yaw 0: the start
