@@ -44,10 +44,11 @@ def _parser():
     sub = ap.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="closed-loop trials against the MuJoCo plant", epilog=EXAMPLES_RUN,
                          formatter_class=_HelpFormatter)
-    run.add_argument("--task", default="sliding", help="sliding | flipping")
+    run.add_argument("--task", default=None, help="sliding | flipping (default: from the target: a turn on the same face "
+                                                  "slides, another face down flips)")
     run.add_argument("--object", default="cube", help="cube | duck | teapot | PATH.stl (with --mass)")
     run.add_argument("--mass", type=float, default=None, help="object mass (kg); required for a mesh path")
-    run.add_argument("--target", default=None, help="z+90 | z-90 | z180 | x+90 | ... | w,x,y,z (default: z+90 or x+90)")
+    run.add_argument("--target", default=None, help="z+90 | z-90 | z180 | x+90 | ... | w,x,y,z (default: z+90, or x+90 with --task flipping)")
     run.add_argument("--trials", type=int, default=1)
     run.add_argument("--seed", type=int, default=0, help="seed of the first trial (trial i uses seed + i)")
     run.add_argument("--steps", type=int, default=500, help="control steps per trial")
@@ -143,14 +144,16 @@ def run(args) -> dict:
     from cfjax.loop import run_trial
     from cfjax.scene import build_scene
 
-    checks.one_of("task", args.task, presets.TASKS)
+    if args.task is not None:
+        checks.one_of("task", args.task, presets.TASKS)
     checks.one_of("optimizer", args.optimizer, optimizers.OPTIMIZERS)
     if args.trials <= 0 or args.steps <= 0:
         raise checks.InvalidInput(f"--trials and --steps must be > 0, got {args.trials} and {args.steps}")
     checks.seeds("--seed", args.seed, args.trials)
     _check_outputs(args, video=True)
     scene = build_scene(args.object, mass=args.mass)
-    target = args.target or presets.DEFAULT_TARGET[args.task]
+    target = args.target or presets.DEFAULT_TARGET[args.task or "sliding"]
+    args.task = args.task or presets.task_for(scene, target)
     task, mpc = presets.build(scene, args.task, target, args.optimizer)
     info = report.machine()
     print(report.describe(info))

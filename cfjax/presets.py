@@ -159,13 +159,24 @@ TUNED = {
 }
 
 
+def task_for(scene, target) -> str:
+    """The task that reaches ``target`` from the upright start: ``"sliding"`` when the target rests
+    on the same face (a turn about the vertical), ``"flipping"`` when another face must come down."""
+    poses = resting.resting_poses(scene.vertices)
+    face = resting.match(poses, tasks.target_quaternion(scene, target), what=f"target {target!r}")
+    return "sliding" if face is resting.match(poses, scene.q_up) else "flipping"
+
+
 def get(task_name: str, object_name: str) -> Preset:
     """The preset for ``task_name`` (one of :data:`TASKS`) and an object: tuned, or the fallback."""
     checks.one_of("task", task_name, TASKS)
     return TUNED.get((task_name, object_name), FALLBACK[task_name])
 
 
-def build(scene, task_name: str = "sliding", target=None, optimizer: str = "hybrid", weights=None, **planner):
-    """``(task, mpc)`` for ``scene``, from one preset (:func:`get`); see :meth:`Preset.mpc`."""
+def build(scene, task_name: str | None = None, target=None, optimizer: str = "hybrid", weights=None, **planner):
+    """``(task, mpc)`` for ``scene``, from one preset (:func:`get`); see :meth:`Preset.mpc`. Without
+    ``task_name`` the target picks it (:func:`task_for`; no target: sliding by z+90)."""
+    if task_name is None:
+        task_name = "sliding" if target is None else task_for(scene, target)
     preset = get(task_name, scene.obj.name)
     return preset.task(scene, target, weights), preset.mpc(scene, optimizer, **planner)

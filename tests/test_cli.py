@@ -204,3 +204,10 @@ def test_poses_refuses_a_needle(tmp_path, capsys):
     needle = _box_stl(tmp_path / "needle.stl", (0.1, 0.001, 0.001))
     assert cli.main(["poses", "--object", str(needle), "--mass", "0.01"]) == 2
     assert "no stable resting face" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("target, task", [("z+90", "sliding"), ("x+90", "flipping"), ("0,0,0,1", "sliding"), ("0,1,0,0", "flipping")])
+def test_the_target_picks_the_task(tmp_path, target, task):
+    out = tmp_path / "r.json"
+    assert cli.main(["run", "--target", target, "--json", str(out)] + QUICK) == 0
+    assert json.loads(out.read_text())["task"] == task
