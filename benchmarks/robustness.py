@@ -38,10 +38,10 @@ MISMATCH = (("nominal", {}), ("friction 0.7x", {"friction": 0.7}), ("friction 1.
             ("inertia 0.7x", {"inertia": 0.7}), ("inertia 1.3x", {"inertia": 1.3}))
 
 
-def trials(scene, ctrl, camera, n, steps, plant_scene=None, bar=None):
+def trials(scene, ctrl, camera, n, steps, plant_scene=None, bar=None, first_seed=0):
     outs = []
     for target in presets.PROTOCOL_TARGETS["sliding"]:
-        for seed in range(n):
+        for seed in range(first_seed, first_seed + n):
             outs.append(run_trial(scene, ctrl, camera, target, seed, steps, plant_scene=plant_scene))
             if bar:
                 bar.update(1)
@@ -54,6 +54,7 @@ def trials(scene, ctrl, camera, n, steps, plant_scene=None, bar=None):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--trials", type=int, default=10, help="trials per target and condition")
+    ap.add_argument("--seed", type=int, default=100, help="first seed of each target's trials (settings were tuned on 0-19)")
     ap.add_argument("--steps", type=int, default=500)
     ap.add_argument("--duration", type=float, default=180.0, help="simulated seconds of each perturbation run")
     ap.add_argument("--parts", default="perception,perturbation,mismatch")
@@ -73,7 +74,7 @@ def main():
         bar = tqdm(total=len(PERCEPTION) * len(args.objects.split(",")) * 3 * args.trials, desc="perception", unit="trial")
         for o in args.objects.split(","):
             for label, pos, rot, lat in PERCEPTION:
-                r = trials(scenes[o], ctrls[o], Camera(pos_noise=pos, rot_noise_deg=rot, latency=lat), args.trials, args.steps, bar=bar)
+                r = trials(scenes[o], ctrls[o], Camera(pos_noise=pos, rot_noise_deg=rot, latency=lat), args.trials, args.steps, bar=bar, first_seed=args.seed)
                 js["perception"].append({"object": o, "condition": label, **r})
                 rows.append((o, label, r["trials"], f"{100 * r['success_rate']:.1f} %", f"{100 * r['success_rate_strict']:.1f} %",
                              f"{r['plan_ms']['median']:.2f}"))
@@ -100,7 +101,7 @@ def main():
         rows, js["mismatch"] = [], []
         bar = tqdm(total=len(MISMATCH) * 3 * args.trials, desc="mismatch", unit="trial")
         for label, scale in MISMATCH:
-            r = trials(scenes["cube"], ctrls["cube"], Camera(), args.trials, args.steps, plant_scene=mismatched(scenes["cube"], **scale), bar=bar)
+            r = trials(scenes["cube"], ctrls["cube"], Camera(), args.trials, args.steps, plant_scene=mismatched(scenes["cube"], **scale), bar=bar, first_seed=args.seed)
             js["mismatch"].append({"plant": label, **r})
             rows.append((label, r["trials"], f"{100 * r['success_rate']:.1f} %", f"{100 * r['success_rate_strict']:.1f} %"))
         bar.close()
