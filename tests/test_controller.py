@@ -181,7 +181,7 @@ def test_repeated_and_gapped_readings_keep_a_recent_estimate(cube, ctrl):
 
 
 def test_nothing_compiles_after_construction_over_varied_calls(cube):
-    """JAX's compile events, counted over 400 calls: a noisy, late, lossy camera, repeated and
+    """JAX's compile events, counted over 1 000 calls: a noisy, late, lossy camera, repeated and
     gapped times, knocks, a lost object and bad observations."""
     import jax
 
@@ -195,11 +195,14 @@ def test_nothing_compiles_after_construction_over_varied_calls(cube):
     plant, camera = Plant(cube), Camera(pos_noise=0.002, rot_noise_deg=1.0, latency=0.025, drop=0.2, seed=4)
     plant.reset(cube.start_qpos(4))
     policy, rng, commands = BehindCamera(ctrl, camera), np.random.default_rng(0), []
-    for k in range(400):
+    for k in range(1000):
         qpos, qvel = plant.qpos, plant.qvel
         if k % 97 == 50:  # a knock
             qpos[7:9] += rng.uniform(-0.03, 0.03, 2)
             plant.reset(qpos, qvel)
+        if k % 71 == 40 and commands:  # a missed period: the next call comes after a gap
+            plant.step(commands[-1])
+            continue
         u = policy(k - (k % 61 == 30), plant.qpos[None], plant.qvel[None])[0]  # now and then a repeated time
         if k % 53 == 7:
             commands.append(ctrl(_obs(cube, t=(k + 0.5) * ctrl.period, dq=np.full(7, np.nan))).u)
