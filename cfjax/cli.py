@@ -59,7 +59,7 @@ def _parser():
 
     sw = sub.add_parser("sweep", help="the paper's protocol, many trials at once (MJX or MuJoCo plant)", epilog=EXAMPLES_SWEEP,
                         formatter_class=_HelpFormatter)
-    sw.add_argument("--task", default="sliding", help="sliding | flipping | all")
+    sw.add_argument("--task", default="sliding", help="sliding | flipping | all | auto (each target's own: slide or flip)")
     sw.add_argument("--objects", default=None,
                     help="comma-separated cube | duck | teapot | PATH.stl:KG (default: cube,duck,teapot; flipping: cube)")
     sw.add_argument("--targets", default=None,

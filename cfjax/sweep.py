@@ -36,6 +36,8 @@ from cfjax.success import Tracker, outcome, summarize, track
 BACKENDS = ("mjx", "mujoco")
 #: The target word for every resting pose of the object at four yaws (``cfjax.resting.targets``).
 RESTING = "resting"
+#: The task word for "the one each target needs" (``cfjax.presets.task_for``).
+AUTO = "auto"
 #: The mjx backend's caps on MJX's Newton and line-search iterations (``benchmarks/mjx_solver.py``).
 MJX_SOLVER_CAPS = (10, 10)
 
@@ -43,12 +45,13 @@ MJX_SOLVER_CAPS = (10, 10)
 def selection(task: str, objects=None, targets=None) -> list[tuple[str, str, str]]:
     """The (task, object, target) rows of a sweep; defaults follow the paper's protocol. The
     target :data:`RESTING` stands for every resting pose × four yaws of each object (see
-    :func:`expand_resting`)."""
-    checks.one_of("task", task, (*presets.TASKS, "all"))
+    :func:`expand_resting`). Task :data:`AUTO` leaves each row's task to its target (the cube's
+    resting poses by default; see :func:`pick_tasks`)."""
+    checks.one_of("task", task, (*presets.TASKS, "all", AUTO))
     rows = []
     for name in presets.TASKS if task == "all" else (task,):
         objs = objects if objects is not None else (list(OBJECTS) if name == "sliding" else ["cube"])
-        tgts = targets if targets is not None else list(presets.PROTOCOL_TARGETS[name])
+        tgts = targets if targets is not None else [RESTING] if name == AUTO else list(presets.PROTOCOL_TARGETS[name])
         for t in tgts:
             if t != RESTING:
                 tasks.parse_target(t)
@@ -62,6 +65,11 @@ def expand_resting(rows, scenes) -> list[tuple[str, str, str]]:
     """``rows`` with each :data:`RESTING` target replaced by its object's resting-pose targets."""
     return [(n, o, t2) for n, o, t in rows
             for t2 in (resting.targets(resting.resting_poses(scenes[o].vertices), scenes[o].q_up) if t == RESTING else [t])]
+
+
+def pick_tasks(rows, scenes) -> list[tuple[str, str, str]]:
+    """``rows`` with each :data:`AUTO` task replaced by the one its target needs."""
+    return [(presets.task_for(scenes[o], t) if n == AUTO else n, o, t) for n, o, t in rows]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -291,7 +299,7 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     masses = dict((o, None) if isinstance(o, str) else tuple(o) for o in objects or ())  # object -> kg or None
     rows = selection(task, None if objects is None else list(masses), targets)
     scenes = {o: build_scene(o, mass=masses.get(o), assets=assets) for o in dict.fromkeys(o for _, o, _ in rows)}
-    rows = expand_resting(rows, scenes)
+    rows = pick_tasks(expand_resting(rows, scenes), scenes)
     batches = make_batches(rows, trials, batch_size, seed)
     group = {(b.task_name, b.object_name): presets.get(b.task_name, b.object_name) for b in batches}
     mpcs = {key: p.mpc(scenes[key[1]], optimizer) for key, p in group.items()}

@@ -83,7 +83,7 @@ def test_sharded_sweep_gives_the_same_outcomes_on_4_virtual_devices():
         (dict(targets=["z+45"]), "accepted: z\\+90"),
         (dict(trials=0), "must be > 0"),
         (dict(backend="gpu"), "accepted: mjx, mujoco"),
-        (dict(task="juggle"), "accepted: sliding, flipping, all"),
+        (dict(task="juggle"), "accepted: sliding, flipping, all, auto"),
         (dict(solver_caps=(10, 0)), "two positive iteration counts, got \\(10, 0\\)"),
         (dict(backend="mujoco", solver_caps=(10, 10)), "mjx backend only"),
         (dict(backend="mujoco", concurrent=True), "need the mjx backend"),
@@ -145,3 +145,5 @@ def test_the_resting_word_sweeps_every_resting_pose_at_four_yaws(cube):
     for q in quats:  # each puts a face down
         resting.match(poses, q, tol_deg=1e-3)
     np.testing.assert_allclose(np.abs(quats[0]), np.abs(cube.q_up), atol=1e-6)  # upright, yaw 0: the start
+    auto = sweep.pick_tasks(sweep.expand_resting(sweep.selection("auto"), {"cube": cube}), {"cube": cube})
+    assert [n for n, _, _ in auto] == ["sliding"] * 4 + ["flipping"] * 20  # the upright face's four yaws slide
