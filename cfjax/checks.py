@@ -11,17 +11,25 @@ class InvalidInput(ValueError):
     """An argument that cfjax refuses, with the reason in the message."""
 
 
-def finite(name: str, x, shape: tuple | None = None) -> np.ndarray:
-    """Return ``x`` as a float array, checking its shape and that it holds no NaN/inf."""
+#: The largest magnitude a float32 holds: JAX's default precision.
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+def finite(name: str, x, shape: tuple | None = None, float32: bool = False) -> np.ndarray:
+    """Return ``x`` as a float array, checking its shape and that it holds no NaN/inf (with
+    ``float32``: nothing beyond float32's range either, which would become inf in JAX)."""
     try:
         a = np.asarray(x, dtype=float)
-    except (TypeError, ValueError) as e:
+    except (TypeError, ValueError, OverflowError) as e:
         raise InvalidInput(f"{name} must be numeric, got {x!r}") from e
     if shape is not None and a.shape != tuple(shape):
         raise InvalidInput(f"{name} must have shape {tuple(shape)}, got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        bad = np.argwhere(~np.isfinite(a))[:3].tolist()
-        raise InvalidInput(f"{name} contains non-finite values at {bad}: {a}")
+    bad = ~(np.abs(a) <= (FLOAT32_MAX if float32 else np.inf))
+    if np.any(bad):
+        where = " in float32" if float32 else ""
+        if a.ndim == 0:
+            raise InvalidInput(f"{name} = {x!r} is non-finite{where}")
+        raise InvalidInput(f"{name} contains non-finite values{where} at {np.argwhere(bad)[:3].tolist()}: {a}")
     return a
 
 

@@ -43,7 +43,6 @@ DQ_MARGIN = 1.5
 #: An object pose further than this from the tray (m: beyond its sides; below its surface; above
 #: it) is an object lost.
 LOST = {"side": 0.05, "below": 0.05, "above": 0.5}
-_F32_MAX = float(np.finfo(np.float32).max)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -202,10 +201,11 @@ class Controller:
 
     def _check(self, obs: Observation):
         """Validated (t, q, dq, pose); raises ValueError naming the bad value."""
-        t = _number("time t", obs.t)
+        t = float(checks.finite("time t", obs.t, (), float32=True))
         if t < self._t:
             raise ValueError(f"time went backwards: t = {t} after {self._t}")
-        q, dq = _vector("joint positions q", obs.q, 7), _vector("joint velocities dq", obs.dq, 7)
+        q = checks.finite("joint positions q", obs.q, (7,), float32=True)
+        dq = checks.finite("joint velocities dq", obs.dq, (7,), float32=True)
         out = (q < robot.Q_MIN - 1e-3) | (q > robot.Q_MAX + 1e-3)
         if out.any():
             j = int(np.argmax(out))
@@ -218,8 +218,9 @@ class Controller:
             return t, q, dq, None
         if not isinstance(obs.pose, (tuple, list)) or len(obs.pose) != 3:
             raise ValueError(f"object pose must be (t_capture, position (3,), quaternion (4,)), got {obs.pose!r}")
-        tp = _number("pose time", obs.pose[0])
-        p, quat = _vector("object position", obs.pose[1], 3), _vector("object quaternion", obs.pose[2], 4)
+        tp = float(checks.finite("pose time", obs.pose[0], (), float32=True))
+        p = checks.finite("object position", obs.pose[1], (3,), float32=True)
+        quat = checks.finite("object quaternion", obs.pose[2], (4,), float32=True)
         if tp > t:
             raise ValueError(f"pose captured at {tp} s, after the joint reading at {t} s")
         n = np.linalg.norm(quat)
@@ -228,27 +229,3 @@ class Controller:
         if abs(n - 1.0) > 1e-9:
             self.renormalised += 1
         return t, q, dq, (tp, p, quat / n)
-
-
-def _number(name, x) -> float:
-    """``x`` as a float that is finite in float32; ValueError naming it otherwise."""
-    try:
-        v = float(x)
-    except (TypeError, ValueError, OverflowError):
-        raise ValueError(f"{name} = {x!r} is not a number") from None
-    if not abs(v) <= _F32_MAX:
-        raise ValueError(f"{name} = {v} is not finite in float32")
-    return v
-
-
-def _vector(name, x, n) -> np.ndarray:
-    """``x`` as a float array of shape (n,), finite in float32; ValueError naming it otherwise."""
-    try:
-        a = np.asarray(x, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} = {x!r} is not numeric") from None
-    if a.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},), got {a.shape}: {a.tolist()}")
-    if not np.all(np.abs(a) <= _F32_MAX):
-        raise ValueError(f"{name} = {a.tolist()} is not finite in float32")
-    return a

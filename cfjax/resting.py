@@ -14,6 +14,7 @@ import dataclasses
 import numpy as np
 
 from cfjax.checks import InvalidInput
+from cfjax.rotations import axis_angle, quat_mul, quat_to_mat
 
 #: The least distance (m) from the projected centre of mass to the face's edges.
 MIN_MARGIN = 0.002
@@ -123,8 +124,6 @@ def targets(poses: list[RestingPose], q_up, yaws_deg=(0.0, 90.0, 180.0, 270.0)) 
     """``"w,x,y,z"`` targets for every resting pose at each yaw: from the upright orientation
     ``q_up``, the least rotation that puts the pose's face down (a tip over an edge), then a turn
     by the yaw about the vertical."""
-    from cfjax.rotations import axis_angle, quat_mul
-
     out, up = [], match(poses, q_up)
     R = _matrix(q_up)
     for p in poses:
@@ -141,11 +140,9 @@ def body_down(quat) -> np.ndarray:
 
 
 def _matrix(quat) -> np.ndarray:
-    """(3, 3) rotation matrix of a quaternion (w, x, y, z), in numpy."""
-    w, x, y, z = np.asarray(quat, float) / np.linalg.norm(quat)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    """(3, 3) rotation matrix of a quaternion (w, x, y, z), in float64 numpy."""
+    q = np.asarray(quat, float)
+    return np.asarray(quat_to_mat(q / np.linalg.norm(q)), float)
 
 
 def match(poses: list[RestingPose], quat, tol_deg: float = 10.0, what: str = "that orientation") -> RestingPose:

@@ -118,20 +118,19 @@ def test_observer_tracks_the_object_through_camera_latency(cube, ctrl, predictor
     ctrl.observer.predictor = "mujoco"
 
 
-_F32 = float(np.finfo(np.float32).max)
 
 
 @pytest.mark.parametrize("bad, words", [
     ({"pose": (0.0, np.zeros(3))}, "object pose must be"),
     ({"pose": {"t": 0.0, "p": np.zeros(3)}}, "object pose must be"),
-    ({"pose": (None, np.zeros(3), np.array([1.0, 0, 0, 0]))}, "pose time"),
-    ({"t": None}, "time t"),
-    ({"t": "soon"}, "time t"),
+    ({"pose": (None, np.zeros(3), np.array([1.0, 0, 0, 0]))}, "pose time = None is non-finite"),
+    ({"t": None}, "time t = None is non-finite"),
+    ({"t": "soon"}, "time t must be numeric"),
     ({"q": np.zeros(6)}, "shape (7,)"),
-    ({"q": "q"}, "not numeric"),
-    ({"dq": np.full(7, 1e39)}, "not finite in float32"),
+    ({"q": "q"}, "joint positions q must be numeric"),
+    ({"dq": np.full(7, 1e39)}, "non-finite values in float32"),
     ({"dq": np.r_[1e6, np.zeros(6)]}, "beyond 1.5 times its limit"),
-    ({"pose": (0.0, np.array([1e39, 0, 0]), np.array([1.0, 0, 0, 0]))}, "not finite in float32"),
+    ({"pose": (0.0, np.array([1e39, 0, 0]), np.array([1.0, 0, 0, 0]))}, "non-finite values in float32"),
     ({"pose": (0.0, np.zeros(3), [1.0, 0, 0])}, "shape (4,)"),
 ])
 def test_no_observation_makes_the_controller_raise(cube, ctrl, bad, words):
