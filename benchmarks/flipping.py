@@ -40,7 +40,7 @@ PAPER_WEIGHTS = (6.0, 4.0, 0.8, 0.0, 1e-4, 5e-3)
 MODES = ("success", "tilted off", "thrown off", "slid off", "never flipped", "off target")
 
 
-#: Planners, each one change away from cfjax's default flipping planner (the ablation), and the paper's.
+#: Planners, each one change away from cfjax's reorienting planner (the ablation), and the paper's.
 VARIANTS = {
     "default": {},
     "frozen": {"horizon_contacts": "first_order"},  # J̃ frozen along the horizon, φ̃ to first order
@@ -53,12 +53,12 @@ VARIANTS = {
 
 def planner(scene, name):
     """(MPC, make_task) of planner ``name`` (``paper`` or a key of :data:`VARIANTS`)."""
-    flipping = presets.get("flipping", "cube")
+    flipping = presets.get("reorient", "cube")
     if name == "paper":
         mpc = flipping.mpc(scene, horizon=6, horizon_contacts="frozen", sampling="joint",
                            noise=(0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.6), knots=None)
         return mpc, lambda target: tasks.make_task(scene, target, PAPER_WEIGHTS)
-    w = flipping.task_preset.weights.as_tuple()
+    w = flipping.weights.as_tuple()
     weights = (*w[:2], 0.8, *w[3:]) if name == "w3=0.8" else None
     return flipping.mpc(scene, **VARIANTS[name]), lambda target: flipping.task(scene, target, weights)
 

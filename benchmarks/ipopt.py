@@ -160,7 +160,7 @@ def main():
     scene = build_scene("cube")
     params, body = model.Params.of(scene), model.Body.of(scene)
     sliding = presets.get("sliding", "cube")
-    problems = {"sliding z+90": sliding.task(scene, "z+90"), "flipping x+90": presets.get("flipping", "cube").task(scene, "x+90")}
+    problems = {"sliding z+90": sliding.task(scene, "z+90"), "flipping x+90": presets.get("reorient", "cube").task(scene, "x+90")}
     exact = jax.jit(lambda task, x, c, plan: horizon_cost(params, body, task, x, c, plan))
     result, rows = {"machine": info, "problems": {}}, []
     for label, task in problems.items():

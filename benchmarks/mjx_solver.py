@@ -1,7 +1,7 @@
 """One control step of the sweep's ``mjx`` backend, part by part, and the MJX plant's cost
 against its constraint solver's iteration caps.
 
-    python benchmarks/mjx_solver.py [--objects cube,duck] [--batches 60,120] [--caps 100:50,10:10] [--task sliding] [--json PATH]
+    python benchmarks/mjx_solver.py [--objects cube,duck] [--batches 60,120] [--caps 100:50,10:10] [--preset sliding] [--json PATH]
     python benchmarks/mjx_solver.py --mujoco-steps 150 [--json PATH]
 
 One control step of the sweep's ``mjx`` plant is ``substeps`` (10) ``mjx.step`` calls in a
@@ -12,7 +12,7 @@ MuJoCo itself stops after a few. Each cap ``ITER:LS`` is timed on the same start
 object resting on the tray, seeds 0..B-1) and the same random joint-velocity commands, and its
 states after ``--steps`` control steps are compared with those of the first cap. Beside the plant,
 the other two parts of a sweep's control step are timed on the same batch: the MJX contact query
-(φ̃, J̃) and the plan of ``--task``'s preset for the object (``cfjax.presets``), vmapped.
+(φ̃, J̃) and the plan of ``--preset``'s planner for the object (``cfjax.presets``), vmapped.
 
 ``--mujoco-steps N`` instead counts what MuJoCo's own solver (float64, the same caps) needs in
 the plant under the default controller: Newton iterations and line-search evaluations of every
@@ -47,11 +47,11 @@ class CountingPlant(Plant):
         self.counts.append((n, max([self.data.solver[i].neval for i in range(min(n, mujoco.mjNSOLVER))], default=0)))
 
 
-def mujoco_solver_counts(task_name, obj, target, seed, steps):
+def mujoco_solver_counts(preset, obj, target, seed, steps):
     """(Newton iterations, most line-search evaluations) of every plant step of ``steps`` control
     steps under the default planner, from the protocol's start (the trial runs all the steps)."""
     scene = build_scene(obj)
-    task, mpc = presets.build(scene, task_name, target)
+    task, mpc = presets.build(scene, target, preset)
     plant = CountingPlant(scene)
     plant.counts = []
     plant.reset(scene.start_qpos(seed))
@@ -62,7 +62,7 @@ def mujoco_solver_counts(task_name, obj, target, seed, steps):
 
 def mujoco_main(args, info):
     rows, out = [], []
-    for task_name, obj, target in (("sliding", "duck", "z180"), ("flipping", "cube", "x180")):
+    for task_name, obj, target in (("sliding", "duck", "z180"), ("reorient", "cube", "x180")):
         c = np.concatenate([mujoco_solver_counts(task_name, obj, target, seed, args.mujoco_steps) for seed in (0, 1)])
         pct = lambda a: [int(np.percentile(a, q)) for q in (50, 90, 99, 100)]
         out.append({"task": task_name, "object": obj, "target": target, "plant_steps": len(c),
@@ -80,7 +80,7 @@ def main():
     ap.add_argument("--batches", default="60,120")
     ap.add_argument("--caps", default="100:50,10:10", help="ITER:LS pairs; the first is the reference")
     ap.add_argument("--steps", type=int, default=50, help="control steps compared")
-    ap.add_argument("--task", default="sliding", help="sliding | flipping: the planner timed")
+    ap.add_argument("--preset", default="sliding", help="reorient | sliding: the planner timed")
     ap.add_argument("--mujoco-steps", type=int, default=0, help="count MuJoCo's own solver iterations instead")
     ap.add_argument("--json", default="benchmarks/out/mjx_solver.json")
     args = ap.parse_args()
@@ -93,7 +93,7 @@ def main():
     rows, out = [], []
     for obj in args.objects.split(","):
         scene = build_scene(obj)
-        task, mpc = presets.build(scene, args.task)
+        task, mpc = presets.build(scene, preset=args.preset)
         for batch in map(int, args.batches.split(",")):
             q0 = jnp.asarray(np.stack([scene.start_qpos(i) for i in range(batch)]))
             cmds = jnp.asarray(np.random.default_rng(1).normal(0, 0.2, (args.steps, batch, 7)), jnp.float32)
@@ -104,7 +104,7 @@ def main():
             x = model.State.from_mujoco(q0, jnp.zeros((batch, 13)))
             tb = jax.tree.map(lambda a: jnp.broadcast_to(a, (batch, *jnp.shape(a))), task)
             plan = jax.jit(jax.vmap(lambda p, x, c, t: mpc.plan_fn(p, x, c, t)[0]))
-            for part, (first, s) in (("contact query", timed_query), (f"plan ({args.task})", common.timed(plan, ps, x, contacts, tb))):
+            for part, (first, s) in (("contact query", timed_query), (f"plan ({args.preset})", common.timed(plan, ps, x, contacts, tb))):
                 out.append({"object": obj, "batch": batch, "part": part, "ms": s, "compile_s": first})
                 rows.append((obj, batch, part, f"{s['median']:.2f}", f"{s['p10']:.2f}", f"{s['p90']:.2f}", f"{first:.1f}", "-"))
                 print(f"{obj}, batch {batch}, {part}: {rows[-1][3]} ms", flush=True)

@@ -22,8 +22,8 @@ from cfjax.queries import MujocoContacts
 from cfjax.scene import build_scene
 
 
-def time_plan(scene, task_name, optimizer, calls):
-    task, mpc = presets.build(scene, task_name, optimizer=optimizer)
+def time_plan(scene, preset, optimizer, calls):
+    task, mpc = presets.build(scene, preset=preset, optimizer=optimizer)
     qpos, x, _ = common.resting(scene)
     query = MujocoContacts(scene)
     ps = mpc.init(jax.random.PRNGKey(0))
@@ -39,7 +39,7 @@ def time_plan(scene, task_name, optimizer, calls):
         u.block_until_ready()
         t2 = time.perf_counter()
         q_ms.append(1000 * (t1 - t0)), p_ms.append(1000 * (t2 - t1))
-    return {"task": task_name, "optimizer": optimizer, "horizon": mpc.horizon, "compile_s": compile_s,
+    return {"preset": preset, "optimizer": optimizer, "horizon": mpc.horizon, "compile_s": compile_s,
             "query_ms": report.spread(q_ms), "plan_ms": report.spread(p_ms), "step_ms": report.spread(np.add(q_ms, p_ms))}
 
 
@@ -52,12 +52,12 @@ def main():
     args = ap.parse_args()
     info = common.header()
     scene = build_scene("cube")
-    grid = [("sliding", name) for name in optimizers.OPTIMIZERS] + [("flipping", "hybrid")]
+    grid = [("sliding", name) for name in optimizers.OPTIMIZERS] + [("reorient", "hybrid")]
     timing = [time_plan(scene, t, o, args.calls) for t, o in tqdm(grid, desc="timing")]
     fmt = lambda s: f"{s['median']:.2f} [{s['p10']:.2f}, {s['p90']:.2f}]"
     print(f"\none control step, cube at rest, {args.calls} calls; ms median [p10, p90]")
-    print(report.table(["task preset", "optimizer", "H", "plan", "contact query", "query + plan", "compile s"],
-                       [(t["task"], t["optimizer"], t["horizon"], fmt(t["plan_ms"]), fmt(t["query_ms"]), fmt(t["step_ms"]),
+    print(report.table(["preset", "optimizer", "H", "plan", "contact query", "query + plan", "compile s"],
+                       [(t["preset"], t["optimizer"], t["horizon"], fmt(t["plan_ms"]), fmt(t["query_ms"]), fmt(t["step_ms"]),
                          f"{t['compile_s']:.1f}") for t in timing]))
 
     compare, rows = {}, []

@@ -66,7 +66,7 @@ def main():
     Path(args.out).mkdir(parents=True, exist_ok=True)
     parts, js = args.parts.split(","), {"machine": info}
     scenes = {o: build_scene(o) for o in args.objects.split(",")} | {"cube": build_scene("cube")}
-    ctrls = {o: Controller(s, "sliding", predictor=args.predictor) for o, s in scenes.items()}
+    ctrls = {o: Controller(s, preset="sliding", predictor=args.predictor) for o, s in scenes.items()}
     js["predictor"] = args.predictor
     t0 = time.time()
     if "perception" in parts:

@@ -97,8 +97,8 @@ def main():
         plan_rows.append((name, n_samples, horizon, f"{1000 * t[0]:.3f}", f"{1000 * t[1]:.3f}", f"{1000 * t[2]:.3f}"))
         tqdm.write(f"plan {name}, {n_samples} samples, H = {horizon}: {plan_rows[-1][3]} ms median")
     # the cube's presets, as `cfjax run` uses them
-    for name, task_name, target in (("sliding default", "sliding", "z+90"), ("flipping default", "flipping", "x+90")):
-        tk, mpc = presets.build(scene, task_name, target)
+    for name, preset, target in (("sliding preset", "sliding", "z+90"), ("reorient preset", "reorient", "x+90")):
+        tk, mpc = presets.build(scene, target, preset)
         ps = mpc.init(jax.random.PRNGKey(0))
         t = _time(lambda p: mpc.plan(p, x1, c1, tk)[0], ps, repeat=30)
         plan_js.append({"optimizer": name, "samples": 256, "horizon": mpc.horizon, "plan_s": t})

@@ -2,8 +2,8 @@
 a whole protocol as batches (MJX plants, or MuJoCo plants with a vmapped planner); ``cfjax
 replay`` runs one trial of a sweep again.
 
-    cfjax run                                   # sliding, cube, z+90, one trial
-    cfjax run --task flipping --target x+90 --trials 5 --json out.json --plot cost.png
+    cfjax run                                   # cube, z+90, one trial
+    cfjax run --target x180 --trials 5 --json out.json --plot cost.png
     cfjax sweep --task all --trials 20 --json sweep.json --plot sweep.png
     cfjax replay sweep.json --video failed.gif
 
@@ -20,12 +20,14 @@ import numpy as np
 
 PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
 EXAMPLES_RUN = """examples:
-  cfjax run                                          slide the cube by +90 deg about z, one trial
-  cfjax run --task flipping --target x+90 --trials 5 --json out.json --plot cost.png
+  cfjax run                                          turn the cube by +90 deg about z, one trial
+  cfjax run --target x180 --trials 5 --json out.json --plot cost.png
+  cfjax run --target 0,0,0.7071,0.7071               any resting orientation (w,x,y,z; see cfjax poses)
   cfjax run --object my.stl --mass 0.15 --target z180"""
 EXAMPLES_SWEEP = """examples:
   cfjax sweep --task all --trials 20 --json sweep.json --plot sweep.png
-  cfjax sweep --objects cube,my.stl:0.15 --targets z+90,z180 --backend mujoco"""
+  cfjax sweep --objects cube,my.stl:0.15 --targets z+90,z180 --backend mujoco
+  cfjax sweep --task auto --trials 10        every resting orientation of the cube (6 faces x 4 yaws)"""
 EXAMPLES_REPLAY = """examples:
   cfjax replay sweep.json --video failed.gif                  the first failed trial, rendered
   cfjax replay sweep.json --row flipping/cube/x180 --seed 7"""
@@ -37,6 +39,7 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescrip
 
 def _parser():
     import cfjax
+    from cfjax import presets
     from cfjax.optimizers import OPTIMIZERS
 
     ap = argparse.ArgumentParser(prog="cfjax", description="Contact-implicit MPC with the dynamic CF model.")
@@ -44,11 +47,11 @@ def _parser():
     sub = ap.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="closed-loop trials against the MuJoCo plant", epilog=EXAMPLES_RUN,
                          formatter_class=_HelpFormatter)
-    run.add_argument("--task", default=None, help="sliding | flipping (default: from the target: a turn on the same face "
-                                                  "slides, another face down flips)")
     run.add_argument("--object", default="cube", help="cube | duck | teapot | PATH.stl (with --mass)")
     run.add_argument("--mass", type=float, default=None, help="object mass (kg); required for a mesh path")
-    run.add_argument("--target", default=None, help="z+90 | z-90 | z180 | x+90 | ... | w,x,y,z (default: z+90, or x+90 with --task flipping)")
+    run.add_argument("--target", default="z+90", help="z+90 | z-90 | z180 | x+90 | ... | w,x,y,z: any resting orientation")
+    run.add_argument("--preset", default=presets.DEFAULT_PRESET,
+                     help="reorient (any target) | sliding (faster, turns about the vertical only)")
     run.add_argument("--trials", type=int, default=1)
     run.add_argument("--seed", type=int, default=0, help="seed of the first trial (trial i uses seed + i)")
     run.add_argument("--steps", type=int, default=500, help="control steps per trial")
@@ -59,7 +62,8 @@ def _parser():
 
     sw = sub.add_parser("sweep", help="the paper's protocol, many trials at once (MJX or MuJoCo plant)", epilog=EXAMPLES_SWEEP,
                         formatter_class=_HelpFormatter)
-    sw.add_argument("--task", default="sliding", help="sliding | flipping | all | auto (each target's own: slide or flip)")
+    sw.add_argument("--task", default="sliding", help="the paper's rows: sliding | flipping | all; or auto (each target's "
+                                                      "own move; default targets: every resting pose x 4 yaws)")
     sw.add_argument("--objects", default=None,
                     help="comma-separated cube | duck | teapot | PATH.stl:KG (default: cube,duck,teapot; flipping: cube)")
     sw.add_argument("--targets", default=None,
@@ -71,6 +75,7 @@ def _parser():
     sw.add_argument("--backend", default="mjx", help="mjx | mujoco")
     sw.add_argument("--batch-size", type=int, default=None, help="most trials advanced at once (default: a whole row group)")
     sw.add_argument("--optimizer", default="hybrid", help=" | ".join(OPTIMIZERS))
+    sw.add_argument("--preset", default=presets.DEFAULT_PRESET, help=" | ".join(presets.PRESETS) + " (the planner of every row)")
     sw.add_argument("--mjx-solver", default=None, metavar="ITER:LS",
                     help="caps on the MJX plant's Newton and line-search iterations (default: 10:10; the model's own: 100:50)")
     sw.add_argument("--one-at-a-time", action="store_true",
@@ -144,23 +149,22 @@ def run(args) -> dict:
     from cfjax.loop import run_trial
     from cfjax.scene import build_scene
 
-    if args.task is not None:
-        checks.one_of("task", args.task, presets.TASKS)
+    checks.one_of("preset", args.preset, presets.PRESETS)
     checks.one_of("optimizer", args.optimizer, optimizers.OPTIMIZERS)
     if args.trials <= 0 or args.steps <= 0:
         raise checks.InvalidInput(f"--trials and --steps must be > 0, got {args.trials} and {args.steps}")
     checks.seeds("--seed", args.seed, args.trials)
     _check_outputs(args, video=True)
     scene = build_scene(args.object, mass=args.mass)
-    target = args.target or presets.DEFAULT_TARGET[args.task or "sliding"]
-    args.task = args.task or presets.task_for(scene, target)
-    task, mpc = presets.build(scene, args.task, target, args.optimizer)
+    target = args.target
+    task, mpc = presets.build(scene, target, args.preset, args.optimizer)
+    name = f"{presets.move(scene, target)} {scene.obj.name} {target}"
     info = report.machine()
     print(report.describe(info))
 
     results, t0 = [], time.time()
     recorder = render.Recorder(scene) if args.video else None
-    bar = tqdm(range(args.trials), desc=f"{args.task} {scene.obj.name} {target}", unit="trial")
+    bar = tqdm(range(args.trials), desc=name, unit="trial")
     for i in bar:
         trial = run_trial(scene, task, mpc, seed=args.seed + i, steps=args.steps, hooks=[recorder] if recorder and i == 0 else ())
         results.append(trial)
@@ -171,7 +175,8 @@ def run(args) -> dict:
     ok = [r for r in results if r.success]
     spread = report.spread(plan_ms)
     out = {
-        "task": args.task, "object": scene.obj.name, "target": target, "optimizer": args.optimizer,
+        "task": presets.move(scene, target), "object": scene.obj.name, "target": target, "preset": args.preset,
+        "optimizer": args.optimizer,
         "trials": [r.summary() | {"seed": args.seed + i} for i, r in enumerate(results)],
         "success_rate": sum(r.success for r in results) / len(results),
         "success_rate_strict": sum(r.success_strict for r in results) / len(results),
@@ -193,7 +198,7 @@ def run(args) -> dict:
           f"the first plan, with its compilation, {compile_ms / 1000:.1f} s")
     later = []
     if args.plot:
-        later.append(("--plot", args.plot, lambda p: _plot(results, p, f"{args.task} {scene.obj.name} {target}", scene.period)))
+        later.append(("--plot", args.plot, lambda p: _plot(results, p, name, scene.period)))
     if recorder:
         later.append(("--video", args.video, recorder.save))
     out["written"] = _save(out, args.json, later)
@@ -230,13 +235,13 @@ def sweep(args) -> dict:
     targets = None if args.targets is None else [t for t in args.targets.split(";" if ";" in args.targets else ",") if t]
     out = engine.run(args.task, _objects(split(args.objects)), targets, args.trials, args.steps, args.backend,
                      args.batch_size, args.optimizer, solver_caps=_caps(args.mjx_solver),
-                     concurrent=False if args.one_at_a_time else None, seed=args.seed)
+                     concurrent=False if args.one_at_a_time else None, seed=args.seed, preset=args.preset)
     print(report.table(["task", "object", "target", *TABLE_HEADERS], [table_row((r["task"], r["object"], r["target"]), r) for r in out["rows"]]))
     print(f"{sum(r['trials'] for r in out['rows'])} trials x {args.steps} steps on {out['device']} ({args.backend}): "
           f"{out['wall_s']:.1f} s wall, of which compile {out['compile_s']:.1f} s and stepping {out['run_s']:.1f} s; "
           f"{out['trials_per_s']:.2f} trials/s after compilation")
     for b in out["batches"]:
-        print(f"  {b['task']} {b['object']}, {b['trials']} trials: compile {b['compile_s']:.1f} s, "
+        print(f"  {b['object']}, {b['trials']} trials: compile {b['compile_s']:.1f} s, "
               f"{b['steps']} steps in {b['run_s']:.1f} s")
     if out["peak_memory_bytes"] is not None:
         print(f"peak device memory: {out['peak_memory_bytes'] / 2**30:.2f} GiB")
@@ -252,12 +257,14 @@ def poses(args) -> dict:
     scene = build_scene(args.object, mass=args.mass)
     found = resting.resting_poses(scene.vertices)
     up = resting.match(found, scene.q_up)
+    targets = resting.targets(found, scene.q_up, yaws_deg=(0.0,))
+    tips = [len(resting.route(found, scene.q_up, [float(c) for c in t.split(",")])) - 1 for t in targets]
     print(f"{scene.obj.name}: {len(found)} resting poses on a flat tray, the most stable first (yaw free)")
     print(report.table(
-        ["face", "down (body frame)", "tips at", "margin mm", "height mm", "area cm²", "--target (w,x,y,z)"],
+        ["face", "down (body frame)", "tips at", "margin mm", "height mm", "area cm²", "moves from upright", "--target (w,x,y,z)"],
         [(f"{i}{' (upright)' if p is up else ''}", ", ".join(f"{c:+.2f}" for c in p.normal), f"{p.tip_deg:.1f}°",
-          f"{1000 * p.margin:.1f}", f"{1000 * p.height:.1f}", f"{1e4 * p.area:.1f}", ",".join(f"{c:.4f}" for c in p.quat))
-         for i, p in enumerate(found)]))
+          f"{1000 * p.margin:.1f}", f"{1000 * p.height:.1f}", f"{1e4 * p.area:.1f}", 0 if p is up else n, t)
+         for i, (p, t, n) in enumerate(zip(found, targets, tips))]))
     return {"poses": found, "written": True}
 
 
@@ -265,12 +272,13 @@ def replay(args) -> dict:
     """One trial of a sweep's JSON again, through :func:`run` (``cfjax run``'s outputs)."""
     import json
 
-    from cfjax import checks
+    from cfjax import checks, presets
 
     try:
         with open(args.sweep_json) as f:
             sw = json.load(f)
         rows, steps, optimizer, masses = sw["rows"], sw["steps"], sw.get("optimizer", "hybrid"), sw.get("masses", {})
+        preset = sw.get("preset", "sliding" if all(r["task"] == "sliding" for r in rows) else presets.DEFAULT_PRESET)
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise checks.InvalidInput(f"{args.sweep_json!r} is not a sweep's JSON ({type(e).__name__}: {e})") from None
     names = [f"{r['task']}/{r['object']}/{r['target']}" for r in rows]
@@ -283,9 +291,9 @@ def replay(args) -> dict:
         where = f"{args.sweep_json} row {args.row}" if args.row else args.sweep_json
         raise checks.InvalidInput(f"no {what} in {where}; give --row and --seed")
     name, recorded = chosen[0]
-    task, obj, target = name.split("/", 2)
+    _, obj, target = name.split("/", 2)
     print(f"replaying {name}, seed {recorded['seed']}: the sweep ({sw.get('backend')}) recorded {recorded['reason']!r}")
-    ns = argparse.Namespace(task=task, object=obj, mass=masses.get(obj), target=target, trials=1, seed=recorded["seed"],
+    ns = argparse.Namespace(preset=preset, object=obj, mass=masses.get(obj), target=target, trials=1, seed=recorded["seed"],
                             steps=steps, optimizer=optimizer, json=args.json, plot=args.plot, video=args.video)
     return run(ns)
 

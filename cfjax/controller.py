@@ -2,7 +2,7 @@
 
 Driving a robot with it::
 
-    ctrl = Controller(build_scene("cube"), "sliding", target="z+90")   # compiles here, not in the loop
+    ctrl = Controller(build_scene("cube"), "z+90", preset="sliding")   # compiles here, not in the loop
     while running:                                    # every ctrl.period (20 ms)
         obs = Observation(t=clock(), q=q, dq=dq,      # joint readings of this period
                           pose=latest_pose)           # (t_capture, position, quaternion) or None
@@ -80,9 +80,10 @@ class Controller:
     """Contact-implicit MPC for a real loop. See the module docstring for how to drive it.
 
     Args:
-      scene: the scene (object, tray, arm). task: ``"sliding"`` or ``"flipping"``; None: the one
-        the target needs (``cfjax.presets.task_for``).
-      target: the task's target (a name in ``cfjax.tasks.TARGETS`` or a quaternion).
+      scene: the scene (object, tray, arm). target: a resting orientation (a name in
+        ``cfjax.tasks.TARGETS`` or a quaternion; default z+90).
+      preset: the planner's (``cfjax.presets.PRESETS``): ``"reorient"`` reaches any target;
+        ``"sliding"``, faster, only turns about the vertical.
       optimizer: ``"hybrid"``, ``"mppi"`` or ``"gradient"``. seed: the sampler's PRNG seed.
       predictor, gain, velocity_gain, jump: the observer's (:class:`cfjax.observer.Observer`).
       pose_timeout: stop when the pose is older than this (s, > 0). quat_tol: the largest
@@ -90,7 +91,7 @@ class Controller:
       planner: overrides of the preset's planner (``cfjax.presets.PlannerPreset`` fields).
     """
 
-    def __init__(self, scene: Scene, task: str | None = None, target=None, optimizer: str = "hybrid", seed: int = 0,
+    def __init__(self, scene: Scene, target=None, preset: str = presets.DEFAULT_PRESET, optimizer: str = "hybrid", seed: int = 0,
                  predictor: str = "mujoco", pose_timeout: float = 0.25, gain: float = 1.0, velocity_gain: float = 0.5,
                  jump=(0.03, 0.5), quat_tol: float = 0.05, **planner):
         self.pose_timeout = checks.positive("pose_timeout", pose_timeout)
@@ -103,8 +104,7 @@ class Controller:
         jump = checks.finite("jump", jump, (2,))
         if np.any(jump <= 0):
             raise checks.InvalidInput(f"jump must be two distances > 0 (m, rad), got {jump.tolist()}")
-        task = task or ("sliding" if target is None else presets.task_for(scene, target))
-        self.scene, self.preset = scene, presets.get(task, scene.obj.name)
+        self.scene, self.preset = scene, presets.get(preset, scene.obj.name)
         self.mpc = self.preset.mpc(scene, optimizer, **planner)
         self.period = scene.period
         self.observer = Observer(scene, self.mpc.params, self.mpc.body, predictor, gain, velocity_gain, tuple(jump))

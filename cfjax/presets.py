@@ -1,14 +1,15 @@
-"""Presets: the task weights and the planner settings for each (task, object), as typed data.
+"""Presets: the cost's weights and the planner's settings for an object, as typed data.
 
-A :class:`Preset` pairs a :class:`TaskPreset` (what to optimise) with a :class:`PlannerPreset`
-(how), so a task and the planner tuned for it always come together::
+A :class:`Preset` pairs the weights (what to optimise) with a :class:`PlannerPreset` (how). One
+preset, ``"reorient"``, reaches every resting orientation of every object: a task's route
+(``cfjax.resting.route``) turns it through one move at a time, tips over an edge and yaws, so
+nothing is written per target. ``"sliding"`` is the paper's faster planner for turns about the
+vertical alone::
 
-    preset = presets.get("flipping", "cube")
-    task, mpc = preset.task(scene, "x+90"), preset.mpc(scene)
-    task, mpc = presets.build(scene, "flipping", "x+90")          # the same, in one call
+    task, mpc = presets.build(scene, "x180")                       # the default, "reorient"
+    task, mpc = presets.build(scene, "z+90", preset="sliding")
 
-Objects without a tuned preset get their task's fallback (:data:`FALLBACK`). Every figure that
-chose these values is in ``benchmarks/RESULTS.md``.
+Every figure that chose these values is in ``benchmarks/RESULTS.md``.
 """
 
 import dataclasses
@@ -17,10 +18,13 @@ from cfjax import checks, model, optimizers, resting, robot, tasks
 from cfjax.contacts import face_contacts
 from cfjax.mpc import MPC, tray_space_basis
 
-TASKS = ("sliding", "flipping")
-#: A task's target when none is given.
-DEFAULT_TARGET = {"sliding": "z+90", "flipping": "x+90"}
-#: The targets of the paper's protocol, per task.
+PRESETS = ("reorient", "sliding")
+DEFAULT_PRESET = "reorient"
+#: The target when none is given.
+DEFAULT_TARGET = "z+90"
+#: The paper's two protocols: sliding turns on the same face, flipping puts another face down.
+MOVES = ("sliding", "flipping")
+#: The targets of the paper's protocol, per move.
 PROTOCOL_TARGETS = {"sliding": ("z+90", "z-90", "z180"), "flipping": ("x+90", "x-90", "x180", "y+90", "y-90", "y180")}
 HORIZON_CONTACTS = ("first_order", "frozen", "face")
 SAMPLING = ("joint", "tray")
@@ -39,35 +43,6 @@ class Weights:
 
     def as_tuple(self) -> tuple:
         return dataclasses.astuple(self)
-
-
-@dataclasses.dataclass(frozen=True)
-class TaskPreset:
-    """What a task optimises for one object.
-
-    Attributes:
-      weights: the cost's weights.
-      via_90: a 180° target is turned through the two 90° turns about its axis (waypoints, see
-        ``cfjax.tasks.Task.toward``).
-      weights_by_target: ((target, Weights), ...): weight sets for single targets, matched by
-        orientation (a name or the same quaternion).
-    """
-
-    weights: Weights
-    via_90: bool = True
-    weights_by_target: tuple = ()
-
-    def weights_for(self, scene, target) -> Weights:
-        return next((w for t, w in self.weights_by_target if tasks.same_target(scene, t, target)), self.weights)
-
-    def make(self, scene, target, weights=None) -> tasks.Task:
-        """The Task for ``target`` (``weights`` (6,), if given, win). A target the object cannot
-        rest in (``cfjax.resting``) is refused."""
-        resting.match(resting.resting_poses(scene.vertices), tasks.target_quaternion(scene, target), what=f"target {target!r}")
-        axis = tasks.half_turn_axis(scene, target) if self.via_90 else None
-        via = None if axis is None else [(axis, 90.0), (axis, -90.0)]
-        w = self.weights_for(scene, target).as_tuple() if weights is None else weights
-        return tasks.make_task(scene, target, w, waypoints=via)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -112,15 +87,29 @@ class PlannerPreset:
 
 @dataclasses.dataclass(frozen=True)
 class Preset:
-    """A task and the planner for it (see the module docstring)."""
+    """Weights and a planner for one object (see the module docstring).
 
-    task_name: str
-    task_preset: TaskPreset
+    Attributes:
+      name: one of :data:`PRESETS`. weights: the cost's. planner: the planner's settings.
+      flips: whether the planner can put another face down (targets that need it are refused otherwise).
+    """
+
+    name: str
+    weights: Weights
     planner: PlannerPreset
+    flips: bool = True
 
     def task(self, scene, target=None, weights=None) -> tasks.Task:
-        """The task for ``target`` (default :data:`DEFAULT_TARGET`)."""
-        return self.task_preset.make(scene, DEFAULT_TARGET[self.task_name] if target is None else target, weights)
+        """The task for ``target`` (default :data:`DEFAULT_TARGET`) from the upright start, along
+        its route (``cfjax.resting.route``); ``weights`` (6,), if given, win. A target the object
+        cannot rest in, or one this preset cannot reach, is refused."""
+        target = DEFAULT_TARGET if target is None else target
+        if not self.flips and move(scene, target) != "sliding":
+            raise checks.InvalidInput(f"the {self.name!r} preset turns the object about the vertical only; target "
+                                      f"{target!r} puts another face down (use the {DEFAULT_PRESET!r} preset)")
+        poses = resting.resting_poses(scene.vertices)
+        route = resting.route(poses, scene.q_up, _resting_target(scene, target, poses))
+        return tasks.make_task(scene, target, self.weights.as_tuple() if weights is None else weights, route)
 
     def mpc(self, scene, optimizer: str = "hybrid", **planner) -> MPC:
         """The planner; ``planner`` overrides fields of :class:`PlannerPreset`."""
@@ -133,50 +122,51 @@ class Preset:
 
 #: Sliding: Table II's cube weights.
 SLIDING_WEIGHTS = Weights(6.0, 2.0, 0.8, 0.0, 1e-5, 9e-3)
-#: Flipping: the paper-style weights with a firm joint term (w3 = 5) so the tray comes back level.
-FLIPPING_WEIGHTS = Weights(6.0, 4.0, 5.0, 0.0, 1e-4, 5e-3)
-#: Flipping's tray-space sampling std: the tray's point under the object (m/s, x y z), its tilt
+#: Reorienting: the paper-style weights with a firm joint term (w3 = 5) so the tray comes back level.
+REORIENT_WEIGHTS = Weights(6.0, 4.0, 5.0, 0.0, 1e-4, 5e-3)
+#: Reorienting's tray-space sampling std: the tray's point under the object (m/s, x y z), its tilt
 #: and yaw rates (rad/s, x y z), then each joint (rad/s).
-FLIP_NOISE = (0.2, 0.2, 0.2, 2.0, 2.0, 0.6) + (0.05,) * 7
-#: Flipping plans over 20 steps (0.4 s: a flip's launch and landing), re-queries the tray's face
+REORIENT_NOISE = (0.2, 0.2, 0.2, 2.0, 2.0, 0.6) + (0.05,) * 7
+#: Reorienting plans over 20 steps (0.4 s: a flip's launch and landing), re-queries the tray's face
 #: contacts along the horizon and samples smooth (5 knots) tray motions.
-FLIPPING_PLANNER = PlannerPreset(horizon=20, horizon_contacts="face", sampling="tray", noise=FLIP_NOISE, knots=5)
+REORIENT_PLANNER = PlannerPreset(horizon=20, horizon_contacts="face", sampling="tray", noise=REORIENT_NOISE, knots=5)
 
-#: Per task, for objects nobody tuned.
+#: Per preset, for objects nobody tuned.
 FALLBACK = {
-    "sliding": Preset("sliding", TaskPreset(SLIDING_WEIGHTS), PlannerPreset()),
-    "flipping": Preset("flipping", TaskPreset(FLIPPING_WEIGHTS), FLIPPING_PLANNER),
+    "reorient": Preset("reorient", REORIENT_WEIGHTS, REORIENT_PLANNER),
+    "sliding": Preset("sliding", SLIDING_WEIGHTS, PlannerPreset(), flips=False),
 }
 #: The presets that beat the fallback in the protocol (benchmarks/RESULTS.md).
 TUNED = {
     # Table II's cube weights, damping v_o and ω_o
-    ("sliding", "cube"): Preset("sliding", TaskPreset(Weights(6.0, 2.0, 0.8, 0.05, 1e-3, 9e-3)), PlannerPreset()),
-    ("sliding", "duck"): Preset("sliding", TaskPreset(Weights(12.0, 4.0, 6.0, 1e-4, 3e-3, 1.2e-2)), PlannerPreset()),
-    # x+90 lands the cube about a face off centre with the first set; a firmer position term and
-    # a softer joint term land it closer
-    ("flipping", "cube"): Preset("flipping", TaskPreset(FLIPPING_WEIGHTS, weights_by_target=(
-        ("x+90", Weights(18.0, 4.0, 2.0, 0.0, 1e-4, 5e-3)),)), FLIPPING_PLANNER),
+    ("sliding", "cube"): Preset("sliding", Weights(6.0, 2.0, 0.8, 0.05, 1e-3, 9e-3), PlannerPreset(), flips=False),
+    ("sliding", "duck"): Preset("sliding", Weights(12.0, 4.0, 6.0, 1e-4, 3e-3, 1.2e-2), PlannerPreset(), flips=False),
 }
 
 
-def task_for(scene, target) -> str:
-    """The task that reaches ``target`` from the upright start: ``"sliding"`` when the target rests
-    on the same face (a turn about the vertical), ``"flipping"`` when another face must come down."""
+def _resting_target(scene, target, poses):
+    """The target's orientation (4,), checked to be one the object can rest in."""
+    q = tasks.target_quaternion(scene, target)
+    resting.match(poses, q, what=f"target {target!r}")
+    return q
+
+
+def move(scene, target) -> str:
+    """Which of the paper's :data:`MOVES` reaches ``target`` from the upright start:
+    ``"sliding"`` when it rests on the same face (a turn about the vertical), ``"flipping"`` when
+    another face must come down."""
     poses = resting.resting_poses(scene.vertices)
-    face = resting.match(poses, tasks.target_quaternion(scene, target), what=f"target {target!r}")
+    face = resting.match(poses, _resting_target(scene, target, poses))
     return "sliding" if face is resting.match(poses, scene.q_up) else "flipping"
 
 
-def get(task_name: str, object_name: str) -> Preset:
-    """The preset for ``task_name`` (one of :data:`TASKS`) and an object: tuned, or the fallback."""
-    checks.one_of("task", task_name, TASKS)
-    return TUNED.get((task_name, object_name), FALLBACK[task_name])
+def get(name: str, object_name: str) -> Preset:
+    """The preset ``name`` (one of :data:`PRESETS`) for an object: tuned, or the fallback."""
+    checks.one_of("preset", name, PRESETS)
+    return TUNED.get((name, object_name), FALLBACK[name])
 
 
-def build(scene, task_name: str | None = None, target=None, optimizer: str = "hybrid", weights=None, **planner):
-    """``(task, mpc)`` for ``scene``, from one preset (:func:`get`); see :meth:`Preset.mpc`. Without
-    ``task_name`` the target picks it (:func:`task_for`; no target: sliding by z+90)."""
-    if task_name is None:
-        task_name = "sliding" if target is None else task_for(scene, target)
-    preset = get(task_name, scene.obj.name)
-    return preset.task(scene, target, weights), preset.mpc(scene, optimizer, **planner)
+def build(scene, target=None, preset: str = DEFAULT_PRESET, optimizer: str = "hybrid", weights=None, **planner):
+    """``(task, mpc)`` for ``scene`` and ``target`` from one preset (:func:`get`); see :meth:`Preset.mpc`."""
+    p = get(preset, scene.obj.name)
+    return p.task(scene, target, weights), p.mpc(scene, optimizer, **planner)

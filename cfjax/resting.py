@@ -14,7 +14,7 @@ import dataclasses
 import numpy as np
 
 from cfjax.checks import InvalidInput
-from cfjax.rotations import axis_angle, quat_mul, quat_to_mat
+from cfjax.rotations import axis_angle, quat_conj, quat_mul, quat_to_mat
 
 #: The least distance (m) from the projected centre of mass to the face's edges.
 MIN_MARGIN = 0.002
@@ -27,9 +27,17 @@ MIN_AREA_FRACTION = 0.04
 COPLANAR_DEG = 5.0
 #: Hull vertices within this distance (m) of the face's plane touch the tray when it rests on it.
 SUPPORT_TOL = 0.002
+#: The largest tip (deg) from one resting face to another that a route takes as one move (a
+#: cube's tip over an edge is 90°).
+MAX_TIP_DEG = 120.0
+#: A yaw longer than this (deg) is turned through its midpoint: a route's moves stay clear of the
+#: 180° where the orientation cost has no slope.
+MAX_YAW_DEG = 100.0
+#: The most tips a route takes.
+MAX_TIPS = 3
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, eq=False)  # poses compare by identity
 class RestingPose:
     """One face to rest on.
 
@@ -132,6 +140,51 @@ def targets(poses: list[RestingPose], q_up, yaws_deg=(0.0, 90.0, 180.0, 270.0)) 
             q = np.asarray(quat_mul(axis_angle((0.0, 0.0, 1.0), np.radians(yaw)), tip), float)
             out.append(",".join(f"{c:.7g}" for c in q / np.linalg.norm(q)))
     return out
+
+
+def route(poses: list[RestingPose], q_from, q_to) -> list[np.ndarray]:
+    """The orientations (4,) from ``q_from`` to ``q_to`` (both resting), each one move from the
+    last: tips over an edge from resting face to resting face (each at most :data:`MAX_TIP_DEG`),
+    then the yaw left about the vertical, through its midpoint when longer than
+    :data:`MAX_YAW_DEG`. Of the routes of at most :data:`MAX_TIPS` tips, the one of least
+    rotation (degrees of tips plus yaw). Starts with ``q_from``, ends with ``q_to``."""
+    q_from, q_to = (np.asarray(q, float) / np.linalg.norm(q) for q in (q_from, q_to))
+    start, goal = (poses.index(match(poses, q)) for q in (q_from, q_to))
+    normals = np.array([p.normal for p in poses])
+    tip_deg = np.degrees(np.arccos(np.clip(normals @ normals.T, -1.0, 1.0)))
+
+    def paths(path):
+        yield path
+        if len(path) <= MAX_TIPS:
+            for j in np.flatnonzero((tip_deg[path[-1]] <= MAX_TIP_DEG) & (tip_deg[path[-1]] > 0)):
+                if j not in path:
+                    yield from paths(path + [int(j)])
+
+    best = None
+    for path in paths([start]):
+        if path[-1] != goal:
+            continue
+        tips = [q_from]
+        for j in path[1:]:
+            tips.append(np.asarray(quat_mul(_face_down(_matrix(tips[-1]) @ normals[j]), tips[-1]), float))
+        yaw = _yaw_between(tips[-1], q_to)
+        cost = sum(tip_deg[a, b] for a, b in zip(path, path[1:])) + abs(np.degrees(yaw))
+        if best is None or cost < best[0] - 1e-6:
+            mid = [np.asarray(quat_mul(axis_angle((0.0, 0.0, 1.0), yaw / 2), tips[-1]), float)]
+            best = (cost, tips + (mid if abs(np.degrees(yaw)) > MAX_YAW_DEG else []) + [q_to])
+    if best is None:
+        raise InvalidInput(f"no route of at most {MAX_TIPS} tips of at most {MAX_TIP_DEG:g}° reaches face {goal} from face {start}")
+    out = [best[1][0]]
+    for q in best[1][1:]:  # a move of less than a degree is none
+        if 1.0 - abs(float(q @ out[-1])) > 1e-5:
+            out.append(q)
+    return out if len(out) > 1 else out + [q_to]
+
+
+def _yaw_between(q_a, q_b) -> float:
+    """The turn (rad, in (−π, π]) about the vertical from ``q_a`` to ``q_b``, which rest on the same face."""
+    rel = np.asarray(quat_mul(q_b, quat_conj(q_a)), float)
+    return float(np.angle(np.exp(1j * 2 * np.arctan2(rel[3], rel[0]))))
 
 
 def body_down(quat) -> np.ndarray:

@@ -1,8 +1,8 @@
 """Batched success-rate sweeps: many trials (targets × seeds) of one object advance together.
 
-A sweep is four stages: :func:`selection` (the rows: task, object, target) → :func:`make_batches`
-(the trials of each (task, object) group, cut to ``batch_size``) → execute each batch on a backend
-→ :func:`collect` (per-row summaries). Backends:
+A sweep is four stages: :func:`selection` (the rows: move, object, target) → :func:`make_batches`
+(the trials of each object, cut to ``batch_size``) → execute each batch on a backend, with one
+planner preset (``cfjax.presets``) for every row → :func:`collect` (per-row summaries). Backends:
 
 * ``mjx``: the MJX plant (``mjx.step``), the MJX contact query, the MPC plan and the success
   bookkeeping, one pure control step (:func:`mjx_trials`) vmapped over the batch and scanned over
@@ -36,20 +36,21 @@ from cfjax.success import Tracker, outcome, summarize, track
 BACKENDS = ("mjx", "mujoco")
 #: The target word for every resting pose of the object at four yaws (``cfjax.resting.targets``).
 RESTING = "resting"
-#: The task word for "the one each target needs" (``cfjax.presets.task_for``).
+#: The move word for "the one each target needs" (``cfjax.presets.move``).
 AUTO = "auto"
 #: The mjx backend's caps on MJX's Newton and line-search iterations (``benchmarks/mjx_solver.py``).
 MJX_SOLVER_CAPS = (10, 10)
 
 
 def selection(task: str, objects=None, targets=None) -> list[tuple[str, str, str]]:
-    """The (task, object, target) rows of a sweep; defaults follow the paper's protocol. The
-    target :data:`RESTING` stands for every resting pose × four yaws of each object (see
-    :func:`expand_resting`). Task :data:`AUTO` leaves each row's task to its target (the cube's
-    resting poses by default; see :func:`pick_tasks`)."""
-    checks.one_of("task", task, (*presets.TASKS, "all", AUTO))
+    """The (move, object, target) rows of a sweep; ``task`` picks the paper's protocol (a move of
+    ``cfjax.presets.MOVES`` or ``"all"``) and its defaults. The target :data:`RESTING` stands for
+    every resting pose × four yaws of each object (see :func:`expand_resting`). Task :data:`AUTO`
+    leaves each row's move to its target (the cube's resting poses by default; see
+    :func:`pick_moves`)."""
+    checks.one_of("task", task, (*presets.MOVES, "all", AUTO))
     rows = []
-    for name in presets.TASKS if task == "all" else (task,):
+    for name in presets.MOVES if task == "all" else (task,):
         objs = objects if objects is not None else (list(OBJECTS) if name == "sliding" else ["cube"])
         tgts = targets if targets is not None else [RESTING] if name == AUTO else list(presets.PROTOCOL_TARGETS[name])
         for t in tgts:
@@ -67,28 +68,27 @@ def expand_resting(rows, scenes) -> list[tuple[str, str, str]]:
             for t2 in (resting.targets(resting.resting_poses(scenes[o].vertices), scenes[o].q_up) if t == RESTING else [t])]
 
 
-def pick_tasks(rows, scenes) -> list[tuple[str, str, str]]:
-    """``rows`` with each :data:`AUTO` task replaced by the one its target needs."""
-    return [(presets.task_for(scenes[o], t) if n == AUTO else n, o, t) for n, o, t in rows]
+def pick_moves(rows, scenes) -> list[tuple[str, str, str]]:
+    """``rows`` with each :data:`AUTO` move replaced by the one its target needs."""
+    return [(presets.move(scenes[o], t) if n == AUTO else n, o, t) for n, o, t in rows]
 
 
 @dataclasses.dataclass(frozen=True)
 class Batch:
-    """Trials that advance together: one (task, object) and its (target, seed) jobs."""
+    """Trials that advance together: one object and its (move, target, seed) jobs."""
 
-    task_name: str
     object_name: str
     jobs: tuple
 
 
 def make_batches(rows, trials: int, batch_size: int | None = None, seed: int = 0) -> list[Batch]:
-    """The trials of ``rows`` (seeds ``seed``..``seed + trials − 1`` per row) grouped by (task,
-    object), each group cut into batches of at most ``batch_size`` trials (default: the whole group)."""
+    """The trials of ``rows`` (seeds ``seed``..``seed + trials − 1`` per row) grouped by object,
+    each group cut into batches of at most ``batch_size`` trials (default: the whole group)."""
     groups = {}
     for name, obj, tgt in rows:
-        groups.setdefault((name, obj), []).extend((tgt, s) for s in range(seed, seed + trials))
-    return [Batch(name, obj, tuple(jobs[b : b + (batch_size or len(jobs))]))
-            for (name, obj), jobs in groups.items() for b in range(0, len(jobs), batch_size or len(jobs))]
+        groups.setdefault(obj, []).extend((name, tgt, s) for s in range(seed, seed + trials))
+    return [Batch(obj, tuple(jobs[b : b + (batch_size or len(jobs))]))
+            for obj, jobs in groups.items() for b in range(0, len(jobs), batch_size or len(jobs))]
 
 
 def mjx_trials(scene: Scene, mpc: MPC, solver_caps=MJX_SOLVER_CAPS):
@@ -276,39 +276,43 @@ def collect(batches: list[Batch], outcomes: list[list[dict]]) -> list[dict]:
     """Per-row summaries (``cfjax.success.summarize``) with each trial's outcome and seed."""
     results = {}
     for b, outs in zip(batches, outcomes):
-        for (t, s), o in zip(b.jobs, outs):
-            results.setdefault((b.task_name, b.object_name, t), []).append(o | {"seed": s})
+        for (n, t, s), o in zip(b.jobs, outs):
+            results.setdefault((n, b.object_name, t), []).append(o | {"seed": s})
     return [{"task": n, "object": o, "target": t, **summarize(v), "outcomes": v} for (n, o, t), v in results.items()]
 
 
 def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backend="mjx", batch_size=None,
-        optimizer="hybrid", chunk=25, assets=None, progress=True, solver_caps=None, concurrent=None, seed=0) -> dict:
+        optimizer="hybrid", chunk=25, assets=None, progress=True, solver_caps=None, concurrent=None, seed=0,
+        preset=presets.DEFAULT_PRESET) -> dict:
     """Run a sweep; returns the result dict (``rows``, ``wall_s``, ``compile_s``, ``device``, ...).
 
-    ``objects``: names, mesh paths, or (mesh path, mass in kg) pairs. Trials of one (task, object)
-    group run as one batch (at most ``batch_size`` trials at a time);
+    ``objects``: names, mesh paths, or (mesh path, mass in kg) pairs. ``preset``: the planner
+    for every row (``cfjax.presets.PRESETS``). Trials of one object run as one batch (at most
+    ``batch_size`` trials at a time);
     trial i of a row uses seed ``seed + i``. ``solver_caps``: see :func:`cfjax.plant.mjx_plant` (``mjx``
     backend only; default :data:`MJX_SOLVER_CAPS`; (100, 50) gives the model's own).
     ``concurrent`` (``mjx`` backend, default True): step the compiled batches at once (see the
     module docstring). ``compile_s`` and ``run_s`` are the two phases' wall times (one at a time:
     the sum of the batches' own); ``wall_s`` is the whole call; ``batches`` has each batch's
-    task, object, trials, ``compile_s``, ``run_s`` and ``steps`` run.
+    object, trials, ``compile_s``, ``run_s`` and ``steps`` run.
     """
     solver_caps = _check(backend, trials, steps, seed, batch_size, solver_caps, concurrent)
+    checks.one_of("preset", preset, presets.PRESETS)
     concurrent = backend == "mjx" and concurrent is not False
     masses = dict((o, None) if isinstance(o, str) else tuple(o) for o in objects or ())  # object -> kg or None
     rows = selection(task, None if objects is None else list(masses), targets)
     scenes = {o: build_scene(o, mass=masses.get(o), assets=assets) for o in dict.fromkeys(o for _, o, _ in rows)}
-    rows = pick_tasks(expand_resting(rows, scenes), scenes)
+    rows = pick_moves(expand_resting(rows, scenes), scenes)
+    group = {o: presets.get(preset, o) for o in scenes}
+    task_of = {(o, t): group[o].task(scenes[o], t) for _, o, t in rows}  # refuses what the preset cannot reach
     batches = make_batches(rows, trials, batch_size, seed)
-    group = {(b.task_name, b.object_name): presets.get(b.task_name, b.object_name) for b in batches}
-    mpcs = {key: p.mpc(scenes[key[1]], optimizer) for key, p in group.items()}
+    mpcs = {o: p.mpc(scenes[o], optimizer) for o, p in group.items()}
     info = report.machine()
     shown = _Progress(len(batches) * steps, f"{len(rows)} rows x {trials} trials, {len(batches)} batches", progress)
 
     def inputs(b: Batch):
-        scene, key = scenes[b.object_name], (b.task_name, b.object_name)
-        return scene, mpcs[key], [group[key].task(scene, t) for t, _ in b.jobs], [s for _, s in b.jobs]
+        o = b.object_name
+        return scenes[o], mpcs[o], [task_of[o, t] for _, t, _ in b.jobs], [s for _, _, s in b.jobs]
 
     def build(b):
         t0 = time.perf_counter()
@@ -317,7 +321,7 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
 
     def on_cpu(b):
         scene, mpc, task_list, seeds = inputs(b)
-        shown.phase(f"{b.task_name} {b.object_name}, {len(b.jobs)} trials: the first step compiles the plan")
+        shown.phase(f"{b.object_name}, {len(b.jobs)} trials: the first step compiles the plan")
         r = loop.run_trials(scene, mpc, task_list, seeds, steps, hooks=[lambda plants: shown.steps(1)])
         shown.steps(steps - r.steps)
         return r.outcomes, {"compile_s": r.first_s, "run_s": r.run_s, "steps": r.steps}
@@ -325,7 +329,7 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     def in_turn(b):
         if backend == "mujoco":
             return on_cpu(b)
-        shown.phase(f"compiling {b.task_name} {b.object_name}, {len(b.jobs)} trials")
+        shown.phase(f"compiling {b.object_name}, {len(b.jobs)} trials")
         compiled, c = build(b)
         shown.phase(f"compiled in {c:.1f} s")
         o, timing = step_batch(compiled, shown.steps)
@@ -337,10 +341,10 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     shown.close()
     wall_s = time.perf_counter() - t_start
     stats = jax.devices()[0].memory_stats() or {}  # None on CPU
-    per_batch = [{"task": b.task_name, "object": b.object_name, "trials": len(b.jobs), **tm} for b, tm in zip(batches, timings)]
+    per_batch = [{"object": b.object_name, "trials": len(b.jobs), **tm} for b, tm in zip(batches, timings)]
     return {"rows": collect(batches, outs), "wall_s": wall_s, "compile_s": compile_s, "run_s": run_s, "batches": per_batch,
             "trials_per_s": len(rows) * trials / max(run_s, 1e-9), "device": info["device"],
             "devices": len(jax.devices()), "backend": backend, "solver_caps": solver_caps,
             "concurrent": concurrent, "peak_memory_bytes": stats.get("peak_bytes_in_use"), "steps": steps, "seed": seed,
-            "optimizer": optimizer, "masses": {o: m for o, m in masses.items() if m is not None},
+            "optimizer": optimizer, "preset": preset, "masses": {o: m for o, m in masses.items() if m is not None},
             "machine": info}

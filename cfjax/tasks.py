@@ -1,17 +1,16 @@
-"""Tasks: what the MPC optimises (eqs. 11–12), as data: references, weights and waypoints.
+"""Tasks: what the MPC optimises (eqs. 11–12), as data: references, weights and a route.
 
 A :class:`Task` is a pytree, so a batch of tasks (different targets) is a batch of arrays. Which
 weights a task and object get is :mod:`cfjax.presets`'s business.
 """
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from cfjax import checks
 from cfjax._pytree import pytree_dataclass
 from cfjax.model import State
-from cfjax.rotations import axis_angle, quat_conj, quat_distance, quat_mul
+from cfjax.rotations import axis_angle, quat_distance, quat_mul
 
 #: Named targets: a rotation of the initial orientation about a base-frame axis (axis, degrees).
 TARGETS = {
@@ -23,9 +22,10 @@ SLIDING_TARGETS = ("z+90", "z-90", "z180")
 FLIPPING_TARGETS = ("x+90", "x-90", "x180", "y+90", "y-90", "y180")
 
 TERMINAL_SCALE = 25.0
-#: A plan heads for a waypoint only when passing it is cheaper than the direct turn by this much
-#: (in 1 − |q·q_ref|), so that a cube resting on the waypoint's face is sent on to the target.
-VIA_MARGIN = 0.05
+#: A task's route holds this many orientations (padded with its target).
+ROUTE_LENGTH = 8
+#: Within this angle (rad) of a route's orientation, a plan heads for the next one.
+ARRIVED = np.deg2rad(15.0)
 
 
 @pytree_dataclass
@@ -35,8 +35,8 @@ class Task:
     Attributes:
       p_ref: (3,) object position (m). quat_ref: (4,) object orientation. q_ref: (7,) joints (rad).
       weights: (6,) w1..w6. terminal_scale: the factor of the terminal cost (25 in the paper).
-      waypoints: (2, 4) orientations a plan may turn through on the way (:meth:`toward`), e.g. the
-        two 90° turns on the way to a 180° one; copies of ``quat_ref`` (or None) when there are none.
+      route: (ROUTE_LENGTH, 4) the orientations a plan turns through, one move apart (tips over an
+        edge, yaws; ``cfjax.resting.route``), ending at ``quat_ref`` and padded with it.
     """
 
     p_ref: jnp.ndarray
@@ -44,22 +44,19 @@ class Task:
     q_ref: jnp.ndarray
     weights: jnp.ndarray
     terminal_scale: jnp.ndarray
-    waypoints: jnp.ndarray = None
+    route: jnp.ndarray
 
     def toward(self, quat) -> "Task":
-        """The task a plan starting at orientation ``quat`` (4,) optimises. Without waypoints, this
-        one. With them, the nearest waypoint where turning through it is cheaper than the direct
-        turn by ``VIA_MARGIN`` (both in 1 − |q·q_ref|, which keeps its slope at 180°), else the
-        target. A 180° flip then runs as two 90° flips."""
-        if self.waypoints is None:
-            return self
-        c = lambda a, b: 1.0 - jnp.abs(jnp.sum(a * b))
-        direct = c(quat, self.quat_ref)
-        via = jax.vmap(lambda w: c(quat, w) + c(w, self.quat_ref))(self.waypoints)
-        i = jnp.argmin(via)
-        has = jnp.any(jnp.abs(self.waypoints - self.quat_ref) > 1e-6)
-        use = has & (via[i] < direct - VIA_MARGIN)
-        return self.replace(quat_ref=jnp.where(use, self.waypoints[i], self.quat_ref))
+        """The task a plan starting at orientation ``quat`` (4,) optimises: the one whose reference
+        is the end of the route's current move. The current move is the last whose start is within
+        ``ARRIVED`` of ``quat``, else the one ``quat`` lies nearest to (the least excess of the
+        angles to its two ends over the move's own), the later on ties. A 180° flip thus runs as
+        two 90° flips, switching as the first lands."""
+        angle = lambda a, b: 2.0 * jnp.arccos(jnp.clip(jnp.abs(jnp.sum(a * b, -1)), 0.0, 1.0))
+        to = angle(quat, self.route)  # (R,)
+        excess = to[:-1] + to[1:] - angle(self.route[:-1], self.route[1:])
+        score = jnp.where(to[:-1] < ARRIVED, -1.0, excess) - 1e-6 * jnp.arange(len(excess))
+        return self.replace(quat_ref=self.route[jnp.argmin(score) + 1])
 
     def terms(self, x: State, u):
         """(6,) the cost terms of eq. (11) at state ``x`` with command ``u``."""
@@ -117,36 +114,17 @@ def target_quaternion(scene, target) -> np.ndarray:
     return np.asarray(quat_mul(axis_angle(axis, np.deg2rad(float(deg))), jnp.asarray(scene.q_up)))
 
 
-def make_task(scene, target, weights, waypoints=None) -> Task:
-    """A Task for ``scene`` and ``target`` with ``weights`` (6,); ``waypoints``: up to 2 targets
-    to turn through (see :meth:`Task.toward`)."""
+def make_task(scene, target, weights, route=None) -> Task:
+    """A Task for ``scene`` and ``target`` with ``weights`` (6,); ``route``: the orientations (4,)
+    to turn through on the way, ending at the target (``cfjax.resting.route``; None: straight)."""
     w = checks.finite("weights", weights, (6,))
     ref = target_quaternion(scene, target)
-    via = [target_quaternion(scene, t) for t in waypoints or ()]
-    if len(via) > 2:
-        raise checks.InvalidInput(f"at most 2 waypoints, got {len(via)}")
-    via = (via * 2)[:2] if via else [ref, ref]
+    route = [np.asarray(q, float) for q in route] if route is not None else [ref]
+    if len(route) > ROUTE_LENGTH or abs(float(route[-1] @ ref)) < 1 - 1e-6:
+        raise checks.InvalidInput(f"a route is at most {ROUTE_LENGTH} orientations ending at the target, got {len(route)}")
+    route += [ref] * (ROUTE_LENGTH - len(route))
     return Task(
         p_ref=jnp.asarray(scene.p_ref), quat_ref=jnp.asarray(ref),
         q_ref=jnp.asarray(scene.q_ref), weights=jnp.asarray(w), terminal_scale=jnp.asarray(TERMINAL_SCALE),
-        waypoints=jnp.asarray(np.stack(via)),
+        route=jnp.asarray(np.stack(route)),
     )
-
-
-def half_turn_axis(scene, target):
-    """The axis (3,) of ``target`` when it is a 180° turn from the scene's upright orientation,
-    else None. A named target or an (axis, degrees) pair gives its own axis; a quaternion, the
-    axis of its rotation from upright."""
-    t = parse_target(target)
-    if not isinstance(t, np.ndarray):
-        return tuple(t[0]) if abs(abs(float(t[1])) - 180.0) < 1e-9 else None
-    rel = np.asarray(quat_mul(jnp.asarray(t), quat_conj(jnp.asarray(scene.q_up))))
-    if abs(rel[0]) > 1e-6:
-        return None
-    return tuple(rel[1:] / np.linalg.norm(rel[1:]))
-
-
-def same_target(scene, a, b) -> bool:
-    """Whether targets ``a`` and ``b`` (names, pairs or quaternions) are the same orientation."""
-    qa, qb = (np.asarray(target_quaternion(scene, t), float) for t in (a, b))
-    return abs(float(qa @ qb)) > 1 - 1e-6  # float32 rounding of the same target: ~1e-7

@@ -49,7 +49,9 @@ def test_cli_writes_json_and_equal_seeds_give_equal_results(tmp_path):
         (["run", "--object", "/no/such.stl", "--mass", "0.1"], "does not exist"),
         (["run", "--mass", "-1"], "mass must be > 0"),
         (["run", "--optimizer", "adam"], "accepted: mppi"),
-        (["run", "--task", "juggling"], "accepted: sliding, flipping"),
+        (["run", "--preset", "juggling"], "accepted: reorient, sliding"),
+        (["run", "--preset", "sliding", "--target", "x+90"], "about the vertical only; target 'x+90' puts another face down"),
+        (["run", "--target", "0.9238795,0.3826834,0,0"], "cannot rest in target"),
         (["run", "--target", "1,2"], "accepted"),
         (["run", "--trials", "0"], "must be > 0"),
         (["run", "--seed", "-1"], "--seed must be in [0, 2147483647]"),
@@ -169,7 +171,7 @@ def test_a_failed_sweep_trial_is_replayed_by_one_command(tmp_path, capsys):
     argv = ["sweep", "--objects", "cube", "--targets", "z180", "--trials", "1", "--steps", "30", "--backend", "mujoco"]
     assert cli.main(argv + ["--json", str(sweep_json)]) == 0  # a 180° slide takes longer than 30 steps: it fails
     err = capsys.readouterr().err
-    assert "sweep: sliding cube, 1 trials: the first step compiles the plan" in err and "/30 " in err  # whole control steps
+    assert "sweep: cube, 1 trials: the first step compiles the plan" in err and "/30 " in err  # whole control steps
     recorded = json.loads(sweep_json.read_text())["rows"][0]["outcomes"][0]
     assert not recorded["success"]
     assert cli.main(["replay", str(sweep_json), "--json", str(replay_json)]) == 0
@@ -206,8 +208,9 @@ def test_poses_refuses_a_needle(tmp_path, capsys):
     assert "no stable resting face" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("target, task", [("z+90", "sliding"), ("x+90", "flipping"), ("0,0,0,1", "sliding"), ("0,1,0,0", "flipping")])
-def test_the_target_picks_the_task(tmp_path, target, task):
+@pytest.mark.parametrize("target, move", [("0,0,0,1", "sliding"), ("0,1,0,0", "flipping")])
+def test_one_preset_runs_any_target_and_the_json_names_its_move(tmp_path, target, move):
     out = tmp_path / "r.json"
     assert cli.main(["run", "--target", target, "--json", str(out)] + QUICK) == 0
-    assert json.loads(out.read_text())["task"] == task
+    r = json.loads(out.read_text())
+    assert (r["task"], r["preset"]) == (move, "reorient")

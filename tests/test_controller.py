@@ -8,7 +8,7 @@ from cfjax.robustness import Camera, perturbation_run, run_trial
 
 @pytest.fixture(scope="module")
 def ctrl(cube):
-    return Controller(cube, "sliding", "z+90")
+    return Controller(cube, "z+90", preset="sliding")
 
 
 def _obs(scene, t=0.0, pose_t=0.0, **kw):
@@ -34,7 +34,7 @@ def test_bad_observations_get_a_zero_command_and_a_reason(cube, ctrl, bad, words
 
 def test_unknown_predictor_is_refused(cube):
     with pytest.raises(ValueError, match="predictor"):
-        Controller(cube, "sliding", "z+90", predictor="kalman")
+        Controller(cube, "z+90", preset="sliding", predictor="kalman")
 
 
 def test_time_going_backwards_is_refused_and_a_stale_pose_stops_the_robot(cube, ctrl):
@@ -164,7 +164,7 @@ def test_controller_arguments_are_checked_before_anything_is_built(cube, kw, mes
     from cfjax.checks import InvalidInput
 
     with pytest.raises(InvalidInput, match=message):
-        Controller(cube, "sliding", "z+90", **kw)
+        Controller(cube, "z+90", preset="sliding", **kw)
 
 
 def test_repeated_and_gapped_readings_keep_a_recent_estimate(cube, ctrl):
@@ -187,7 +187,7 @@ def test_nothing_compiles_after_construction_over_varied_calls(cube):
     from cfjax.plant import Plant
     from cfjax.robustness import BehindCamera
 
-    ctrl = Controller(cube, "sliding", "z+90")
+    ctrl = Controller(cube, "z+90", preset="sliding")
     compiles = []
     jax.monitoring.register_event_duration_secs_listener(
         lambda event, secs, **kw: compiles.append(event) if event == "/jax/core/compile/backend_compile_duration" else None)

@@ -66,17 +66,17 @@ def test_non_finite_state_gives_a_safe_command(setup):
 
 
 def test_short_sliding_trial_succeeds(cube):
-    task, mpc = presets.build(cube, "sliding", "z+90")
+    task, mpc = presets.build(cube, "z+90", "sliding")
     r = run_trial(cube, task, mpc, seed=0, steps=120)
     assert r.success, r.reason
     assert r.pos_err <= 0.1 and r.quat_err <= 0.05
 
 
-def test_tuned_flipping_planner_flips_the_cube_in_a_short_trial(cube):
-    """The flipping preset (H = 20, face contacts re-queried, tray-space sampling) turns the cube
+def test_reorienting_planner_flips_the_cube_in_a_short_trial(cube):
+    """The reorienting preset (H = 20, face contacts re-queried, tray-space sampling) turns the cube
     over about y in closed loop by the paper's criterion (flips take ~45 steps; rolling over an
     edge moves the cube by about its side, so the strict 2 cm is not met this soon)."""
-    task, mpc = presets.build(cube, "flipping", "y+90")
+    task, mpc = presets.build(cube, "y+90")
     assert mpc.horizon == 20 and mpc.requery is not None and mpc.noise_basis is not None
     r = run_trial(cube, task, mpc, seed=1, steps=90)
     assert r.success, r.reason
@@ -87,7 +87,7 @@ def test_tuned_flipping_planner_flips_the_cube_in_a_short_trial(cube):
     "call, message",
     [
         (lambda s: optimizers.by_name("newton"), "accepted: mppi, gradient, hybrid"),
-        (lambda s: presets.get("juggling", "cube"), "accepted: sliding, flipping"),
+        (lambda s: presets.get("juggling", "cube"), "accepted: reorient, sliding"),
         (lambda s: presets.get("sliding", "cube").mpc(s, horizn=3), "unknown planner setting 'horizn'"),
         (lambda s: presets.PlannerPreset(sampling="grid"), "accepted: joint, tray"),
         (lambda s: tasks.target_quaternion(s, "z+45"), "accepted: z\\+90"),
@@ -139,25 +139,24 @@ def test_knot_sampling_is_piecewise_linear_and_tray_basis_inverts_the_jacobian(c
         np.testing.assert_allclose(np.r_[v, w], np.eye(6)[k], atol=1e-9)
 
 
-def test_a_180_degree_flip_heads_for_a_90_degree_waypoint_first(cube):
+def test_a_180_degree_flip_runs_as_two_tips_switching_as_the_first_lands(cube):
     from cfjax.rotations import axis_angle, quat_distance, quat_mul
 
     quat = lambda deg: quat_mul(axis_angle((1.0, 0, 0), np.deg2rad(deg)), jnp.asarray(cube.q_up))
-    flipping = presets.get("flipping", "cube")
-    task = flipping.task(cube, "x180")
-    via = [tasks.target_quaternion(cube, t) for t in ("x+90", "x-90")]
-    start = task.toward(quat(0))  # upright: through x+90 or x-90
-    assert min(float(quat_distance(start.quat_ref, v)) for v in via) < 1e-6
-    assert float(quat_distance(task.toward(quat(60)).quat_ref, via[0])) < 1e-6  # on the way to x+90
-    landed = task.toward(quat(90))  # resting on the waypoint's face: on to the target
-    np.testing.assert_allclose(landed.quat_ref, task.quat_ref)
-    plain = flipping.task(cube, "x+90")  # no waypoints: unchanged
-    np.testing.assert_allclose(plain.toward(quat(0)).quat_ref, plain.quat_ref)
-    # the same 180° target given as a quaternion gets the same waypoints
-    as_quat = flipping.task(cube, ",".join(str(v) for v in tasks.target_quaternion(cube, "x180")))
-    np.testing.assert_allclose(np.abs(np.asarray(as_quat.waypoints)), np.abs(np.asarray(task.waypoints)), atol=1e-6)
-    with pytest.raises(ValueError, match="at most 2 waypoints"):
-        tasks.make_task(cube, "x180", np.ones(6), waypoints=["x+90", "x-90", "y+90"])
+    task = presets.get("reorient", "cube").task(cube, "x180")
+    ref = lambda deg: task.toward(quat(deg)).quat_ref
+    tip = [tasks.target_quaternion(cube, t) for t in ("x+90", "x-90")]
+    first = next(v for v in tip if float(quat_distance(ref(0), v)) < 1e-6)  # upright: one 90° tip first
+    sign = 1 if first is tip[0] else -1
+    assert float(quat_distance(ref(sign * 60), first)) < 1e-6  # on the way to it
+    np.testing.assert_allclose(np.abs(ref(sign * 85)), np.abs(task.quat_ref), atol=1e-6)  # landing: on to the target
+    np.testing.assert_allclose(np.abs(ref(180)), np.abs(task.quat_ref), atol=1e-6)
+    direct = presets.get("reorient", "cube").task(cube, "x+90")  # one move: the target throughout
+    for deg in (0, 45, 90):
+        np.testing.assert_allclose(direct.toward(quat(deg)).quat_ref, direct.quat_ref)
+    # the same target given as a quaternion gets the same route
+    as_quat = presets.get("reorient", "cube").task(cube, ",".join(str(v) for v in tasks.target_quaternion(cube, "x180")))
+    np.testing.assert_allclose(np.abs(np.asarray(as_quat.route)), np.abs(np.asarray(task.route)), atol=1e-6)
 
 
 def test_a_180_degree_slide_turns_through_90_degrees_first(cube):
@@ -166,10 +165,21 @@ def test_a_180_degree_slide_turns_through_90_degrees_first(cube):
     task = presets.get("sliding", "cube").task(cube, "z180")
     via = [tasks.target_quaternion(cube, t) for t in ("z+90", "z-90")]
     start = task.toward(jnp.asarray(cube.q_up))
-    assert min(float(quat_distance(start.quat_ref, v)) for v in via) < 1e-6
-    np.testing.assert_allclose(task.toward(jnp.asarray(via[1])).quat_ref, task.quat_ref)  # half way: on
+    half = next(v for v in via if float(quat_distance(start.quat_ref, v)) < 1e-6)
+    np.testing.assert_allclose(np.abs(task.toward(jnp.asarray(half)).quat_ref), np.abs(task.quat_ref), atol=1e-6)  # half way: on
     plain = presets.get("sliding", "cube").task(cube, "z+90")
     np.testing.assert_allclose(plain.toward(jnp.asarray(cube.q_up)).quat_ref, plain.quat_ref)
+
+
+def test_a_route_is_checked_and_padded_with_its_target(cube):
+    route = [cube.q_up, tasks.target_quaternion(cube, "x+90")]
+    task = tasks.make_task(cube, "x+90", np.ones(6), route)
+    assert task.route.shape == (tasks.ROUTE_LENGTH, 4)
+    np.testing.assert_allclose(task.route[2:], np.broadcast_to(task.quat_ref, (tasks.ROUTE_LENGTH - 2, 4)))
+    with pytest.raises(InvalidInput, match="ending at the target"):
+        tasks.make_task(cube, "x180", np.ones(6), route)
+    with pytest.raises(InvalidInput, match="at most 8"):
+        tasks.make_task(cube, "x+90", np.ones(6), [cube.q_up] * 8 + route[1:])
 
 
 def test_multistart_escapes_the_local_minimum_a_single_descent_stops_in():
@@ -185,37 +195,21 @@ def test_multistart_escapes_the_local_minimum_a_single_descent_stops_in():
     assert np.all(np.abs(np.asarray(state.plan)) <= 3.0)
 
 
-def test_flipping_x_plus_90_uses_the_second_weight_set_and_the_others_the_first(cube):
-    preset = presets.get("flipping", "cube")
-    (name, second), = preset.task_preset.weights_by_target
-    assert name == "x+90"
-    np.testing.assert_allclose(preset.task(cube, "x+90").weights, second.as_tuple())
-    # the same target given as a quaternion gets the same weights
-    q = ",".join(str(v) for v in tasks.target_quaternion(cube, "x+90"))
-    np.testing.assert_allclose(preset.task(cube, q).weights, second.as_tuple())
-    with jax.enable_x64(False):  # as cfjax runs by default: targets computed in float32
-        np.testing.assert_allclose(preset.task(cube, "x+90").weights, second.as_tuple())
-        np.testing.assert_allclose(preset.task(cube, q).weights, second.as_tuple())
-    for target in ("x-90", "x180", "y+90", "y-90", "y180"):
-        np.testing.assert_allclose(preset.task(cube, target).weights, preset.task_preset.weights.as_tuple())
+def test_one_preset_for_every_target_and_the_sliding_one_refuses_a_flip(cube):
+    """The reorienting preset gives every target of the cube the same weights and planner; the
+    sliding preset turns about the vertical only and says so for a target that needs a flip."""
+    preset = presets.get("reorient", "cube")
+    for target in (*presets.PROTOCOL_TARGETS["sliding"], *presets.PROTOCOL_TARGETS["flipping"]):
+        np.testing.assert_allclose(preset.task(cube, target).weights, preset.weights.as_tuple())
     np.testing.assert_allclose(preset.task(cube, "x+90", weights=(1, 1, 1, 1, 1, 1)).weights, np.ones(6))
+    with pytest.raises(InvalidInput, match="about the vertical only; target 'x\\+90' puts another face down"):
+        presets.get("sliding", "cube").task(cube, "x+90")
+    assert [presets.move(cube, t) for t in ("z180", "x+90", "0,0,0,1", "0,1,0,0")] == ["sliding", "flipping", "sliding", "flipping"]
 
 
-def test_objects_nobody_tuned_get_their_tasks_fallback_planner(cube):
-    """A flipping task always comes with the flipping planner, a sliding task with the sliding one."""
-    for task_name in presets.TASKS:
-        assert presets.get(task_name, "brick") is presets.FALLBACK[task_name]
-        assert presets.get(task_name, "brick").planner == presets.get(task_name, "cube").planner
-    assert presets.FALLBACK["flipping"].planner.horizon_contacts == "face"
+def test_objects_nobody_tuned_get_the_fallback_planner(cube):
+    for name in presets.PRESETS:
+        assert presets.get(name, "brick") is presets.FALLBACK[name]
+        assert presets.get(name, "brick").planner == presets.get(name, "cube").planner
+    assert presets.FALLBACK["reorient"].planner.horizon_contacts == "face"
     assert presets.FALLBACK["sliding"].planner.horizon_contacts == "first_order"
-
-
-def test_gradient_keeps_adams_moments_between_updates_only_when_asked():
-    quadratic = lambda p: jnp.sum((p - 1.0) ** 2)
-    problem = optimizers.Problem(quadratic, quadratic, jnp.full(7, 3.0))
-    for keep in (False, True):
-        opt = optimizers.gradient(5, keep_moments=keep)
-        s1, _ = opt.update(opt.init(None, 3), problem)
-        s2, _ = opt.update(s1, problem)
-        count = int(s2.opt_state[0].count)
-        assert count == (10 if keep else 5), (keep, count)

@@ -70,5 +70,25 @@ def test_a_task_for_a_target_the_object_cannot_rest_in_is_refused(cube):
     from cfjax import presets
 
     with pytest.raises(InvalidInput, match="cannot rest in target '0.9238795,0.3826834,0,0'.*nearest"):
-        presets.get("flipping", "cube").task(cube, "0.9238795,0.3826834,0,0")  # 45° about x: on an edge
-    presets.get("flipping", "cube").task(cube, "0.7071068,0.7071068,0,0")  # 90° about x: on a face
+        presets.get("reorient", "cube").task(cube, "0.9238795,0.3826834,0,0")  # 45° about x: on an edge
+    presets.get("reorient", "cube").task(cube, "0.7071068,0.7071068,0,0")  # 90° about x: on a face
+
+
+def test_routes_tip_face_to_face_and_halve_long_yaws(cube):
+    from cfjax import tasks
+    from cfjax.rotations import quat_angle
+
+    poses = resting.resting_poses(cube.vertices)
+    q = lambda t: tasks.target_quaternion(cube, t)
+    angles = lambda r: [round(float(np.degrees(quat_angle(a, b)))) for a, b in zip(r, r[1:])]
+    assert angles(resting.route(poses, cube.q_up, q("z+90"))) == [90]  # one yaw
+    assert angles(resting.route(poses, cube.q_up, q("z180"))) == [90, 90]  # through its midpoint
+    assert angles(resting.route(poses, cube.q_up, q("x+90"))) == [90]  # one tip
+    x180 = resting.route(poses, cube.q_up, q("x180"))
+    assert angles(x180) == [90, 90]  # two tips about x, not a tip about y and a half turn
+    assert resting.match(poses, x180[1]) not in (resting.match(poses, cube.q_up), resting.match(poses, q("x180")))
+    flip_and_half_turn = resting.route(poses, cube.q_up, np.array([0, 0, 0.7071068, 0.7071068]))
+    assert angles(flip_and_half_turn) == [90, 90, 90]  # a tip, then a half turn through its midpoint
+    for route in (x180, flip_and_half_turn):
+        for a in route:  # every stop rests on a face
+            resting.match(poses, a, tol_deg=1e-3)

@@ -9,7 +9,7 @@ import pytest
 from cfjax import sweep
 from cfjax.checks import InvalidInput
 
-SMALL = dict(task="sliding", objects=["cube"], targets=["z+90", "z-90"], trials=2, steps=60, progress=False)
+SMALL = dict(preset="sliding", task="sliding", objects=["cube"], targets=["z+90", "z-90"], trials=2, steps=60, progress=False)
 
 
 @pytest.mark.timeout(900)
@@ -99,9 +99,9 @@ def test_batches_cut_each_group_and_collect_gives_the_rows_back():
     rows = sweep.selection("all", ["cube"], ["z+90", "x+90"])
     assert rows == [("sliding", "cube", "z+90"), ("sliding", "cube", "x+90"), ("flipping", "cube", "z+90"), ("flipping", "cube", "x+90")]
     batches = sweep.make_batches(rows, trials=3, batch_size=4, seed=10)
-    assert [(b.task_name, len(b.jobs)) for b in batches] == [("sliding", 4), ("sliding", 2), ("flipping", 4), ("flipping", 2)]
+    assert [(b.object_name, len(b.jobs)) for b in batches] == [("cube", 4)] * 3  # one object: one group, cut
     fake = [[{"success": s % 2 == 0, "success_strict": False, "steps": s, "pos_err": 0.0, "pos_err_std": 0.0, "quat_err": 0.0,
-              "quat_err_std": 0.0} for _, s in b.jobs] for b in batches]
+              "quat_err_std": 0.0} for _, _, s in b.jobs] for b in batches]
     out = sweep.collect(batches, fake)
     assert [(r["task"], r["target"]) for r in out] == [(t, g) for t, _, g in rows]
     assert [[o["seed"] for o in r["outcomes"]] for r in out] == [[10, 11, 12]] * 4
@@ -145,5 +145,5 @@ def test_the_resting_word_sweeps_every_resting_pose_at_four_yaws(cube):
     for q in quats:  # each puts a face down
         resting.match(poses, q, tol_deg=1e-3)
     np.testing.assert_allclose(np.abs(quats[0]), np.abs(cube.q_up), atol=1e-6)  # upright, yaw 0: the start
-    auto = sweep.pick_tasks(sweep.expand_resting(sweep.selection("auto"), {"cube": cube}), {"cube": cube})
+    auto = sweep.pick_moves(sweep.expand_resting(sweep.selection("auto"), {"cube": cube}), {"cube": cube})
     assert [n for n, _, _ in auto] == ["sliding"] * 4 + ["flipping"] * 20  # the upright face's four yaws slide
