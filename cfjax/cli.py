@@ -87,6 +87,7 @@ def _parser():
                         formatter_class=_HelpFormatter)
     ps.add_argument("--object", default="cube", help="cube | duck | teapot | PATH.stl (with --mass)")
     ps.add_argument("--mass", type=float, default=None, help="object mass (kg); required for a mesh path")
+    ps.add_argument("--image", default=None, help="draw each pose resting on the tray, side by side (.png, .jpg)")
 
     rp = sub.add_parser("replay", help="one trial of a sweep again, on the CPU loop (e.g. to render a failure)",
                         epilog=EXAMPLES_REPLAY, formatter_class=_HelpFormatter)
@@ -251,9 +252,13 @@ def sweep(args) -> dict:
 
 def poses(args) -> dict:
     """Print the object's resting poses (``cfjax.resting``), each with the target that puts it down."""
-    from cfjax import report, resting
+    from cfjax import checks, render, report, resting
     from cfjax.scene import build_scene
 
+    if args.image:
+        checks.writable("--image", args.image, (".png", ".jpg", ".jpeg"))
+        if render.problem():
+            raise checks.InvalidInput(f"--image: {render.problem()}")
     scene = build_scene(args.object, mass=args.mass)
     found = resting.resting_poses(scene.vertices)
     up = resting.match(found, scene.q_up)
@@ -265,7 +270,8 @@ def poses(args) -> dict:
         [(f"{i}{' (upright)' if p is up else ''}", ", ".join(f"{c:+.2f}" for c in p.normal), f"{p.tip_deg:.1f}°",
           f"{1000 * p.margin:.1f}", f"{1000 * p.height:.1f}", f"{1e4 * p.area:.1f}", 0 if p is up else n, t)
          for i, (p, t, n) in enumerate(zip(found, targets, tips))]))
-    return {"poses": found, "written": True}
+    draw = lambda path: render.pose_sheet(scene, found, [[float(c) for c in t.split(",")] for t in targets], path)
+    return {"poses": found, "written": _save({}, None, [("--image", args.image, draw)] if args.image else [])}
 
 
 def replay(args) -> dict:

@@ -72,3 +72,31 @@ class Recorder:
         imgs = [Image.fromarray(f) for f in self.frames]
         imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=60, loop=0)
         print(f"wrote {path} ({len(imgs)} frames)")
+
+
+def pose_sheet(scene, poses, quats, path, size=(240, 240)):
+    """Save one picture per resting pose, side by side: the object resting at each orientation of
+    ``quats`` (4,) on the tray at its start, labelled with the pose's index in ``poses``."""
+    import mujoco
+    import numpy as np
+    from PIL import Image, ImageDraw
+
+    renderer = mujoco.Renderer(scene.plant, size[1], size[0])
+    camera = mujoco.MjvCamera()
+    camera.lookat[:] = scene.p_ref
+    camera.distance, camera.azimuth, camera.elevation = 0.45, -60.0, -30.0
+    data = mujoco.MjData(scene.plant)
+    tiles = []
+    for i, (pose, q) in enumerate(zip(poses, quats)):
+        p = np.r_[scene.p_ref[:2], scene.tray_top + pose.height]
+        data.qpos[:] = scene.initial_qpos(p=p, quat=np.asarray(q, float))
+        mujoco.mj_forward(scene.plant, data)
+        renderer.update_scene(data, camera=camera)
+        tile = Image.fromarray(renderer.render().copy())
+        ImageDraw.Draw(tile).text((8, 8), f"face {i}", fill=(255, 255, 255))
+        tiles.append(tile)
+    sheet = Image.new("RGB", (size[0] * len(tiles), size[1]))
+    for i, tile in enumerate(tiles):
+        sheet.paste(tile, (i * size[0], 0))
+    sheet.save(path)
+    print(f"wrote {path} ({len(tiles)} poses)")

@@ -202,6 +202,20 @@ def test_poses_lists_the_cubes_six_faces_with_their_targets(capsys):
     assert "cube: 6 resting poses" in out and out.count("45.0°") == 6 and "0 (upright)" in out
 
 
+def test_poses_draws_each_resting_pose(tmp_path, capsys):
+    if render.problem():
+        pytest.skip(f"no offscreen rendering here: {render.problem()}")
+    from PIL import Image
+
+    brick, path = _box_stl(tmp_path / "brick.stl", (0.09, 0.06, 0.03)), tmp_path / "poses.png"
+    assert cli.main(["poses", "--object", str(brick), "--mass", "0.1", "--image", str(path)]) == 0
+    img = np.asarray(Image.open(path).convert("RGB"), float)
+    assert img.shape[1] == 6 * img.shape[0]  # six square pictures side by side
+    tiles = np.split(img, 6, axis=1)
+    differs = [np.abs(t - tiles[0]).mean() > 1.0 for t in tiles[1:]]
+    assert sum(differs) >= 4  # every face but the opposite one shows the brick standing otherwise
+
+
 def test_poses_refuses_a_needle(tmp_path, capsys):
     needle = _box_stl(tmp_path / "needle.stl", (0.1, 0.001, 0.001))
     assert cli.main(["poses", "--object", str(needle), "--mass", "0.01"]) == 2
