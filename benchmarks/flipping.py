@@ -53,7 +53,7 @@ VARIANTS = {
 
 def planner(scene, name):
     """(MPC, make_task) of planner ``name`` (``paper`` or a key of :data:`VARIANTS`)."""
-    flipping = presets.get("reorient", "cube")
+    flipping = presets.get("reorient", scene)
     if name == "paper":
         mpc = flipping.mpc(scene, horizon=6, horizon_contacts="frozen", sampling="joint",
                            noise=(0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.6), knots=None)

@@ -120,7 +120,7 @@ class Recording:
     """The sliding preset's MPC as a policy for one plant, keeping the (state, contacts) it planned from."""
 
     def __init__(self, scene, task, seed):
-        self.policy = loop.MPCPolicy(scene, presets.get("sliding", scene.obj.name).mpc(scene), loop.stack([task]), [seed])
+        self.policy = loop.MPCPolicy(scene, presets.get("sliding", scene).mpc(scene), loop.stack([task]), [seed])
         self.states = []
 
     def __call__(self, k, qpos, qvel):
@@ -159,8 +159,8 @@ def main():
     info = common.header()
     scene = build_scene("cube")
     params, body = model.Params.of(scene), model.Body.of(scene)
-    sliding = presets.get("sliding", "cube")
-    problems = {"sliding z+90": sliding.task(scene, "z+90"), "flipping x+90": presets.get("reorient", "cube").task(scene, "x+90")}
+    sliding = presets.get("sliding", scene)
+    problems = {"sliding z+90": sliding.task(scene, "z+90"), "flipping x+90": presets.get("reorient", scene).task(scene, "x+90")}
     exact = jax.jit(lambda task, x, c, plan: horizon_cost(params, body, task, x, c, plan))
     result, rows = {"machine": info, "problems": {}}, []
     for label, task in problems.items():

@@ -75,7 +75,7 @@ def main():
     info = common.header()
     scene = build_scene("cube")
     params, body = model.Params.of(scene), model.Body.of(scene)
-    sliding = presets.get("sliding", "cube")
+    sliding = presets.get("sliding", scene)
     task = sliding.task(scene, "z+90")
     qpos, x, c = common.resting(scene)
 

@@ -61,7 +61,7 @@ def main():
                          f"{t['compile_s']:.1f}") for t in timing]))
 
     compare, rows = {}, []
-    sliding = presets.get("sliding", "cube")
+    sliding = presets.get("sliding", scene)
     runs = [(n, tg, s) for n in optimizers.OPTIMIZERS for tg in presets.PROTOCOL_TARGETS["sliding"] for s in range(args.trials)]
     mpcs = {n: sliding.mpc(scene, n) for n in optimizers.OPTIMIZERS}
     for n, tg, seed in tqdm(runs, desc="closed loop"):

@@ -81,7 +81,7 @@ def main():
     print(f"\nsteps per second (median of 10 calls; 1 step per call, or {args.scan} in a lax.scan)")
     print(report.table(["batch", "steps / call", "CF model", "mjx.step", "CF / MJX per step", "per simulated second"], rows))
 
-    task = presets.get("sliding", "cube").task(scene, "z+90")
+    task = presets.get("sliding", scene).task(scene, "z+90")
     x1 = model.State.from_mujoco(qpos0, jnp.zeros(13))
     c1 = jax.tree.map(lambda a: a[0], query(qpos0[None]))
     plan_rows, plan_js = [], []

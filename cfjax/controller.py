@@ -104,7 +104,7 @@ class Controller:
         jump = checks.finite("jump", jump, (2,))
         if np.any(jump <= 0):
             raise checks.InvalidInput(f"jump must be two distances > 0 (m, rad), got {jump.tolist()}")
-        self.scene, self.preset = scene, presets.get(preset, scene.obj.name)
+        self.scene, self.preset = scene, presets.get(preset, scene)
         self.mpc = self.preset.mpc(scene, optimizer, **planner)
         self.period = scene.period
         self.observer = Observer(scene, self.mpc.params, self.mpc.body, predictor, gain, velocity_gain, tuple(jump))

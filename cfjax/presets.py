@@ -14,6 +14,8 @@ Every figure that chose these values is in ``benchmarks/RESULTS.md``.
 
 import dataclasses
 
+import numpy as np
+
 from cfjax import checks, model, optimizers, resting, robot, tasks
 from cfjax.contacts import face_contacts
 from cfjax.mpc import MPC, tray_space_basis
@@ -131,6 +133,30 @@ REORIENT_NOISE = (0.2, 0.2, 0.2, 2.0, 2.0, 0.6) + (0.05,) * 7
 #: contacts along the horizon and samples smooth (5 knots) tray motions.
 REORIENT_PLANNER = PlannerPreset(horizon=20, horizon_contacts="face", sampling="tray", noise=REORIENT_NOISE, knots=5)
 
+#: The length (m) the reorienting planner was tuned at: the cube's pendulum length, from the edge
+#: it tips over to its centre of mass (its side over √2).
+TUNED_LENGTH = 0.0774597
+#: Bounds of the reorienting planner's horizon when scaled to an object (steps).
+HORIZON_RANGE = (10, 30)
+
+
+def pendulum_length(scene) -> float:
+    """The distance (m) from the upright face's nearest tipping edge to the centre of mass."""
+    up = resting.match(resting.resting_poses(scene.vertices), scene.q_up)
+    return float(np.hypot(up.height, up.margin))
+
+
+def scaled(planner: PlannerPreset, scene) -> PlannerPreset:
+    """``planner`` scaled to the object's size by Froude similarity: an object whose pendulum
+    length is r tips in a time ∝ √(r/g), so the horizon scales by s = √(r / TUNED_LENGTH) (within
+    HORIZON_RANGE), the tray point's sampled speed by s and its sampled rates (tilt, yaw, joints)
+    by 1/s, with s to three digits: the cube gets ``planner`` as it is."""
+    s = round(float(np.sqrt(pendulum_length(scene) / TUNED_LENGTH)), 3)
+    noise = tuple(v * (s if i < 3 else 1 / s) for i, v in enumerate(planner.noise))
+    horizon = int(np.clip(round(planner.horizon * s), *HORIZON_RANGE))
+    return dataclasses.replace(planner, horizon=horizon, noise=noise)
+
+
 #: Per preset, for objects nobody tuned.
 FALLBACK = {
     "reorient": Preset("reorient", REORIENT_WEIGHTS, REORIENT_PLANNER),
@@ -160,13 +186,15 @@ def move(scene, target) -> str:
     return "sliding" if face is resting.match(poses, scene.q_up) else "flipping"
 
 
-def get(name: str, object_name: str) -> Preset:
-    """The preset ``name`` (one of :data:`PRESETS`) for an object: tuned, or the fallback."""
+def get(name: str, scene) -> Preset:
+    """The preset ``name`` (one of :data:`PRESETS`) for the scene's object: tuned, or the fallback;
+    the reorienting planner scaled to the object (:func:`scaled`)."""
     checks.one_of("preset", name, PRESETS)
-    return TUNED.get((name, object_name), FALLBACK[name])
+    p = TUNED.get((name, scene.obj.name), FALLBACK[name])
+    return dataclasses.replace(p, planner=scaled(p.planner, scene)) if p is FALLBACK["reorient"] else p
 
 
 def build(scene, target=None, preset: str = DEFAULT_PRESET, optimizer: str = "hybrid", weights=None, **planner):
     """``(task, mpc)`` for ``scene`` and ``target`` from one preset (:func:`get`); see :meth:`Preset.mpc`."""
-    p = get(preset, scene.obj.name)
+    p = get(preset, scene)
     return p.task(scene, target, weights), p.mpc(scene, optimizer, **planner)

@@ -303,7 +303,7 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     rows = selection(task, None if objects is None else list(masses), targets)
     scenes = {o: build_scene(o, mass=masses.get(o), assets=assets) for o in dict.fromkeys(o for _, o, _ in rows)}
     rows = pick_moves(expand_resting(rows, scenes), scenes)
-    group = {o: presets.get(preset, o) for o in scenes}
+    group = {o: presets.get(preset, s) for o, s in scenes.items()}
     task_of = {(o, t): group[o].task(scenes[o], t) for _, o, t in rows}  # refuses what the preset cannot reach
     batches = make_batches(rows, trials, batch_size, seed)
     mpcs = {o: p.mpc(scenes[o], optimizer) for o, p in group.items()}

@@ -13,7 +13,7 @@ from cfjax.queries import MujocoContacts
 
 @pytest.fixture(scope="module")
 def setup(cube):
-    task = presets.get("sliding", "cube").task(cube, "z+90")
+    task = presets.get("sliding", cube).task(cube, "z+90")
     x = model.State.from_mujoco(jnp.asarray(cube.initial_qpos()), jnp.zeros(13))
     contacts = MujocoContacts(cube)(cube.initial_qpos())
     return cube, task, x, contacts
@@ -87,8 +87,8 @@ def test_reorienting_planner_flips_the_cube_in_a_short_trial(cube):
     "call, message",
     [
         (lambda s: optimizers.by_name("newton"), "accepted: mppi, gradient, hybrid"),
-        (lambda s: presets.get("juggling", "cube"), "accepted: reorient, sliding"),
-        (lambda s: presets.get("sliding", "cube").mpc(s, horizn=3), "unknown planner setting 'horizn'"),
+        (lambda s: presets.get("juggling", s), "accepted: reorient, sliding"),
+        (lambda s: presets.get("sliding", s).mpc(s, horizn=3), "unknown planner setting 'horizn'"),
         (lambda s: presets.PlannerPreset(sampling="grid"), "accepted: joint, tray"),
         (lambda s: tasks.target_quaternion(s, "z+45"), "accepted: z\\+90"),
         (lambda s: tasks.target_quaternion(s, "1,0,0"), "accepted"),
@@ -143,7 +143,7 @@ def test_a_180_degree_flip_runs_as_two_tips_switching_as_the_first_lands(cube):
     from cfjax.rotations import axis_angle, quat_distance, quat_mul
 
     quat = lambda deg: quat_mul(axis_angle((1.0, 0, 0), np.deg2rad(deg)), jnp.asarray(cube.q_up))
-    task = presets.get("reorient", "cube").task(cube, "x180")
+    task = presets.get("reorient", cube).task(cube, "x180")
     ref = lambda deg: task.toward(quat(deg)).quat_ref
     tip = [tasks.target_quaternion(cube, t) for t in ("x+90", "x-90")]
     first = next(v for v in tip if float(quat_distance(ref(0), v)) < 1e-6)  # upright: one 90° tip first
@@ -151,23 +151,23 @@ def test_a_180_degree_flip_runs_as_two_tips_switching_as_the_first_lands(cube):
     assert float(quat_distance(ref(sign * 60), first)) < 1e-6  # on the way to it
     np.testing.assert_allclose(np.abs(ref(sign * 85)), np.abs(task.quat_ref), atol=1e-6)  # landing: on to the target
     np.testing.assert_allclose(np.abs(ref(180)), np.abs(task.quat_ref), atol=1e-6)
-    direct = presets.get("reorient", "cube").task(cube, "x+90")  # one move: the target throughout
+    direct = presets.get("reorient", cube).task(cube, "x+90")  # one move: the target throughout
     for deg in (0, 45, 90):
         np.testing.assert_allclose(direct.toward(quat(deg)).quat_ref, direct.quat_ref)
     # the same target given as a quaternion gets the same route
-    as_quat = presets.get("reorient", "cube").task(cube, ",".join(str(v) for v in tasks.target_quaternion(cube, "x180")))
+    as_quat = presets.get("reorient", cube).task(cube, ",".join(str(v) for v in tasks.target_quaternion(cube, "x180")))
     np.testing.assert_allclose(np.abs(np.asarray(as_quat.route)), np.abs(np.asarray(task.route)), atol=1e-6)
 
 
 def test_a_180_degree_slide_turns_through_90_degrees_first(cube):
     from cfjax.rotations import quat_distance
 
-    task = presets.get("sliding", "cube").task(cube, "z180")
+    task = presets.get("sliding", cube).task(cube, "z180")
     via = [tasks.target_quaternion(cube, t) for t in ("z+90", "z-90")]
     start = task.toward(jnp.asarray(cube.q_up))
     half = next(v for v in via if float(quat_distance(start.quat_ref, v)) < 1e-6)
     np.testing.assert_allclose(np.abs(task.toward(jnp.asarray(half)).quat_ref), np.abs(task.quat_ref), atol=1e-6)  # half way: on
-    plain = presets.get("sliding", "cube").task(cube, "z+90")
+    plain = presets.get("sliding", cube).task(cube, "z+90")
     np.testing.assert_allclose(plain.toward(jnp.asarray(cube.q_up)).quat_ref, plain.quat_ref)
 
 
@@ -198,18 +198,38 @@ def test_multistart_escapes_the_local_minimum_a_single_descent_stops_in():
 def test_one_preset_for_every_target_and_the_sliding_one_refuses_a_flip(cube):
     """The reorienting preset gives every target of the cube the same weights and planner; the
     sliding preset turns about the vertical only and says so for a target that needs a flip."""
-    preset = presets.get("reorient", "cube")
+    preset = presets.get("reorient", cube)
     for target in (*presets.PROTOCOL_TARGETS["sliding"], *presets.PROTOCOL_TARGETS["flipping"]):
         np.testing.assert_allclose(preset.task(cube, target).weights, preset.weights.as_tuple())
     np.testing.assert_allclose(preset.task(cube, "x+90", weights=(1, 1, 1, 1, 1, 1)).weights, np.ones(6))
     with pytest.raises(InvalidInput, match="about the vertical only; target 'x\\+90' puts another face down"):
-        presets.get("sliding", "cube").task(cube, "x+90")
+        presets.get("sliding", cube).task(cube, "x+90")
     assert [presets.move(cube, t) for t in ("z180", "x+90", "0,0,0,1", "0,1,0,0")] == ["sliding", "flipping", "sliding", "flipping"]
 
 
-def test_objects_nobody_tuned_get_the_fallback_planner(cube):
+def test_objects_nobody_tuned_get_the_reorienting_planner_scaled_to_their_size(cube, tmp_path):
+    """Froude similarity: a box of a quarter of the cube's size tips in half the time, so its plan
+    is half as long, its sampled tray-point speeds halved and its sampled rates doubled."""
+    import itertools
+
+    from cfjax.scene import CUBE_SIDE, build_scene
+
+    h = CUBE_SIDE / 8 * np.ones(3)
+    tris = []
+    for axis, sign in itertools.product(range(3), (-1, 1)):
+        u, v = [a for a in range(3) if a != axis]
+        quad = [np.where(np.arange(3) == axis, sign, np.where(np.arange(3) == u, su, sv)) * h
+                for su, sv in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+        tris += [(quad[0], quad[1], quad[2]), (quad[0], quad[2], quad[3])]
+    data = np.zeros(len(tris), dtype=[("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
+    data["v"] = np.array(tris)
+    (tmp_path / "small.stl").write_bytes(b"\0" * 80 + np.uint32(len(tris)).tobytes() + data.tobytes())
+    small = build_scene(str(tmp_path / "small.stl"), mass=0.02)
+    assert presets.pendulum_length(cube) == pytest.approx(presets.TUNED_LENGTH, rel=1e-4)
+    assert presets.get("reorient", cube).planner == presets.REORIENT_PLANNER  # tuned at the cube's size
+    p, ref = presets.get("reorient", small).planner, presets.REORIENT_PLANNER
+    assert p.horizon == ref.horizon // 2
+    np.testing.assert_allclose(p.noise, [v * (0.5 if i < 3 else 2.0) for i, v in enumerate(ref.noise)], rtol=1e-3)
     for name in presets.PRESETS:
-        assert presets.get(name, "brick") is presets.FALLBACK[name]
-        assert presets.get(name, "brick").planner == presets.get(name, "cube").planner
-    assert presets.FALLBACK["reorient"].planner.horizon_contacts == "face"
-    assert presets.FALLBACK["sliding"].planner.horizon_contacts == "first_order"
+        assert presets.get(name, small).weights == presets.FALLBACK[name].weights
+    assert presets.get("sliding", small).planner.horizon_contacts == "first_order"

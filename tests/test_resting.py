@@ -70,8 +70,8 @@ def test_a_task_for_a_target_the_object_cannot_rest_in_is_refused(cube):
     from cfjax import presets
 
     with pytest.raises(InvalidInput, match="cannot rest in target '0.9238795,0.3826834,0,0'.*nearest"):
-        presets.get("reorient", "cube").task(cube, "0.9238795,0.3826834,0,0")  # 45° about x: on an edge
-    presets.get("reorient", "cube").task(cube, "0.7071068,0.7071068,0,0")  # 90° about x: on a face
+        presets.get("reorient", cube).task(cube, "0.9238795,0.3826834,0,0")  # 45° about x: on an edge
+    presets.get("reorient", cube).task(cube, "0.7071068,0.7071068,0,0")  # 90° about x: on a face
 
 
 def test_routes_tip_face_to_face_and_halve_long_yaws(cube):
