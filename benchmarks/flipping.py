@@ -4,7 +4,7 @@
 
 Planners: ``paper`` is the paper's planning model and the sliding planner (H = 6, J̃ and φ̃ frozen
 at the current state, per-joint white sampling noise, the paper-style flipping weights
-w = [6, 4, 0.8, 0, 1e-4, 5e-3]); ``default`` is cfjax's flipping preset (``cfjax.presets``); the
+w = [6, 4, 0.8, 0, 1e-4, 5e-3]); ``default`` is cfjax's reorienting preset (``cfjax.presets``); the
 others (:data:`VARIANTS`) each undo one of its choices, for an ablation.
 Every control step logs the object's pose in the tray's frame, the tray's tilt, the plant's
 object contacts, and the object pose the plan predicts H steps ahead (compared with where the
@@ -27,11 +27,10 @@ import time
 from pathlib import Path
 
 import common
-import jax
 import numpy as np
 from tqdm import tqdm
 
-from cfjax import loop, model, presets, report, tasks
+from cfjax import loop, presets, report, tasks
 from cfjax.plant import Plant
 from cfjax.rotations import quat_angle
 from cfjax.scene import build_scene
@@ -71,9 +70,7 @@ class Logged:
     def __init__(self, scene, plant, mpc, task, seed):
         self.scene, self.plant, self.task, self.log = scene, plant, task, []
         self.policy = loop.MPCPolicy(scene, mpc, loop.stack([task]), [seed])
-        self.predict = jax.jit(lambda x, c, plan: model.rollout(
-            mpc.params, mpc.body, x, plan, c, update_phi=mpc.update_phi,
-            requery=None if mpc.requery is None else mpc.requery(x.qpos())))
+        self.predict = mpc.predict
 
     def __call__(self, k, qpos, qvel):
         u = self.policy(k, qpos, qvel)

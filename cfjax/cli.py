@@ -1,6 +1,7 @@
 """The command line: ``cfjax run`` runs closed-loop trials one after another; ``cfjax sweep`` runs
 a whole protocol as batches (MJX plants, or MuJoCo plants with a vmapped planner); ``cfjax
-replay`` runs one trial of a sweep again.
+replay`` runs one trial of a sweep again; ``cfjax poses`` lists an object's resting poses; ``cfjax
+view`` shows the controller live in MuJoCo's viewer.
 
     cfjax run                                   # cube, z+90, one trial
     cfjax run --target x180 --trials 5 --json out.json --plot cost.png
@@ -28,6 +29,10 @@ EXAMPLES_SWEEP = """examples:
   cfjax sweep --task all --trials 20 --json sweep.json --plot sweep.png
   cfjax sweep --objects cube,my.stl:0.15 --targets z+90,z180 --backend mujoco
   cfjax sweep --task auto --trials 10        every resting orientation of the cube (6 faces x 4 yaws)"""
+EXAMPLES_VIEW = """keys: K knock, N next target, R reset, Space pause, G ghost, O predicted path (C, F: the viewer's contacts)
+examples:
+  cfjax view --object duck
+  xvfb-run -s "-screen 0 1280x720x24" cfjax view --steps 200 --screenshot view.png"""
 EXAMPLES_REPLAY = """examples:
   cfjax replay sweep.json --video failed.gif                  the first failed trial, rendered
   cfjax replay sweep.json --row flipping/cube/x180 --seed 7"""
@@ -88,6 +93,16 @@ def _parser():
     ps.add_argument("--object", default="cube", help="cube | duck | teapot | PATH.stl (with --mass)")
     ps.add_argument("--mass", type=float, default=None, help="object mass (kg); required for a mesh path")
     ps.add_argument("--image", default=None, help="draw each pose resting on the tray, side by side (.png, .jpg)")
+
+    vw = sub.add_parser("view", help="the controller live in MuJoCo's viewer, its plan drawn; knock the object by hand",
+                        epilog=EXAMPLES_VIEW, formatter_class=_HelpFormatter)
+    vw.add_argument("--object", default="cube", help="cube | duck | teapot | PATH.stl (with --mass)")
+    vw.add_argument("--mass", type=float, default=None, help="object mass (kg); required for a mesh path")
+    vw.add_argument("--targets", default=None, help="the targets N cycles through, ';'-separated (default: z+90, then "
+                                                   "every other resting pose)")
+    vw.add_argument("--preset", default=presets.DEFAULT_PRESET, help=" | ".join(presets.PRESETS))
+    vw.add_argument("--steps", type=int, default=None, help="close after this many control steps (default: when the window closes)")
+    vw.add_argument("--screenshot", default=None, help="save the window as a PNG when it closes")
 
     rp = sub.add_parser("replay", help="one trial of a sweep again, on the CPU loop (e.g. to render a failure)",
                         epilog=EXAMPLES_REPLAY, formatter_class=_HelpFormatter)
@@ -304,6 +319,21 @@ def replay(args) -> dict:
     return run(ns)
 
 
+def view(args) -> dict:
+    """``cfjax.view.view`` on the object, from the command line."""
+    from cfjax import checks, presets
+    from cfjax import view as live
+    from cfjax.scene import build_scene
+
+    checks.one_of("preset", args.preset, presets.PRESETS)
+    if live.display_problem():
+        raise checks.InvalidInput(live.display_problem())
+    scene = build_scene(args.object, mass=args.mass)
+    targets = None if args.targets is None else [t for t in args.targets.split(";") if t]
+    stats = live.view(scene, targets, args.preset, args.steps, args.screenshot)
+    return {"stats": stats, "written": True}
+
+
 def _objects(names):
     """``--objects`` entries: a name, or ``PATH:KG`` (a mesh and its mass) as (path, mass)."""
     from cfjax import checks
@@ -368,7 +398,7 @@ def main(argv=None):
 
     args = _parser().parse_args(argv)
     try:
-        out = {"run": run, "sweep": sweep, "replay": replay, "poses": poses}[args.command](args)
+        out = {"run": run, "sweep": sweep, "replay": replay, "poses": poses, "view": view}[args.command](args)
     except InvalidInput as e:
         print(f"cfjax: error: {e}", file=sys.stderr)
         return 2

@@ -123,6 +123,19 @@ class Controller:
         self.observer.reset()
 
     @property
+    def plan(self) -> np.ndarray:
+        """(H, 7) the last plan's joint velocities (rad/s); its first row was the last command."""
+        return np.asarray(self._plan_state.plan)
+
+    def prediction(self) -> model.State | None:
+        """The planning model's states (stacked, H) along :attr:`plan` from :attr:`estimate`:
+        what the last plan expected; None before the first plan."""
+        x = self.estimate
+        if x is None:
+            return None
+        return self.mpc.predict(x, self._query(np.asarray(x.qpos())), self._plan_state.plan)
+
+    @property
     def estimate(self) -> model.State | None:
         """The state the last plan started from (the observer's estimate), or None."""
         return self.observer.estimate

@@ -78,6 +78,17 @@ class MPC:
         return jax.jit(jax.vmap(self.plan_fn))
 
     @functools.cached_property
+    def predict(self):
+        """jit-compiled ``predict(state, contacts, plan) -> states`` (stacked, H): the planning
+        model's rollout of ``plan`` (H, 7) from ``state``, as a plan from there sees it."""
+
+        def predict(state: model.State, contacts: Contacts, plan):
+            requery = None if self.requery is None else self.requery(state.qpos())
+            return model.rollout(self.params, self.body, state, plan, contacts, update_phi=self.update_phi, requery=requery)
+
+        return jax.jit(predict)
+
+    @functools.cached_property
     def plan_fn(self):
         """``plan_fn(opt_state, state, contacts, task) -> (u, opt_state, info)``, pure.
 
@@ -88,7 +99,7 @@ class MPC:
 
         def plan(ps, state: model.State, contacts: Contacts, task: Task):
             limit = jnp.asarray(self.limit)  # made here: under a trace, one made outside would be kept as a leaked tracer
-            task = task.toward(state.q_o[3:])  # a waypoint on the way, if the task has one
+            task = task.toward(state.q_o[3:])  # the end of the route's current move
             requery = None if self.requery is None else self.requery(state.qpos())
             opts = {"update_phi": self.update_phi, "requery": requery}
             cost = functools.partial(horizon_cost, self.params, self.body, task, state, contacts, **opts)

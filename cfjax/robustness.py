@@ -113,6 +113,16 @@ def random_pose_on_tray(scene: Scene, rng, offset=0.04):
     return p, quat
 
 
+def push(qvel, rng) -> np.ndarray:
+    """``qvel`` (13,) with the object pushed: 0.2–0.4 m/s in a random direction in the plane and up
+    to ±4 rad/s of yaw added."""
+    qvel = np.array(qvel, float)
+    a = rng.uniform(0, 2 * np.pi)
+    qvel[7:9] += rng.uniform(0.2, 0.4) * np.array([np.cos(a), np.sin(a)])
+    qvel[12] += rng.uniform(-4.0, 4.0)
+    return qvel
+
+
 def perturbation_run(scene: Scene, controller: Controller, camera: Camera, kind="knock", duration=180.0,
                      every=6.0, seed=0, target=None, progress=None) -> dict:
     """A long run in which, every ``every`` seconds, the object is knocked into a random pose on
@@ -142,9 +152,7 @@ def perturbation_run(scene: Scene, controller: Controller, camera: Camera, kind=
             qpos[7:10], qpos[10:14] = random_pose_on_tray(scene, rng)
             qvel[7:] = 0.0
         if kind == "push" and not lost:
-            a = rng.uniform(0, 2 * np.pi)
-            qvel[7:9] += rng.uniform(0.2, 0.4) * np.array([np.cos(a), np.sin(a)])
-            qvel[12] += rng.uniform(-4.0, 4.0)
+            qvel = push(qvel, rng)
         plant.reset(qpos, qvel)
         r = loop.run(scene, [plant], BehindCamera(controller, camera, start), task, min(per, n - start), hooks, until_done=False)
         costs.append(r.cost[:, 0])
