@@ -98,8 +98,8 @@ def _parser():
                         epilog=EXAMPLES_VIEW, formatter_class=_HelpFormatter)
     vw.add_argument("--object", default="cube", help="cube | duck | teapot | PATH.stl (with --mass)")
     vw.add_argument("--mass", type=float, default=None, help="object mass (kg); required for a mesh path")
-    vw.add_argument("--targets", default=None, help="the targets N cycles through, ';'-separated (default: z+90, then "
-                                                   "every other resting pose)")
+    vw.add_argument("--target", default=None, help="the target, or several ';'-separated that N cycles through (default: "
+                                                  "z+90, then every other resting pose)")
     vw.add_argument("--preset", default=presets.DEFAULT_PRESET, help=" | ".join(presets.PRESETS))
     vw.add_argument("--steps", type=int, default=None, help="close after this many control steps (default: when the window closes)")
     vw.add_argument("--screenshot", default=None, help="save the window as a PNG when it closes")
@@ -329,7 +329,7 @@ def view(args) -> dict:
     if live.display_problem():
         raise checks.InvalidInput(live.display_problem())
     scene = build_scene(args.object, mass=args.mass)
-    targets = None if args.targets is None else [t for t in args.targets.split(";") if t]
+    targets = None if args.target is None else [t for t in args.target.split(";") if t]
     stats = live.view(scene, targets, args.preset, args.steps, args.screenshot)
     return {"stats": stats, "written": True}
 

@@ -18,11 +18,12 @@ import copy
 import dataclasses
 import math
 import os
+import threading
 import time
 
 import numpy as np
 
-from cfjax import checks, presets, resting, robustness, tasks
+from cfjax import checks, presets, resting, robustness
 from cfjax.controller import Controller, Observation
 from cfjax.plant import Plant
 from cfjax.rotations import quat_angle
@@ -143,8 +144,9 @@ class Live:
         state = "paused" if self.paused else "stopped: " + cmd.reason if cmd is not None and not cmd.ok else "running"
         ok = c_pos <= STRICT_POS and deg <= STRICT_DEG
         labels = "target\nto goal\nplan\nlate plans\nstate"
+        plan = f"{cmd.plan_ms:.1f} ms, predicted cost {cmd.cost:.3g}" if cmd is not None and cmd.ok else "-"
         values = (f"{target} ({presets.move(self.scene, target)})\n{100 * c_pos:.1f} cm, {deg:.0f} deg{' (reached)' if ok else ''}\n"
-                  f"{cmd.plan_ms if cmd else 0:.1f} ms\n{self.stats.late}\n{state}")
+                  f"{plan}\n{self.stats.late}\n{state}")
         return labels, values
 
     def draw(self, scn):
@@ -177,12 +179,13 @@ def _object_geom(m) -> int:
 
 
 def view(scene: Scene, targets=None, preset: str = presets.DEFAULT_PRESET, steps: int | None = None,
-         screenshot: str | None = None, keys=None, seed: int = 0) -> Stats:
+         screenshot: str | None = None, keys=None, seed: int = 0, controller: Controller | None = None) -> Stats:
     """Open MuJoCo's viewer on ``scene`` and run the controller in it until the window closes (or
     after ``steps`` control steps). ``targets``: the targets the N key cycles through (default: every
     resting pose of the object at yaw 0, then z+90); ``keys``: {control step: key code} pressed
-    by the program (as if typed); ``screenshot``: a PNG of the window saved at the end. Returns
-    the session's :class:`Stats` (printed too)."""
+    by the program (as if typed); ``screenshot``: a PNG of the window saved at the end;
+    ``controller``: one built already for ``scene`` (default: one of ``preset``). Returns the
+    session's :class:`Stats` (printed too)."""
     problem = display_problem()
     if problem:
         raise checks.InvalidInput(f"cfjax view: {problem}")
@@ -193,9 +196,9 @@ def view(scene: Scene, targets=None, preset: str = presets.DEFAULT_PRESET, steps
     if targets is None:
         poses = resting.resting_poses(scene.vertices)
         targets = ["z+90"] + resting.targets(poses, scene.q_up, yaws_deg=(0.0,))[1:]
-    for t in targets:
-        tasks.parse_target(t)
-    controller = Controller(scene, targets[0], preset=preset, seed=seed)
+    controller = controller or Controller(scene, targets[0], preset=preset, seed=seed)
+    for t in targets:  # each one the controller's preset can reach, before the window opens
+        controller.preset.task(scene, t)
     return _show(Live(scene, controller, targets, seed), steps, screenshot, dict(keys or {}))
 
 
@@ -206,6 +209,7 @@ def _show(live: Live, steps, screenshot, keys) -> Stats:
     m = copy.copy(live.scene.plant)  # the viewer's own: its drawing scales change, not the plant's
     for k, value in CONTACT_SCALE.items():
         setattr(m.vis.scale, k, value)
+    before = set(threading.enumerate())
     with mujoco.viewer.launch_passive(m, live.plant.data, key_callback=live.key, show_left_ui=False, show_right_ui=False) as v:
         v.opt.flags[mujoco.mjtVisFlag.mjVIS_CONTACTPOINT] = True
         v.opt.flags[mujoco.mjtVisFlag.mjVIS_CONTACTFORCE] = True
@@ -230,6 +234,8 @@ def _show(live: Live, steps, screenshot, keys) -> Stats:
         if screenshot:
             time.sleep(0.2)  # let the last frame reach the screen
             _grab(screenshot)
+    for t in set(threading.enumerate()) - before:  # the viewer's render thread: let it finish before GLFW ends
+        t.join(timeout=10.0)
     print(live.stats.summary())
     return live.stats
 

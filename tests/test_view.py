@@ -3,7 +3,6 @@
 import os
 import shutil
 import subprocess
-import time
 
 import numpy as np
 import pytest
@@ -18,9 +17,10 @@ MAGENTA = lambda img: (img[..., 0] > img[..., 1] + 40) & (img[..., 2] > img[...,
 def display():
     if shutil.which("Xvfb") is None:
         pytest.skip("Xvfb is not installed (Debian: apt-get install xvfb)")
-    number = 90 + os.getpid() % 9
-    server = subprocess.Popen(["Xvfb", f":{number}", "-screen", "0", "1280x720x24"], stderr=subprocess.DEVNULL)
-    time.sleep(1.0)
+    # -displayfd: Xvfb picks a free display and writes its number once it accepts connections
+    server = subprocess.Popen(["Xvfb", "-displayfd", "1", "-screen", "0", "1280x720x24"], stdout=subprocess.PIPE,
+                              stderr=subprocess.DEVNULL, text=True)
+    number = server.stdout.readline().strip()
     yield f":{number}"
     server.terminate()
     server.wait()
@@ -49,7 +49,7 @@ def test_the_viewer_runs_the_loop_draws_the_ghost_and_the_path_and_takes_a_knock
     for name, keys in (("drawn", {50: ord("K")}), ("hidden", {0: ord("G"), 1: ord("O"), 50: ord("K")})):
         shots[name] = tmp_path / f"{name}.png"
         out = subprocess.run([sys.executable, "-c", SESSION, str(shots[name]), json.dumps(keys)], env=env,
-                             capture_output=True, text=True, timeout=600)
+                             capture_output=True, text=True, timeout=300)
         assert out.returncode == 0, out.stderr[-2000:]
         stats = json.loads(out.stdout.strip().splitlines()[-1])
         assert (stats["steps"], stats["knocks"]) == (100, 1)
