@@ -52,7 +52,7 @@ def display_problem() -> str | None:
 
 @dataclasses.dataclass
 class Stats:
-    """What a viewing session measured: control steps, simulated and wall seconds, late plans,
+    """What one run of the viewer measured: control steps, simulated and wall seconds, late plans,
     knocks, and the plan times (ms)."""
 
     steps: int = 0
@@ -185,7 +185,7 @@ def view(scene: Scene, targets=None, preset: str = presets.DEFAULT_PRESET, steps
     resting pose of the object at yaw 0, then z+90); ``keys``: {control step: key code} pressed
     by the program (as if typed); ``screenshot``: a PNG of the window saved at the end;
     ``controller``: one built already for ``scene`` (default: one of ``preset``). Returns the
-    session's :class:`Stats` (printed too)."""
+    run's :class:`Stats` (printed too)."""
     problem = display_problem()
     if problem:
         raise checks.InvalidInput(f"cfjax view: {problem}")
