@@ -52,10 +52,11 @@ def display_problem() -> str | None:
 
 @dataclasses.dataclass
 class Stats:
-    """What one run of the viewer measured: control steps, simulated and wall seconds, late plans,
-    knocks, and the plan times (ms)."""
+    """What one run of the viewer measured: control steps, why the last command stopped the arm
+    ("" if it did not), simulated and wall seconds, late plans, knocks, and the plan times (ms)."""
 
     steps: int = 0
+    reason: str = ""
     sim_s: float = 0.0
     wall_s: float = 0.0
     late: int = 0
@@ -68,8 +69,9 @@ class Stats:
 
     def summary(self) -> str:
         ms = f"{np.median(self.plan_ms):.1f} ms median plan" if self.plan_ms else "no plan"
+        end = f"; the arm stopped at the end: {self.reason}" if self.reason else ""
         return (f"{self.steps} control steps, {self.sim_s:.1f} s simulated in {self.wall_s:.1f} s: real-time factor "
-                f"{self.realtime_factor:.2f}; {self.late} late plan(s); {self.knocks} knock(s); {ms}")
+                f"{self.realtime_factor:.2f}; {self.late} late plan(s); {self.knocks} knock(s); {ms}{end}")
 
 
 class Live:
@@ -124,7 +126,7 @@ class Live:
         self.plant.step(self.u, held * dt)
         if steps > held:
             self.plant.step(cmd.u, (steps - held) * dt)
-        self.u, self.last = cmd.u, cmd
+        self.u, self.last, self.stats.reason = cmd.u, cmd, cmd.reason
         self.stats.plan_ms.append(1000 * plan_s)
         predicted = self.controller.prediction() if cmd.ok else None
         self.path = np.zeros((0, 3)) if predicted is None else np.asarray(predicted.q_o[:, :3])
