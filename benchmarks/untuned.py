@@ -90,14 +90,15 @@ def main():
     objects = [(str(write_stl(folder / f"{n}.stl", SHAPES[n][0])), SHAPES[n][1]) for n in args.shapes.split(",")]
     out = sweep.run("sliding", objects, args.targets.split(","), args.trials, args.steps, args.backend,
                     seed=args.seed, preset=args.preset)
+    report.write_json(args.json, out | {"machine": info, "shapes": {n: SHAPES[n][1] for n in args.shapes.split(",")}})
+    print(f"wrote {args.json}")
+    name = lambda r: Path(r["object"]).stem  # a sweep's rows name a mesh object by its path
     print(report.table(["object", "kg", "target", *TABLE_HEADERS],
-                       [table_row((r["object"], SHAPES[r["object"]][1], r["target"]), r) for r in out["rows"]]))
+                       [table_row((name(r), SHAPES[name(r)][1], r["target"]), r) for r in out["rows"]]))
     strict = [o["success_strict"] for r in out["rows"] for o in r["outcomes"]]
     paper = [o["success"] for r in out["rows"] for o in r["outcomes"]]
     print(f"{len(paper)} trials, seeds {args.seed}-{args.seed + args.trials - 1}, preset {args.preset}: success "
           f"{100 * np.mean(paper):.1f} %, strict {100 * np.mean(strict):.1f} %; {out['run_s']:.0f} s stepping")
-    report.write_json(args.json, out | {"machine": info, "shapes": {n: SHAPES[n][1] for n in args.shapes.split(",")}})
-    print(f"wrote {args.json}")
 
 
 if __name__ == "__main__":
