@@ -1,7 +1,6 @@
 """The command line: results, outputs, and every bad input refused before any work with a message
 that names it (exit 2), never a traceback; a failed plot or video never loses the results."""
 
-import itertools
 import json
 
 import numpy as np
@@ -10,24 +9,6 @@ import pytest
 from cfjax import cli, render
 
 QUICK = ["--steps", "5", "--optimizer", "mppi"]
-
-
-def _box_stl(path, sides):
-    """A binary STL (what MuJoCo reads) of a box with the given side lengths (m), centred at the origin."""
-    h = np.asarray(sides, float) / 2
-    tris = []
-    for axis, sign in itertools.product(range(3), (-1, 1)):
-        u, v = [a for a in range(3) if a != axis]
-        quad = []
-        for su, sv in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
-            s = np.zeros(3)
-            s[axis], s[u], s[v] = sign, su, sv
-            quad.append(h * s)
-        tris += [(quad[0], quad[1], quad[2]), (quad[0], quad[2], quad[3])]
-    data = np.zeros(len(tris), dtype=[("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
-    data["v"] = np.array(tris)
-    path.write_bytes(b"\0" * 80 + np.uint32(len(tris)).tobytes() + data.tobytes())
-    return path
 
 
 def test_cli_writes_json_and_equal_seeds_give_equal_results(tmp_path):
@@ -99,8 +80,8 @@ def test_one_step_reports_the_compiling_call_apart(capsys, tmp_path):
 
 
 @pytest.mark.parametrize("side, message", [(10.0, "1000 times too big"), (5e-5, "mesh files are read in metres")])
-def test_implausible_mesh_sizes_are_refused(tmp_path, side, message, capsys):
-    path = _box_stl(tmp_path / "box.stl", (side, side, side))
+def test_implausible_mesh_sizes_are_refused(tmp_path, box_stl, side, message, capsys):
+    path = box_stl(tmp_path / "box.stl", (side, side, side))
     assert cli.main(["run", "--object", str(path), "--mass", "0.1"] + QUICK) == 2
     err = capsys.readouterr().err
     assert message in err and f"{side:.3g} m across" in err
@@ -113,8 +94,8 @@ def test_the_missing_mesh_message_says_where_the_meshes_come_from(tmp_path, monk
     assert "ContactDB" in err and "CFJAX_ASSETS" in err and str((tmp_path / "nowhere").resolve()) in err
 
 
-def test_sweep_takes_a_user_mesh_with_its_mass(tmp_path, capsys):
-    path = _box_stl(tmp_path / "brick.stl", (0.08, 0.05, 0.03))
+def test_sweep_takes_a_user_mesh_with_its_mass(tmp_path, box_stl, capsys):
+    path = box_stl(tmp_path / "brick.stl", (0.08, 0.05, 0.03))
     out = tmp_path / "sweep.json"
     argv = ["sweep", "--objects", f"{path}:0.12", "--targets", "z+90", "--trials", "1", "--steps", "3", "--backend", "mujoco"]
     assert cli.main(argv + ["--json", str(out)]) == 0
@@ -202,12 +183,12 @@ def test_poses_lists_the_cubes_six_faces_with_their_targets(capsys):
     assert "cube: 6 resting poses" in out and out.count("45.0°") == 6 and "0 (upright)" in out
 
 
-def test_poses_draws_each_resting_pose(tmp_path, capsys):
+def test_poses_draws_each_resting_pose(tmp_path, box_stl, capsys):
     if render.problem():
         pytest.skip(f"no offscreen rendering here: {render.problem()}")
     from PIL import Image
 
-    brick, path = _box_stl(tmp_path / "brick.stl", (0.09, 0.06, 0.03)), tmp_path / "poses.png"
+    brick, path = box_stl(tmp_path / "brick.stl", (0.09, 0.06, 0.03)), tmp_path / "poses.png"
     assert cli.main(["poses", "--object", str(brick), "--mass", "0.1", "--image", str(path)]) == 0
     img = np.asarray(Image.open(path).convert("RGB"), float)
     assert img.shape[1] == 6 * img.shape[0]  # six square pictures side by side
@@ -216,8 +197,8 @@ def test_poses_draws_each_resting_pose(tmp_path, capsys):
     assert sum(differs) >= 4  # every face but the opposite one shows the brick standing otherwise
 
 
-def test_poses_refuses_a_needle(tmp_path, capsys):
-    needle = _box_stl(tmp_path / "needle.stl", (0.1, 0.001, 0.001))
+def test_poses_refuses_a_needle(tmp_path, box_stl, capsys):
+    needle = box_stl(tmp_path / "needle.stl", (0.1, 0.001, 0.001))
     assert cli.main(["poses", "--object", str(needle), "--mass", "0.01"]) == 2
     assert "no stable resting face" in capsys.readouterr().err
 

@@ -207,23 +207,12 @@ def test_one_preset_for_every_target_and_the_sliding_one_refuses_a_flip(cube):
     assert [presets.move(cube, t) for t in ("z180", "x+90", "0,0,0,1", "0,1,0,0")] == ["sliding", "flipping", "sliding", "flipping"]
 
 
-def test_objects_nobody_tuned_get_the_reorienting_planner_scaled_to_their_size(cube, tmp_path):
+def test_objects_nobody_tuned_get_the_reorienting_planner_scaled_to_their_size(cube, tmp_path, box_stl):
     """Froude similarity: a box of a quarter of the cube's size tips in half the time, so its plan
     is half as long, its sampled tray-point speeds halved and its sampled rates doubled."""
-    import itertools
-
     from cfjax.scene import CUBE_SIDE, build_scene
 
-    h = CUBE_SIDE / 8 * np.ones(3)
-    tris = []
-    for axis, sign in itertools.product(range(3), (-1, 1)):
-        u, v = [a for a in range(3) if a != axis]
-        quad = [np.where(np.arange(3) == axis, sign, np.where(np.arange(3) == u, su, sv)) * h
-                for su, sv in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
-        tris += [(quad[0], quad[1], quad[2]), (quad[0], quad[2], quad[3])]
-    data = np.zeros(len(tris), dtype=[("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
-    data["v"] = np.array(tris)
-    (tmp_path / "small.stl").write_bytes(b"\0" * 80 + np.uint32(len(tris)).tobytes() + data.tobytes())
+    box_stl(tmp_path / "small.stl", (CUBE_SIDE / 4,) * 3)
     small = build_scene(str(tmp_path / "small.stl"), mass=0.02)
     assert presets.pendulum_length(cube) == pytest.approx(presets.TUNED_LENGTH, rel=1e-4)
     assert presets.get("reorient", cube).planner == presets.REORIENT_PLANNER  # tuned at the cube's size
