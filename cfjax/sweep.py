@@ -28,6 +28,7 @@ import numpy as np
 
 from cfjax import checks, loop, model, presets, report, resting, tasks
 from cfjax.mpc import MPC
+from cfjax.optimizers import OPTIMIZERS
 from cfjax.plant import mjx_control_step, mjx_plant
 from cfjax.queries import mjx_contacts
 from cfjax.scene import OBJECTS, Scene, build_scene
@@ -197,16 +198,12 @@ def _memory_errors(batch: int):
         raise
 
 
-def _check(backend, trials, steps, seed, batch_size, solver_caps, concurrent):
+def _check(backend, trials, steps, seed, solver_caps):
     """Refuse bad settings before any work; returns the solver caps to use."""
     checks.one_of("backend", backend, BACKENDS)
     if trials <= 0 or steps <= 0:
         raise checks.InvalidInput(f"trials and steps must be > 0, got {trials} and {steps}")
     checks.seeds("seed", seed, trials)
-    if batch_size is not None and batch_size <= 0:
-        raise checks.InvalidInput(f"batch size must be > 0, got {batch_size}")
-    if concurrent and backend != "mjx":
-        raise checks.InvalidInput(f"concurrent batches need the mjx backend, not {backend!r}")
     if solver_caps is None:
         return MJX_SOLVER_CAPS if backend == "mjx" else None
     if backend != "mjx":
@@ -214,6 +211,12 @@ def _check(backend, trials, steps, seed, batch_size, solver_caps, concurrent):
     if len(solver_caps) != 2 or min(solver_caps) < 1:
         raise checks.InvalidInput(f"solver_caps must be two positive iteration counts, got {solver_caps}")
     return tuple(solver_caps)
+
+
+def check_batch_size(what: str, size):
+    """Refuse a batch (or shard) size that is not a positive number of trials; None passes."""
+    if size is not None and size <= 0:
+        raise checks.InvalidInput(f"{what} must be > 0, got {size}")
 
 
 def _at_once(batches, build, shown):
@@ -281,53 +284,97 @@ def collect(batches: list[Batch], outcomes: list[list[dict]]) -> list[dict]:
     return [{"task": n, "object": o, "target": t, **summarize(v), "outcomes": v} for (n, o, t), v in results.items()]
 
 
-def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backend="mjx", batch_size=None,
-        optimizer="hybrid", chunk=25, assets=None, progress=True, solver_caps=None, concurrent=None, seed=0,
-        preset=presets.DEFAULT_PRESET) -> dict:
-    """Run a sweep; returns the result dict (``rows``, ``wall_s``, ``compile_s``, ``device``, ...).
+@dataclasses.dataclass(frozen=True)
+class Settings:
+    """How every trial of a sweep runs, besides its row and seed.
 
-    ``objects``: names, mesh paths, or (mesh path, mass in kg) pairs. ``preset``: the planner
-    for every row (``cfjax.presets.PRESETS``). Trials of one object run as one batch (at most
-    ``batch_size`` trials at a time);
-    trial i of a row uses seed ``seed + i``. ``solver_caps``: see :func:`cfjax.plant.mjx_plant` (``mjx``
-    backend only; default :data:`MJX_SOLVER_CAPS`; (100, 50) gives the model's own).
-    ``concurrent`` (``mjx`` backend, default True): step the compiled batches at once (see the
-    module docstring). ``compile_s`` and ``run_s`` are the two phases' wall times (one at a time:
-    the sum of the batches' own); ``wall_s`` is the whole call; ``batches`` has each batch's
-    object, trials, ``compile_s``, ``run_s`` and ``steps`` run.
+    Attributes:
+      steps: control steps per trial. backend: one of :data:`BACKENDS`. optimizer: one of
+      ``cfjax.optimizers.OPTIMIZERS``. preset: the planner of every row (``cfjax.presets.PRESETS``).
+      chunk: ``mjx``: control steps per compiled call. solver_caps: ``mjx``: MJX's iteration caps
+      (None for ``mujoco``). masses: ((mesh path, kg), ...). assets: the meshes' folder (None:
+      ``CFJAX_ASSETS``).
     """
-    solver_caps = _check(backend, trials, steps, seed, batch_size, solver_caps, concurrent)
+
+    steps: int = 500
+    backend: str = "mjx"
+    optimizer: str = "hybrid"
+    preset: str = presets.DEFAULT_PRESET
+    chunk: int = 25
+    solver_caps: tuple | None = None
+    masses: tuple = ()
+    assets: str | None = None
+
+    def scenes(self, names) -> dict[str, Scene]:
+        """The scene of each object name (or mesh path) in ``names``."""
+        kg = dict(self.masses)
+        return {o: build_scene(o, mass=kg.get(o), assets=self.assets) for o in dict.fromkeys(names)}
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """A checked selection: its (move, object, target) rows, ``trials`` per row with seeds from
+    ``seed``, and the settings every trial runs with (:func:`prepare`)."""
+
+    rows: tuple
+    trials: int
+    seed: int
+    settings: Settings
+
+    def batches(self, batch_size: int | None = None) -> list[Batch]:
+        """Its trials in batches of at most ``batch_size`` (see :func:`make_batches`)."""
+        return make_batches(self.rows, self.trials, batch_size, self.seed)
+
+
+def prepare(task="sliding", objects=None, targets=None, trials=20, steps=500, backend="mjx", optimizer="hybrid",
+            chunk=25, assets=None, solver_caps=None, seed=0, preset=presets.DEFAULT_PRESET) -> tuple[Sweep, dict]:
+    """Check a sweep before any trial runs (see :func:`run` for the arguments): every setting,
+    object and target, and that the preset reaches every target. Returns the :class:`Sweep` and
+    its scenes by object."""
+    solver_caps = _check(backend, trials, steps, seed, solver_caps)
     checks.one_of("preset", preset, presets.PRESETS)
-    concurrent = backend == "mjx" and concurrent is not False
+    checks.one_of("optimizer", optimizer, OPTIMIZERS)
     masses = dict((o, None) if isinstance(o, str) else tuple(o) for o in objects or ())  # object -> kg or None
+    settings = Settings(steps, backend, optimizer, preset, chunk, solver_caps,
+                        tuple((o, m) for o, m in masses.items() if m is not None), assets)
     rows = selection(task, None if objects is None else list(masses), targets)
-    scenes = {o: build_scene(o, mass=masses.get(o), assets=assets) for o in dict.fromkeys(o for _, o, _ in rows)}
+    scenes = settings.scenes(o for _, o, _ in rows)
     rows = pick_moves(expand_resting(rows, scenes), scenes)
-    group = {o: presets.get(preset, s) for o, s in scenes.items()}
-    task_of = {(o, t): group[o].task(scenes[o], t) for _, o, t in rows}  # refuses what the preset cannot reach
-    batches = make_batches(rows, trials, batch_size, seed)
-    mpcs = {o: p.mpc(scenes[o], optimizer) for o, p in group.items()}
-    info = report.machine()
-    shown = _Progress(len(batches) * steps, f"{len(rows)} rows x {trials} trials, {len(batches)} batches", progress)
+    for _, o, t in rows:
+        presets.get(preset, scenes[o]).task(scenes[o], t)  # refuses what the preset cannot reach
+    return Sweep(tuple(rows), trials, seed, settings), scenes
+
+
+def execute(sweep: Sweep, batches: list[Batch], scenes=None, progress=True, concurrent=False):
+    """Run ``batches`` of ``sweep`` here; ``scenes`` by object (built when not given).
+    ``concurrent`` (``mjx``): compile every batch, then step them all at once. Returns (outcomes
+    per batch, timing per batch, compile_s, run_s)."""
+    st = sweep.settings
+    scenes = scenes or st.scenes(b.object_name for b in batches)
+    group = {o: presets.get(st.preset, s) for o, s in scenes.items()}
+    mpcs = {o: p.mpc(scenes[o], st.optimizer) for o, p in group.items()}
+    shown = _Progress(len(batches) * st.steps, f"{sum(len(b.jobs) for b in batches)} trials, {len(batches)} batches",
+                      progress)
 
     def inputs(b: Batch):
         o = b.object_name
-        return scenes[o], mpcs[o], [task_of[o, t] for _, t, _ in b.jobs], [s for _, _, s in b.jobs]
+        return scenes[o], mpcs[o], [group[o].task(scenes[o], t) for _, t, _ in b.jobs], [s for _, _, s in b.jobs]
 
     def build(b):
         t0 = time.perf_counter()
         scene, mpc, task_list, seeds = inputs(b)
-        return compile_batch(scene, mpc, loop.stack(task_list), seeds, steps, chunk, solver_caps), time.perf_counter() - t0
+        compiled = compile_batch(scene, mpc, loop.stack(task_list), seeds, st.steps, st.chunk, st.solver_caps)
+        return compiled, time.perf_counter() - t0
 
     def on_cpu(b):
         scene, mpc, task_list, seeds = inputs(b)
         shown.phase(f"{b.object_name}, {len(b.jobs)} trials: the first step compiles the plan")
-        r = loop.run_trials(scene, mpc, task_list, seeds, steps, hooks=[lambda plants: shown.steps(1)])
-        shown.steps(steps - r.steps)
+        r = loop.run_trials(scene, mpc, task_list, seeds, st.steps, hooks=[lambda plants: shown.steps(1)])
+        shown.steps(st.steps - r.steps)
         return r.outcomes, {"compile_s": r.first_s, "run_s": r.run_s, "steps": r.steps}
 
     def in_turn(b):
-        if backend == "mujoco":
+        if st.backend == "mujoco":
             return on_cpu(b)
         shown.phase(f"compiling {b.object_name}, {len(b.jobs)} trials")
         compiled, c = build(b)
@@ -335,16 +382,53 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
         o, timing = step_batch(compiled, shown.steps)
         return o, timing | {"compile_s": c}
 
-    t_start = time.perf_counter()
-    with _memory_errors(max(len(b.jobs) for b in batches)):
-        outs, timings, compile_s, run_s = _at_once(batches, build, shown) if concurrent else _in_turn(batches, in_turn)
-    shown.close()
-    wall_s = time.perf_counter() - t_start
+    try:
+        with _memory_errors(max(len(b.jobs) for b in batches)):
+            return _at_once(batches, build, shown) if concurrent else _in_turn(batches, in_turn)
+    finally:
+        shown.close()
+
+
+def summary(sweep: Sweep, batches: list[Batch], outcomes, timings, compile_s, run_s, wall_s, **extra) -> dict:
+    """The result of a sweep (see :func:`run`) from its batches' outcomes and timings; ``extra``
+    joins it (e.g. ``concurrent``, or an executor's own fields)."""
+    info = report.machine()
     stats = jax.devices()[0].memory_stats() or {}  # None on CPU
-    per_batch = [{"object": b.object_name, "trials": len(b.jobs), **tm} for b, tm in zip(batches, timings)]
-    return {"rows": collect(batches, outs), "wall_s": wall_s, "compile_s": compile_s, "run_s": run_s, "batches": per_batch,
-            "trials_per_s": len(rows) * trials / max(run_s, 1e-9), "device": info["device"],
-            "devices": len(jax.devices()), "backend": backend, "solver_caps": solver_caps,
-            "concurrent": concurrent, "peak_memory_bytes": stats.get("peak_bytes_in_use"), "steps": steps, "seed": seed,
-            "optimizer": optimizer, "preset": preset, "masses": {o: m for o, m in masses.items() if m is not None},
-            "machine": info}
+    st = sweep.settings
+    n_trials = sum(len(b.jobs) for b in batches)
+    return {"rows": collect(batches, outcomes), "wall_s": wall_s, "compile_s": compile_s, "run_s": run_s,
+            "batches": [{"object": b.object_name, "trials": len(b.jobs), **tm} for b, tm in zip(batches, timings)],
+            "trials_per_s": n_trials / max(run_s, 1e-9), "device": info["device"], "devices": len(jax.devices()),
+            "backend": st.backend, "solver_caps": st.solver_caps, "peak_memory_bytes": stats.get("peak_bytes_in_use"),
+            "steps": st.steps, "seed": sweep.seed, "optimizer": st.optimizer, "preset": st.preset,
+            "masses": dict(st.masses), "machine": info, **extra}
+
+
+def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backend="mjx", batch_size=None,
+        optimizer="hybrid", chunk=25, assets=None, progress=True, solver_caps=None, concurrent=None, seed=0,
+        preset=presets.DEFAULT_PRESET) -> dict:
+    """Run a sweep in this process; returns the result dict (``rows``, ``wall_s``, ``compile_s``,
+    ``device``, ...).
+
+    ``objects``: names, mesh paths, or (mesh path, mass in kg) pairs. ``preset``: the planner
+    for every row (``cfjax.presets.PRESETS``). Trials of one object run as one batch (at most
+    ``batch_size`` trials at a time); trial i of a row uses seed ``seed + i``. A trial's outcome
+    depends on its batch as well as its seed (a vmapped plan's floating-point rounding differs with
+    the batch's size), so the same ``batch_size`` gives the same outcomes (``cfjax.ray_sweep``'s
+    shards are such batches). ``solver_caps``: see :func:`cfjax.plant.mjx_plant` (``mjx``
+    backend only; default :data:`MJX_SOLVER_CAPS`; (100, 50) gives the model's own).
+    ``concurrent`` (``mjx`` backend, default True): step the compiled batches at once (see the
+    module docstring). ``compile_s`` and ``run_s`` are the two phases' wall times (one at a time:
+    the sum of the batches' own); ``wall_s`` is the whole call; ``batches`` has each batch's
+    object, trials, ``compile_s``, ``run_s`` and ``steps`` run.
+    """
+    check_batch_size("batch size", batch_size)
+    if concurrent and backend != "mjx":
+        raise checks.InvalidInput(f"concurrent batches need the mjx backend, not {backend!r}")
+    sw, scenes = prepare(task, objects, targets, trials, steps, backend, optimizer, chunk, assets, solver_caps, seed,
+                         preset)
+    concurrent = backend == "mjx" and concurrent is not False
+    batches = sw.batches(batch_size)
+    t0 = time.perf_counter()
+    outs, timings, compile_s, run_s = execute(sw, batches, scenes, progress, concurrent)
+    return summary(sw, batches, outs, timings, compile_s, run_s, time.perf_counter() - t0, concurrent=concurrent)
