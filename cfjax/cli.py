@@ -44,7 +44,7 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescrip
 
 def _parser():
     import cfjax
-    from cfjax import presets
+    from cfjax import presets, ray_sweep
     from cfjax.optimizers import OPTIMIZERS
 
     ap = argparse.ArgumentParser(prog="cfjax", description="Contact-implicit MPC with the dynamic CF model.")
@@ -85,6 +85,13 @@ def _parser():
                     help="caps on the MJX plant's Newton and line-search iterations (default: 10:10; the model's own: 100:50)")
     sw.add_argument("--one-at-a-time", action="store_true",
                     help="mjx: compile and step the batches one after another (default: all at once)")
+    sw.add_argument("--executor", default="local", help="local (this process) | ray (shards as Ray tasks, each written as "
+                                                       "it ends; pip install 'cfjax[ray]')")
+    sw.add_argument("--address", default=None, help="ray: join the cluster at HOST:PORT (default: start a local one)")
+    sw.add_argument("--shard-size", type=int, default=ray_sweep.SHARD_SIZE, help="ray: most trials per shard")
+    sw.add_argument("--shard-dir", default=None, help="ray: the folder of the shards' files (default: the --json path "
+                                                     "with .shards, or sweep.shards)")
+    sw.add_argument("--resume", action="store_true", help="ray: skip the shards --shard-dir holds already")
     sw.add_argument("--json", default=None, help="write the results here")
     sw.add_argument("--plot", default=None, help="save success rates per row and the final errors (.png, .pdf, .svg, .jpg)")
 
@@ -128,6 +135,22 @@ def _check_outputs(args, video=False):
         problem = render.problem()
         if problem:
             raise checks.InvalidInput(f"--video: {problem}")
+
+
+def _check_executor(args):
+    """Refuse the sweep's options that do not apply to its executor."""
+    from cfjax import checks
+    from cfjax.ray_sweep import SHARD_SIZE
+    from cfjax.sweep import EXECUTORS
+
+    checks.one_of("--executor", args.executor, EXECUTORS)
+    ray_only = {"--address": args.address, "--shard-dir": args.shard_dir, "--resume": args.resume,
+                "--shard-size": args.shard_size != SHARD_SIZE}
+    local_only = {"--batch-size": args.batch_size is not None, "--one-at-a-time": args.one_at_a_time}
+    wrong = [k for k, v in (ray_only if args.executor == "local" else local_only).items() if v]
+    if wrong:
+        hint = " (a shard is one batch: use --shard-size)" if wrong[0] == "--batch-size" else ""
+        raise checks.InvalidInput(f"{wrong[0]} does not apply to --executor {args.executor}{hint}")
 
 
 def _save(out, json_path, later=()):
@@ -246,19 +269,38 @@ def sweep(args) -> dict:
 
     split = lambda v: None if v is None else [x for x in v.split(",") if x]
     _check_outputs(args)
+    _check_executor(args)
     info = report.machine()
     print(report.describe(info) + f" | {len(__import__('jax').devices())} device(s)")
     targets = None if args.targets is None else [t for t in args.targets.split(";" if ";" in args.targets else ",") if t]
-    out = engine.run(args.task, _objects(split(args.objects)), targets, args.trials, args.steps, args.backend,
-                     args.batch_size, args.optimizer, solver_caps=_caps(args.mjx_solver),
-                     concurrent=False if args.one_at_a_time else None, seed=args.seed, preset=args.preset)
+    selected = dict(task=args.task, objects=_objects(split(args.objects)), targets=targets, trials=args.trials,
+                    steps=args.steps, backend=args.backend, optimizer=args.optimizer, solver_caps=_caps(args.mjx_solver),
+                    seed=args.seed, preset=args.preset)
+    if args.executor == "ray":
+        from cfjax import ray_sweep
+
+        ray_sweep.check(args.shard_size, args.address)
+        shard_dir = args.shard_dir or (f"{args.json.removesuffix('.json')}.shards" if args.json else "sweep.shards")
+        out = ray_sweep.run(engine.prepare(**selected)[0], args.shard_size, shard_dir, args.address, args.resume)
+    else:
+        out = engine.run(**selected, batch_size=args.batch_size, concurrent=False if args.one_at_a_time else None)
     print(report.table(["task", "object", "target", *TABLE_HEADERS], [table_row((r["task"], r["object"], r["target"]), r) for r in out["rows"]]))
     print(f"{sum(r['trials'] for r in out['rows'])} trials x {args.steps} steps on {out['device']} ({args.backend}): "
-          f"{out['wall_s']:.1f} s wall, of which compile {out['compile_s']:.1f} s and stepping {out['run_s']:.1f} s; "
-          f"{out['trials_per_s']:.2f} trials/s after compilation")
-    for b in out["batches"]:
-        print(f"  {b['object']}, {b['trials']} trials: compile {b['compile_s']:.1f} s, "
-              f"{b['steps']} steps in {b['run_s']:.1f} s")
+          + (f"{out['wall_s']:.1f} s wall on Ray ({out['resumed']} shards resumed); the shards' compile "
+             f"{out['compile_s']:.1f} s and stepping {out['run_s']:.1f} s, summed over workers"
+             if args.executor == "ray" else
+             f"{out['wall_s']:.1f} s wall, of which compile {out['compile_s']:.1f} s and stepping {out['run_s']:.1f} s; "
+             f"{out['trials_per_s']:.2f} trials/s after compilation"))
+    if args.executor == "ray":
+        walls = report.spread([s["wall_s"] for s in out["shards"]])
+        print(f"  {walls['n']} shards on {len({s['host'] for s in out['shards']})} host(s), each {walls['median']:.1f} s "
+              f"[p10 {walls['p10']:.1f}, p90 {walls['p90']:.1f}] in its worker")
+    else:
+        for b in out["batches"]:
+            print(f"  {b['object']}, {b['trials']} trials: compile {b['compile_s']:.1f} s, "
+                  f"{b['steps']} steps in {b['run_s']:.1f} s")
+    for f in out.get("failed_shards", []):
+        print(f"  shard {f['shard']} ({f['object']}, {f['trials']} trials) FAILED: {f['error']}")
     if out["peak_memory_bytes"] is not None:
         print(f"peak device memory: {out['peak_memory_bytes'] / 2**30:.2f} GiB")
     out["written"] = _save(out, args.json, [("--plot", args.plot, lambda p: _plot_sweep(out, p))] if args.plot else [])
@@ -405,7 +447,7 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("cfjax: interrupted; no partial JSON was written", file=sys.stderr)
         return 130
-    return 0 if out["written"] else 1
+    return 0 if out["written"] and not out.get("failed_shards") else 1
 
 
 if __name__ == "__main__":

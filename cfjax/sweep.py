@@ -35,6 +35,8 @@ from cfjax.scene import OBJECTS, Scene, build_scene
 from cfjax.success import Tracker, outcome, summarize, track
 
 BACKENDS = ("mjx", "mujoco")
+#: Where a sweep's batches run: in this process, or as Ray tasks (``cfjax.ray_sweep``).
+EXECUTORS = ("local", "ray")
 #: The target word for every resting pose of the object at four yaws (``cfjax.resting.targets``).
 RESTING = "resting"
 #: The move word for "the one each target needs" (``cfjax.presets.move``).

@@ -1,0 +1,236 @@
+"""Sweeps on Ray: a sweep's batches as Ray tasks (shards), each written to a folder as it ends.
+
+    cfjax sweep --task all --executor ray --shard-size 20 --shard-dir protocol.shards [--address HOST:PORT] [--resume]
+
+A shard is one batch of :func:`cfjax.sweep.make_batches`: at most ``shard_size`` trials of one
+object (rows × a seed range), run in a Ray worker by :func:`cfjax.sweep.execute`, asking for one
+GPU where the cluster has GPUs and one CPU otherwise. A trial's outcome depends on the batch it
+was planned in (see :func:`cfjax.sweep.run`), so shards of size S give, trial for trial, the
+outcomes of ``cfjax sweep --batch-size S`` in one process.
+
+The driver writes ``sweep.json`` (the sweep's fingerprint: selection, settings, shard size and a
+digest of cfjax's source) into the folder first, then ``shard-NNNNN.json`` as each shard ends.
+``resume`` skips the shards already written, once the fingerprint shows the folder holds this
+sweep. A worker lost mid-shard is retried by Ray (:data:`RETRIES` times); a shard that raises is
+reported with its error, and the other shards' results are kept.
+
+Without ``address`` a local Ray is started here; with it the sweep joins that cluster, whose every
+node needs the same cfjax source installed (a shard run by other source is refused), the meshes
+under ``CFJAX_ASSETS`` (passed on to the workers) and any mesh path the sweep names.
+"""
+
+import functools
+import hashlib
+import json
+import logging
+import os
+import socket
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import jax
+
+import cfjax
+from cfjax import checks, report
+from cfjax import sweep as engine
+
+#: Trials per shard by default.
+SHARD_SIZE = 20
+#: Ray's retries of a shard whose worker died (a task that raises is not retried).
+RETRIES = 3
+#: Seconds to wait for a cluster's address to answer before refusing it.
+CONNECT_TIMEOUT_S = 5.0
+MANIFEST = "sweep.json"
+
+
+def require_ray():
+    """The ``ray`` module, or a message saying how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise checks.InvalidInput("--executor ray needs Ray, an optional extra: pip install 'cfjax[ray]'") from None
+    return ray
+
+
+def check(shard_size=SHARD_SIZE, address=None):
+    """Refuse a shard size that is not a positive number of trials, a missing Ray, or an address
+    (``HOST:PORT``, ``ray://HOST:PORT`` or ``auto``) that does not answer, before any work."""
+    engine.check_batch_size("shard size", shard_size)
+    require_ray()
+    if address is None or address == "auto":
+        return
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not host or not port.isdigit():
+        raise checks.InvalidInput(f"--address must be HOST:PORT, ray://HOST:PORT or auto, got {address!r}")
+    try:
+        socket.create_connection((host, int(port)), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as e:
+        raise checks.InvalidInput(f"no Ray cluster answers at {address!r} ({e.strerror or e}); "
+                                  f"start one with `ray start --head`, or leave --address out for a local one") from None
+
+
+@functools.cache
+def source_digest() -> str:
+    """A digest of cfjax's Python source here: shards from other source are not mixed."""
+    root = Path(cfjax.__file__).parent
+    h = hashlib.sha256()
+    for p in sorted(root.rglob("*.py")):
+        h.update(p.relative_to(root).as_posix().encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
+def fingerprint(sw: engine.Sweep, shard_size: int) -> dict:
+    """What decides a sweep's shards and their outcomes, as JSON data (JAX's precision here too:
+    the workers take it from the driver)."""
+    fp = {"rows": sw.rows, "trials": sw.trials, "seed": sw.seed, "settings": vars(sw.settings),
+          "shard_size": shard_size, "x64": bool(jax.config.jax_enable_x64), "cfjax_source": source_digest()}
+    return json.loads(json.dumps(fp))
+
+
+class ShardDir:
+    """The folder of one sweep's shards: its fingerprint in :data:`MANIFEST`, a file per shard."""
+
+    def __init__(self, path, fp: dict, resume: bool):
+        """Open ``path`` for the sweep ``fp``, refusing a folder that holds another sweep, or one
+        that holds this one without ``resume`` (which would be run twice)."""
+        self.path = Path(path)
+        manifest = self.path / MANIFEST
+        if resume and not manifest.exists():
+            raise checks.InvalidInput(f"--resume: {str(self.path)!r} holds no sweep (no {MANIFEST}); leave --resume out to start one")
+        if manifest.exists():
+            try:
+                held = json.loads(manifest.read_text())
+            except (OSError, ValueError) as e:
+                raise checks.InvalidInput(f"{manifest} is not a sweep's manifest ({e})") from None
+            if not resume:
+                raise checks.InvalidInput(f"{str(self.path)!r} holds a sweep's shards already: pass --resume to go on "
+                                          f"with it, or give another --shard-dir")
+            differ = [k for k in fp if held.get(k) != fp[k]]
+            if differ:
+                k = differ[0]
+                raise checks.InvalidInput(f"--resume: {str(self.path)!r} holds another sweep (not the same "
+                                          f"{k.replace('_', ' ')}: {_short(held.get(k))} there, {_short(fp[k])} here)")
+        else:
+            checks.writable("--shard-dir", str(manifest), (".json",))
+            report.write_json(manifest, fp)
+
+    def file(self, i: int) -> Path:
+        return self.path / f"shard-{i:05d}.json"
+
+    def written(self, n: int) -> dict[int, dict]:
+        """The shards of ``0..n-1`` written with results, by index (a failed shard runs again)."""
+        found = {i: json.loads(self.file(i).read_text()) for i in range(n) if self.file(i).exists()}
+        return {i: r for i, r in found.items() if "error" not in r}
+
+    def write(self, i: int, record: dict):
+        report.write_json(self.file(i), record)
+
+
+def _short(v, n: int = 60) -> str:
+    s = json.dumps(v)
+    return s if len(s) <= n else s[: n - 3] + "..."
+
+
+def start(address=None, num_cpus=None):
+    """Join the Ray cluster at ``address``, or start a local one of ``num_cpus`` (default: every
+    core); the workers get this process's ``CFJAX_ASSETS``."""
+    ray = require_ray()
+    env = {k: os.environ[k] for k in ("CFJAX_ASSETS",) if k in os.environ}
+    try:
+        with warnings.catch_warnings():  # Ray's processes fork and exec at once: JAX's threads are not copied
+            warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called")
+            ray.init(address=address, num_cpus=None if address else num_cpus, include_dashboard=False,
+                     logging_level=logging.WARNING, runtime_env={"env_vars": env} if env else None)
+    except (ConnectionError, RuntimeError) as e:
+        raise checks.InvalidInput(f"Ray did not start or join {address or 'a local cluster'}: {e}") from None
+
+
+def run_shard(sw: engine.Sweep, batch: engine.Batch, x64: bool) -> dict:
+    """One shard, where it runs, in JAX's 64-bit precision or not (``x64``, as the driver's): its
+    outcomes (one per job), timing, start (Unix time), host, process, device and source digest."""
+    jax.config.update("jax_enable_x64", x64)
+    started, t0 = time.time(), time.perf_counter()
+    outs, timings, _, _ = engine.execute(sw, [batch], progress=False)
+    return {"outcomes": outs[0], "timing": timings[0], "started": started, "wall_s": time.perf_counter() - t0,
+            "host": socket.gethostname(), "pid": os.getpid(), "device": report.machine()["device"],
+            "cfjax_source": source_digest()}
+
+
+def merge(sw: engine.Sweep, batches: list, records: dict, wall_s: float, **extra) -> dict:
+    """The sweep's result (the shape of :func:`cfjax.sweep.run`'s) from its shards' records by
+    index; a record with an ``error`` is listed under ``failed_shards`` and counts no trial."""
+    done = sorted(i for i, r in records.items() if "error" not in r)
+    timings = [records[i]["timing"] for i in done]
+    failed = [{"shard": i, "object": batches[i].object_name, "trials": len(batches[i].jobs), "error": r["error"]}
+              for i, r in sorted(records.items()) if "error" in r]
+    devices = sorted({records[i]["device"] for i in done}) or ["none"]
+    return engine.summary(sw, [batches[i] for i in done], [records[i]["outcomes"] for i in done], timings,
+                          sum(t["compile_s"] for t in timings), sum(t["run_s"] for t in timings), wall_s,
+                          device="; ".join(devices), executor="ray", failed_shards=failed,
+                          shards=[{"shard": i, "host": records[i]["host"], "wall_s": records[i]["wall_s"]} for i in done],
+                          **extra)
+
+
+def run(sw: engine.Sweep, shard_size: int = SHARD_SIZE, shard_dir="sweep.shards", address=None, resume=False,
+        progress=True, num_cpus=None) -> dict:
+    """Run ``sw`` (from :func:`cfjax.sweep.prepare`) on Ray in shards of at most ``shard_size``
+    trials, each written under ``shard_dir`` as it ends (see the module docstring); ``num_cpus``
+    sizes a local Ray (default: every core). Returns the merged result, with ``failed_shards``,
+    ``shards`` (host and wall time of each) and ``resumed`` (shards read back, not run)."""
+    check(shard_size, address)
+    batches = sw.batches(shard_size)
+    store = ShardDir(shard_dir, fingerprint(sw, shard_size), resume)
+    records = store.written(len(batches))
+    say = (lambda text: print(f"ray: {text}", file=sys.stderr, flush=True)) if progress else (lambda text: None)
+    todo = [i for i in range(len(batches)) if i not in records]
+    t0 = time.perf_counter()
+    say(f"{len(batches)} shards of at most {shard_size} trials ({sum(len(b.jobs) for b in batches)} trials); "
+        f"{len(records)} written already in {store.path}, {len(todo)} to run")
+    if todo:
+        _dispatch(sw, batches, todo, store, records, address, num_cpus, say)
+    return merge(sw, batches, records, time.perf_counter() - t0, resumed=len(batches) - len(todo), shard_size=shard_size)
+
+
+def _dispatch(sw, batches, todo, store, records, address, num_cpus, say):
+    """Run the shards ``todo`` on Ray, each written to ``store`` and put in ``records`` as it ends."""
+    ray = require_ray()
+    t0, total = time.perf_counter(), sum(len(b.jobs) for b in batches)
+    start(address, num_cpus)
+    pending = {}
+    try:
+        res = ray.cluster_resources()
+        gpus = 1 if res.get("GPU", 0) >= 1 else 0
+        say(f"{'joined ' + address if address else 'local Ray'}: {int(res.get('CPU', 0))} CPUs, {int(res.get('GPU', 0))} "
+            f"GPUs; each shard asks for {'1 GPU' if gpus else '1 CPU'} (started in {time.perf_counter() - t0:.1f} s)")
+        task = ray.remote(num_cpus=1, num_gpus=gpus, max_retries=RETRIES)(run_shard)
+        x64 = bool(jax.config.jax_enable_x64)
+        pending.update({task.remote(sw, batches[i], x64): i for i in todo})
+        trials_done = total - sum(len(batches[i].jobs) for i in todo)
+        while pending:
+            [ref], _ = ray.wait(list(pending), num_returns=1)
+            i = pending.pop(ref)
+            b = batches[i]
+            try:
+                rec = ray.get(ref)
+            except ray.exceptions.RayError as e:
+                rec = {"error": f"{type(e).__name__}: {str(e).strip().splitlines()[-1]}"}
+            if "error" not in rec and rec["cfjax_source"] != source_digest():
+                rec = {"error": f"the worker on {rec['host']} runs other cfjax source ({rec['cfjax_source']}, "
+                                f"here {source_digest()}): install the same cfjax on every node"}
+            store.write(i, rec)
+            records[i] = rec
+            trials_done += len(b.jobs)
+            what = (f"failed: {rec['error']}" if "error" in rec else
+                    f"{rec['wall_s']:.1f} s on {rec['host']} (compile {rec['timing']['compile_s']:.1f} s)")
+            say(f"shard {i + 1}/{len(batches)} ({b.object_name}, {len(b.jobs)} trials) {what}; "
+                f"{trials_done}/{total} trials, {time.perf_counter() - t0:.0f} s")
+    except KeyboardInterrupt:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        print(f"ray: interrupted; {len(records)} of {len(batches)} shards are in {store.path}: --resume goes on",
+              file=sys.stderr)
+        raise
+    finally:
+        ray.shutdown()

@@ -1,0 +1,129 @@
+"""Sweeps on a local Ray cluster (two CPU workers): the same outcomes as in one process, a killed
+worker retried, resume, and what is refused before any work."""
+
+import json
+import os
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from cfjax import cli, ray_sweep, sweep
+from cfjax.checks import InvalidInput
+
+SMALL = dict(task="sliding", objects=["cube"], targets=["z+90"], trials=4, steps=40, backend="mujoco", preset="sliding")
+SHARD = 2
+
+
+def trials(out) -> dict:
+    """Each trial's outcome by (row, seed); a trial counted twice would fail the length check."""
+    found = [((r["task"], r["object"], r["target"], o["seed"]), o) for r in out["rows"] for o in r["outcomes"]]
+    assert len(dict(found)) == len(found)
+    return dict(found)
+
+
+@pytest.fixture(scope="module")
+def in_process():
+    """The in-process sweep with batches of the shards' size."""
+    return trials(sweep.run(**SMALL, batch_size=SHARD, progress=False))
+
+
+def test_shards_give_the_in_process_outcomes_and_resume_runs_only_what_is_missing(tmp_path, in_process):
+    pytest.importorskip("ray")
+    sw, _ = sweep.prepare(**SMALL)
+    out = ray_sweep.run(sw, SHARD, tmp_path, num_cpus=2, progress=False)
+    assert out["failed_shards"] == [] and out["resumed"] == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["shard-00000.json", "shard-00001.json", ray_sweep.MANIFEST]
+    assert trials(out) == in_process
+    assert [r["trials"] for r in out["rows"]] == [SMALL["trials"]]
+
+    (tmp_path / "shard-00001.json").unlink()  # as if the sweep had been stopped before its last shard
+    again = ray_sweep.run(sw, SHARD, tmp_path, resume=True, num_cpus=2, progress=False)
+    assert again["resumed"] == 1 and len(again["shards"]) == 2
+    assert trials(again) == in_process
+
+    other, _ = sweep.prepare(**(SMALL | {"seed": 100}))
+    with pytest.raises(InvalidInput, match="another sweep \\(not the same seed: 0 there, 100 here"):
+        ray_sweep.run(other, SHARD, tmp_path, resume=True)
+    with pytest.raises(InvalidInput, match="holds a sweep's shards already"):
+        ray_sweep.run(sw, SHARD, tmp_path)
+
+
+def _kill_first_shard(stop: threading.Event) -> int | None:
+    """SIGKILL the first process running a shard (Ray titles it ``ray::run_shard``); its pid."""
+    while not stop.is_set():
+        for pid in filter(str.isdigit, os.listdir("/proc")):
+            try:
+                title = Path(f"/proc/{pid}/cmdline").read_bytes()
+            except OSError:
+                continue
+            if title.startswith(b"ray::run_shard"):
+                os.kill(int(pid), signal.SIGKILL)
+                return int(pid)
+        time.sleep(0.02)
+    return None
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="finds Ray's workers in /proc")
+def test_a_worker_killed_mid_shard_is_retried_and_nothing_is_lost_or_counted_twice(tmp_path, in_process):
+    pytest.importorskip("ray")
+    sw, _ = sweep.prepare(**SMALL)
+    stop, result = threading.Event(), {}
+    killer = threading.Thread(target=lambda: result.update(pid=_kill_first_shard(stop)))
+    killer.start()
+    try:
+        out = ray_sweep.run(sw, SHARD, tmp_path, num_cpus=2, progress=False)
+    finally:
+        stop.set()
+        killer.join()
+    assert result["pid"] is not None, "no shard's worker was seen running"
+    assert out["failed_shards"] == []
+    assert result["pid"] not in {json.loads((tmp_path / f"shard-0000{i}.json").read_text())["pid"] for i in range(2)}
+    assert trials(out) == in_process
+
+
+def test_a_failed_shard_is_reported_and_the_others_are_kept():
+    sw, _ = sweep.prepare(**SMALL)
+    batches = sw.batches(SHARD)
+    ok = {"outcomes": [{"success": True, "success_strict": False, "steps": 10, "steps_strict": None, "pos_err": 0.01,
+                        "pos_err_std": 0.0, "quat_err": 0.01, "quat_err_std": 0.0, "final_pos_err": 0.01,
+                        "final_quat_err": 0.01, "reason": "success (paper criterion only)"}] * SHARD,
+          "timing": {"compile_s": 1.0, "run_s": 2.0, "steps": 40}, "wall_s": 3.0, "host": "a", "pid": 1, "device": "cpu"}
+    out = ray_sweep.merge(sw, batches, {0: ok, 1: {"error": "RuntimeError: boom"}}, wall_s=4.0)
+    assert out["failed_shards"] == [{"shard": 1, "object": "cube", "trials": SHARD, "error": "RuntimeError: boom"}]
+    assert [r["trials"] for r in out["rows"]] == [SHARD]
+    assert [o["seed"] for o in out["rows"][0]["outcomes"]] == [0, 1]
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--executor", "ray", "--shard-size", "0"], "shard size must be > 0, got 0"),
+    (["--executor", "ray", "--address", "127.0.0.1:1"], "no Ray cluster answers at '127.0.0.1:1'"),
+    (["--executor", "ray", "--address", "nowhere"], "--address must be HOST:PORT"),
+    (["--executor", "ray", "--batch-size", "2"], "--batch-size does not apply to --executor ray"),
+    (["--shard-size", "5"], "--shard-size does not apply to --executor local"),
+    (["--executor", "dask"], "unknown --executor 'dask'"),
+])
+def test_bad_ray_options_are_refused_before_any_work(flags, message, capsys):
+    pytest.importorskip("ray")
+    assert cli.main(["sweep", "--objects", "cube", "--targets", "z+90", *flags]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_without_ray_the_message_says_how_to_install_it(monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
+    assert cli.main(["sweep", "--objects", "cube", "--executor", "ray"]) == 2
+    assert "pip install 'cfjax[ray]'" in capsys.readouterr().err
+
+
+def test_resume_refuses_a_folder_without_a_sweep_or_of_other_source(tmp_path, monkeypatch):
+    sw, _ = sweep.prepare(**SMALL)
+    fp = ray_sweep.fingerprint(sw, SHARD)
+    with pytest.raises(InvalidInput, match="holds no sweep"):
+        ray_sweep.ShardDir(tmp_path, fp, resume=True)
+    ray_sweep.ShardDir(tmp_path, fp, resume=False)
+    with pytest.raises(InvalidInput, match="not the same cfjax source"):
+        ray_sweep.ShardDir(tmp_path, fp | {"cfjax_source": "0123456789abcdef"}, resume=True)
+    assert ray_sweep.ShardDir(tmp_path, fp, resume=True).written(2) == {}
