@@ -168,7 +168,7 @@ def merge(sw: engine.Sweep, batches: list, records: dict, wall_s: float, **extra
     devices = sorted({records[i]["device"] for i in done}) or ["none"]
     return engine.summary(sw, [batches[i] for i in done], [records[i]["outcomes"] for i in done], timings,
                           sum(t["compile_s"] for t in timings), sum(t["run_s"] for t in timings), wall_s,
-                          device="; ".join(devices), executor="ray", failed_shards=failed,
+                          device="; ".join(devices), executor="ray", concurrent=False, failed_shards=failed,
                           shards=[{"shard": i, "host": records[i]["host"], "wall_s": records[i]["wall_s"]} for i in done],
                           **extra)
 

@@ -433,4 +433,5 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     batches = sw.batches(batch_size)
     t0 = time.perf_counter()
     outs, timings, compile_s, run_s = execute(sw, batches, scenes, progress, concurrent)
-    return summary(sw, batches, outs, timings, compile_s, run_s, time.perf_counter() - t0, concurrent=concurrent)
+    return summary(sw, batches, outs, timings, compile_s, run_s, time.perf_counter() - t0, concurrent=concurrent,
+                   executor="local")

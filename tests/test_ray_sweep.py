@@ -127,3 +127,19 @@ def test_resume_refuses_a_folder_without_a_sweep_or_of_other_source(tmp_path, mo
     with pytest.raises(InvalidInput, match="not the same cfjax source"):
         ray_sweep.ShardDir(tmp_path, fp | {"cfjax_source": "0123456789abcdef"}, resume=True)
     assert ray_sweep.ShardDir(tmp_path, fp, resume=True).written(2) == {}
+
+
+def test_the_command_line_writes_shards_beside_the_json_and_resumes(tmp_path, capsys):
+    pytest.importorskip("ray")
+    out = tmp_path / "sweep.json"
+    flags = ["sweep", "--objects", "cube", "--targets", "z+90", "--trials", "2", "--steps", "20", "--backend", "mujoco",
+             "--preset", "sliding", "--executor", "ray", "--shard-size", "1", "--json", str(out)]
+    assert cli.main(flags) == 0
+    first = json.loads(out.read_text())
+    assert sorted(p.name for p in (tmp_path / "sweep.shards").iterdir()) == [
+        "shard-00000.json", "shard-00001.json", ray_sweep.MANIFEST]
+    assert cli.main([*flags, "--resume"]) == 0  # every shard is there: nothing runs again
+    again = json.loads(out.read_text())
+    assert again["resumed"] == 2 and again["rows"] == first["rows"]
+    assert set(first) >= set(sweep.run(**(SMALL | {"trials": 1, "steps": 1}), progress=False))
+    assert "2 shards resumed" in capsys.readouterr().out
