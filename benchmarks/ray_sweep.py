@@ -8,7 +8,8 @@
 2. A sweep (the cube's sliding z+90 and z180, the sliding preset, the MuJoCo plant) in one process
    with batches of ``--shard-size``, then on Ray in shards of that size: wall times, each shard's
    compile time in its worker (a worker's first shard compiles; later ones read JAX's persistent
-   cache) and whether every trial's outcome is the same.
+   cache) and whether every trial's outcome is the same; and in one process with batches twice
+   as large, which plans the same trials with other rounding.
 3. On paper: from a single-GPU sweep's measured throughput and compilation (``--gpu-sweep``, a
    ``cfjax sweep --json`` of a GPU run) and the per-shard costs of part 2, what 10⁵ and 10⁶ trials
    would take on 1, 8 and 64 GPUs, one shard per GPU at a time:
@@ -73,11 +74,14 @@ def sweeps(trials: int, shard: int, steps: int, workers: int) -> dict:
     warm = [r["timing"]["compile_s"] for i, r in enumerate(records) if first[r["pid"]] != i]
     key = lambda out: {(r["target"], o["seed"]): o for r in out["rows"] for o in r["outcomes"]}
     a, b = key(local), key(on_ray)
+    wider = key(sweep.run(**sel, batch_size=2 * shard, progress=False))  # the same trials, planned two batches at once
     return {"selection": sel, "shard_size": shard, "local_wall_s": local_s, "ray_wall_s": ray_s,
             "local_batches": local["batches"], "ray_shards": [{**r["timing"], "wall_s": r["wall_s"], "pid": r["pid"]} for r in records],
             "compile_first_in_worker_s": report.spread(cold), "compile_cached_s": report.spread(warm),
             "shard_wall_s": report.spread([r["wall_s"] for r in records]),
-            "trials": len(a), "identical": sum(a[k] == b.get(k) for k in a), "failed_shards": on_ray["failed_shards"]}
+            "trials": len(a), "identical": sum(a[k] == b.get(k) for k in a), "failed_shards": on_ray["failed_shards"],
+            "identical_at_twice_the_batch": sum(a[k] == wider[k] for k in a),
+            "final_pos_err_change_at_twice_the_batch_m": max(abs(a[k]["final_pos_err"] - wider[k]["final_pos_err"]) for k in a)}
 
 
 def estimate(gpu_sweep: dict, cached_compile_s: float, overhead_s: float) -> dict:
@@ -126,6 +130,8 @@ def main():
           f"[p10 {rt['p10']:.2f}, p90 {rt['p90']:.2f}]; {over['tasks_per_s']:.0f} no-op tasks/s")
     print(f"sweep of {sw['trials']} trials in shards of {sw['shard_size']}: one process {sw['local_wall_s']:.1f} s, "
           f"Ray {sw['ray_wall_s']:.1f} s (its start included); identical outcomes {sw['identical']}/{sw['trials']}")
+    print(f"  in one process with batches of {2 * sw['shard_size']}: {sw['identical_at_twice_the_batch']}/{sw['trials']} "
+          f"outcomes identical, final position errors up to {1000 * sw['final_pos_err_change_at_twice_the_batch_m']:.2f} mm apart")
     c, w = sw["compile_first_in_worker_s"], sw["compile_cached_s"]
     print(f"  a shard's compile: first in its worker {c['median']:.2f} s, later {w['median']:.2f} s (median); "
           f"shard wall {sw['shard_wall_s']['median']:.2f} s")
