@@ -445,7 +445,7 @@ def main(argv=None):
         print(f"cfjax: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("cfjax: interrupted; no partial JSON was written", file=sys.stderr)
+        print("cfjax: interrupted; the results JSON was not written", file=sys.stderr)
         return 130
     return 0 if out["written"] and not out.get("failed_shards") else 1
 

@@ -4,6 +4,7 @@ worker retried, resume, and what is refused before any work."""
 import json
 import os
 import signal
+import subprocess
 import sys
 import threading
 import time
@@ -129,17 +130,26 @@ def test_resume_refuses_a_folder_without_a_sweep_or_of_other_source(tmp_path, mo
     assert ray_sweep.ShardDir(tmp_path, fp, resume=True).written(2) == {}
 
 
-def test_the_command_line_writes_shards_beside_the_json_and_resumes(tmp_path, capsys):
+def test_a_sweep_interrupted_on_the_command_line_resumes_with_what_it_wrote(tmp_path):
     pytest.importorskip("ray")
-    out = tmp_path / "sweep.json"
-    flags = ["sweep", "--objects", "cube", "--targets", "z+90", "--trials", "2", "--steps", "20", "--backend", "mujoco",
-             "--preset", "sliding", "--executor", "ray", "--shard-size", "1", "--json", str(out)]
-    assert cli.main(flags) == 0
-    first = json.loads(out.read_text())
-    assert sorted(p.name for p in (tmp_path / "sweep.shards").iterdir()) == [
-        "shard-00000.json", "shard-00001.json", ray_sweep.MANIFEST]
-    assert cli.main([*flags, "--resume"]) == 0  # every shard is there: nothing runs again
-    again = json.loads(out.read_text())
-    assert again["resumed"] == 2 and again["rows"] == first["rows"]
-    assert set(first) >= set(sweep.run(**(SMALL | {"trials": 1, "steps": 1}), progress=False))
-    assert "2 shards resumed" in capsys.readouterr().out
+    out, shards = tmp_path / "sweep.json", tmp_path / "sweep.shards"
+    flags = [sys.executable, "-m", "cfjax.cli", "sweep", "--objects", "cube", "--targets", "z+90", "--trials", "6",
+             "--steps", "40", "--backend", "mujoco", "--preset", "sliding", "--executor", "ray", "--shard-size", "1",
+             "--json", str(out)]
+    proc = subprocess.Popen(flags, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 240
+    while not (shards / "shard-00000.json").exists() and not (shards / "shard-00001.json").exists():
+        assert proc.poll() is None and time.monotonic() < deadline, "no shard was written"
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130 and "--resume goes on" in err and not out.exists()
+    written = {p.name for p in shards.glob("shard-*.json")}
+    assert 1 <= len(written) < 6
+
+    done = subprocess.run([*flags, "--resume"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(out.read_text())
+    assert result["resumed"] == len(written) and len(result["shards"]) == 6
+    assert sorted(o["seed"] for o in result["rows"][0]["outcomes"]) == list(range(6))
+    assert "shards resumed" in done.stdout
