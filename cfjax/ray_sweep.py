@@ -198,7 +198,6 @@ def _dispatch(sw, batches, todo, store, records, address, num_cpus, say):
     ray = require_ray()
     t0, total = time.perf_counter(), sum(len(b.jobs) for b in batches)
     start(address, num_cpus)
-    pending = {}
     try:
         res = ray.cluster_resources()
         gpus = 1 if res.get("GPU", 0) >= 1 else 0
@@ -206,7 +205,7 @@ def _dispatch(sw, batches, todo, store, records, address, num_cpus, say):
             f"GPUs; each shard asks for {'1 GPU' if gpus else '1 CPU'} (started in {time.perf_counter() - t0:.1f} s)")
         task = ray.remote(num_cpus=1, num_gpus=gpus, max_retries=RETRIES)(run_shard)
         x64 = bool(jax.config.jax_enable_x64)
-        pending.update({task.remote(sw, batches[i], x64): i for i in todo})
+        pending = {task.remote(sw, batches[i], x64): i for i in todo}
         trials_done = total - sum(len(batches[i].jobs) for i in todo)
         while pending:
             [ref], _ = ray.wait(list(pending), num_returns=1)
@@ -226,11 +225,9 @@ def _dispatch(sw, batches, todo, store, records, address, num_cpus, say):
                     f"{rec['wall_s']:.1f} s on {rec['host']} (compile {rec['timing']['compile_s']:.1f} s)")
             say(f"shard {i + 1}/{len(batches)} ({b.object_name}, {len(b.jobs)} trials) {what}; "
                 f"{trials_done}/{total} trials, {time.perf_counter() - t0:.0f} s")
-    except KeyboardInterrupt:
-        for ref in pending:
-            ray.cancel(ref, force=True)
+    except KeyboardInterrupt:  # the shards still running end with this driver (their owner)
         print(f"ray: interrupted; {len(records)} of {len(batches)} shards are in {store.path}: --resume goes on",
-              file=sys.stderr)
+              file=sys.stderr, flush=True)
         raise
     finally:
         ray.shutdown()

@@ -143,7 +143,7 @@ def test_a_sweep_interrupted_on_the_command_line_resumes_with_what_it_wrote(tmp_
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130 and "--resume goes on" in err and not out.exists()
+    assert proc.returncode == 130 and "--resume goes on" in err and not out.exists(), err[-3000:]
     written = {p.name for p in shards.glob("shard-*.json")}
     assert 1 <= len(written) < 6
 
