@@ -64,6 +64,8 @@ def _parser():
     run.add_argument("--json", default=None, help="write the results here")
     run.add_argument("--plot", default=None, help="save the to-goal cost over time (.png, .pdf, .svg, .jpg)")
     run.add_argument("--video", default=None, help="render the first trial offscreen (.gif)")
+    run.add_argument("--realtime", action="store_true", help="the plant does not wait for the plan: the previous command "
+                                                           "holds until it is done (its measured time)")
 
     sw = sub.add_parser("sweep", help="the paper's protocol, many trials at once (MJX or MuJoCo plant)", epilog=EXAMPLES_SWEEP,
                         formatter_class=_HelpFormatter)
@@ -83,6 +85,8 @@ def _parser():
     sw.add_argument("--preset", default=presets.DEFAULT_PRESET, help=" | ".join(presets.PRESETS) + " (the planner of every row)")
     sw.add_argument("--mjx-solver", default=None, metavar="ITER:LS",
                     help="caps on the MJX plant's Newton and line-search iterations (default: 10:10; the model's own: 100:50)")
+    sw.add_argument("--realtime", action="store_true", help="mujoco: the plants do not wait for the plans; each trial "
+                                                          "plans alone, one trial after another")
     sw.add_argument("--one-at-a-time", action="store_true",
                     help="mjx: compile and step the batches one after another (default: all at once)")
     sw.add_argument("--executor", default="local", help="local (this process) | ray (shards as Ray tasks, each written as "
@@ -205,7 +209,8 @@ def run(args) -> dict:
     recorder = render.Recorder(scene) if args.video else None
     bar = tqdm(range(args.trials), desc=name, unit="trial")
     for i in bar:
-        trial = run_trial(scene, task, mpc, seed=args.seed + i, steps=args.steps, hooks=[recorder] if recorder and i == 0 else ())
+        trial = run_trial(scene, task, mpc, seed=args.seed + i, steps=args.steps, hooks=[recorder] if recorder and i == 0 else (),
+                          realtime=args.realtime)
         results.append(trial)
         bar.set_postfix(success=f"{sum(r.success for r in results)}/{len(results)}")
 
@@ -221,7 +226,8 @@ def run(args) -> dict:
         "success_rate_strict": sum(r.success_strict for r in results) / len(results),
         "pos_err_mean": float(np.mean([r.pos_err for r in ok])) if ok else None,
         "quat_err_mean": float(np.mean([r.quat_err for r in ok])) if ok else None,
-        "first_plan_s": compile_ms / 1000, "mpc_ms": spread, "mpc_ms_median": spread["median"],
+        "first_plan_s": compile_ms / 1000, "mpc_ms": spread, "mpc_ms_median": spread["median"], "realtime": args.realtime,
+        "late_plans": sum(r.late for r in results),
         "wall_s": time.time() - t0, "machine": info,
     }
     trial_ms = lambda i, r: r.plan_ms[1:] if i == 0 else r.plan_ms
@@ -235,6 +241,9 @@ def run(args) -> dict:
               else "no plan after the first")
     print(f"success {100 * out['success_rate']:.1f} % (strict {100 * out['success_rate_strict']:.1f} %), {timing}; "
           f"the first plan, with its compilation, {compile_ms / 1000:.1f} s")
+    if args.realtime:
+        print(f"realtime: the plant ran on while each plan was computed; {out['late_plans']} of {len(plan_ms)} plans "
+              f"took longer than the {1000 * scene.period:.0f} ms period")
     later = []
     if args.plot:
         later.append(("--plot", args.plot, lambda p: _plot(results, p, name, scene.period)))
@@ -275,7 +284,7 @@ def sweep(args) -> dict:
     targets = None if args.targets is None else [t for t in args.targets.split(";" if ";" in args.targets else ",") if t]
     selected = dict(task=args.task, objects=_objects(split(args.objects)), targets=targets, trials=args.trials,
                     steps=args.steps, backend=args.backend, optimizer=args.optimizer, solver_caps=_caps(args.mjx_solver),
-                    seed=args.seed, preset=args.preset)
+                    seed=args.seed, preset=args.preset, realtime=args.realtime)
     if args.executor == "ray":
         from cfjax import ray_sweep
 
@@ -357,7 +366,8 @@ def replay(args) -> dict:
     _, obj, target = name.split("/", 2)
     print(f"replaying {name}, seed {recorded['seed']}: the sweep ({sw.get('backend')}) recorded {recorded['reason']!r}")
     ns = argparse.Namespace(preset=preset, object=obj, mass=masses.get(obj), target=target, trials=1, seed=recorded["seed"],
-                            steps=steps, optimizer=optimizer, json=args.json, plot=args.plot, video=args.video)
+                            steps=steps, optimizer=optimizer, json=args.json, plot=args.plot, video=args.video,
+                            realtime=sw.get("realtime", False))  # realtime: as the sweep ran, though its timing differs
     return run(ns)
 
 

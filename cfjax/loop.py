@@ -7,7 +7,15 @@ together; each control period the policy maps the plants' states to commands
 period (clipped there, see :class:`cfjax.plant.Plant`), and each hook runs (``hook(plants)``:
 a recorder, a logger). :class:`MPCPolicy` is the MPC as such a policy; the controller behind a
 camera is another (``cfjax.robustness``).
+
+By default the plants wait for each command. With ``realtime`` they do not, as a robot does not:
+the plant runs on under the previous command while the policy computes, the new command takes
+effect once the call is done (its measured wall time, rounded up to the plant's own steps), and
+the next call starts at the first control period after that. A call longer than a period is
+``late``: the control rate drops while it lasts.
 """
+
+import math
 
 import dataclasses
 import time
@@ -44,8 +52,9 @@ class Run:
     Attributes:
       outcomes: one :func:`cfjax.success.outcome` dict per trial.
       cost: (k, n) to-goal cost (eq. 11 without the command term) at each observed step.
-      policy_ms: (steps run,) wall time of each policy call (ms), the first with its compilation.
+      policy_ms: (calls,) wall time of each policy call (ms), the first with its compilation.
       steps: control steps run. first_s: wall time of the first step (s); run_s: of the others.
+      late: realtime: calls that took longer than a control period (also in each outcome).
     """
 
     outcomes: list
@@ -54,19 +63,27 @@ class Run:
     steps: int
     first_s: float
     run_s: float
+    late: int = 0
 
 
-def run(scene: Scene, plants: list[Plant], policy, tasks: Task, steps: int, hooks=(), until_done=True) -> Run:
+def run(scene: Scene, plants: list[Plant], policy, tasks: Task, steps: int, hooks=(), until_done=True,
+        realtime=False) -> Run:
     """Step ``plants`` under ``policy`` for at most ``steps`` control periods.
 
     ``tasks`` is a batched Task (one per plant) for the success bookkeeping, which sees the true
     state before each step. With ``until_done`` (trials) a trial that is done (both criteria met,
     or the object lost) gets zero commands and the loop ends when every trial is done; without,
-    every step runs with the policy's commands (a long run with perturbations).
+    every step runs with the policy's commands (a long run with perturbations). ``realtime``: the
+    plants do not wait for the policy (see the module docstring; one plant).
     """
     n = len(plants)
+    if realtime and n != 1:
+        raise ValueError(f"realtime runs one plant at a time (each trial plans alone), got {n}")
     tr = jax.vmap(lambda _: Tracker.new())(jnp.arange(n))
     costs, ms, t_start, first_s = [], [], time.perf_counter(), 0.0
+    dt = plants[0].model.opt.timestep
+    per_period = round(scene.period / dt)
+    held, pending, free_at, late = np.zeros((n, 7)), None, 0, 0  # realtime: the command held, (substep, u) to come
     ran = 0
     for k in range(steps):
         qpos, qvel = np.stack([p.qpos for p in plants]), np.stack([p.qvel for p in plants])
@@ -75,19 +92,37 @@ def run(scene: Scene, plants: list[Plant], policy, tasks: Task, steps: int, hook
         done = np.asarray(tr.done) if until_done else np.zeros(n, bool)
         if done.all():
             break
-        t0 = time.perf_counter()
-        u = np.asarray(policy(k, qpos, qvel))
-        ms.append(1000 * (time.perf_counter() - t0))
-        for p, u_i, d in zip(plants, u, done):
-            p.step(np.zeros(7) if d else u_i)
+        now = k * per_period
+        if not realtime or now >= free_at:
+            t0 = time.perf_counter()
+            u = np.where(done[:, None], 0.0, np.asarray(policy(k, qpos, qvel)))
+            ms.append(1000 * (time.perf_counter() - t0))
+            if realtime:
+                free_at = now + max(1, math.ceil(ms[-1] / 1000 / dt - 1e-9))
+                pending, late = (free_at, u), late + (free_at - now > per_period)
+            else:
+                held = u
+        if realtime and pending is not None and pending[0] < now + per_period:
+            before = pending[0] - now  # substeps still under the previous command
+            if before > 0:
+                for p, u_i in zip(plants, held):
+                    p.step(u_i, before * dt)
+            held, pending = pending[1], None
+            for p, u_i in zip(plants, held):
+                p.step(u_i, (per_period - before) * dt)
+        else:
+            for p, u_i in zip(plants, held):
+                p.step(u_i)
         for hook in hooks:
             hook(plants)
         ran += 1
         if k == 0:
             first_s = time.perf_counter() - t_start
     trackers = jax.device_get(tr)
-    return Run([outcome(jax.tree.map(lambda a: a[i], trackers)) for i in range(n)], np.array(costs),
-               np.array(ms), ran, first_s, time.perf_counter() - t_start - first_s)
+    outcomes = [outcome(jax.tree.map(lambda a: a[i], trackers)) for i in range(n)]
+    if realtime:
+        outcomes = [o | {"late": late} for o in outcomes]
+    return Run(outcomes, np.array(costs), np.array(ms), ran, first_s, time.perf_counter() - t_start - first_s, late)
 
 
 class MPCPolicy:
@@ -101,19 +136,42 @@ class MPCPolicy:
         self.tasks = tasks
         self.info = None  # the last plans' {"cost", "ok"}
 
-    def __call__(self, k, qpos, qvel):
+    def _plan(self, qpos, qvel):
         x = model.State.from_mujoco(jnp.asarray(qpos), jnp.asarray(qvel))
-        u, self.state, self.info = self.plan(self.state, x, stack([self.query(q) for q in qpos]), self.tasks)
+        return self.plan(self.state, x, stack([self.query(q) for q in qpos]), self.tasks)
+
+    def __call__(self, k, qpos, qvel):
+        u, self.state, self.info = self._plan(qpos, qvel)
         return u
 
+    def warm_up(self, qpos, qvel):
+        """Compile the plan on these states without keeping what it plans (before a realtime run)."""
+        jax.block_until_ready(self._plan(qpos, qvel))
 
-def run_trials(scene: Scene, mpc: MPC, tasks: list[Task], seeds, steps: int, hooks=()) -> Run:
-    """Trials of the paper's protocol, one per (task, seed), from ``scene.start_qpos(seed)``."""
+
+def run_trials(scene: Scene, mpc: MPC, tasks: list[Task], seeds, steps: int, hooks=(), realtime=False) -> Run:
+    """Trials of the paper's protocol, one per (task, seed), from ``scene.start_qpos(seed)``:
+    together (one batched plan a step), or with ``realtime`` one after another, each planning
+    alone with its plan compiled first (see :func:`run`)."""
+    if realtime and len(seeds) > 1:
+        runs = [run_trials(scene, mpc, [t], [s], steps, hooks, realtime) for t, s in zip(tasks, seeds)]
+        cost = np.full((max(len(r.cost) for r in runs), len(runs)), np.nan)
+        for i, r in enumerate(runs):
+            cost[: len(r.cost), i] = r.cost[:, 0]
+        return Run([o for r in runs for o in r.outcomes], cost, np.concatenate([r.policy_ms for r in runs]),
+                   max(r.steps for r in runs), runs[0].first_s, sum(r.first_s + r.run_s for r in runs) - runs[0].first_s,
+                   sum(r.late for r in runs))
     plants = [Plant(scene) for _ in seeds]
     for p, s in zip(plants, seeds):
         p.reset(scene.start_qpos(s))
     batch = stack(tasks)
-    return run(scene, plants, MPCPolicy(scene, mpc, batch, seeds), batch, steps, hooks)
+    policy = MPCPolicy(scene, mpc, batch, seeds)
+    if not realtime:
+        return run(scene, plants, policy, batch, steps, hooks)
+    t0 = time.perf_counter()
+    policy.warm_up(np.stack([p.qpos for p in plants]), np.stack([p.qvel for p in plants]))
+    r = run(scene, plants, policy, batch, steps, hooks, realtime=True)
+    return dataclasses.replace(r, policy_ms=np.r_[1000 * (time.perf_counter() - t0), r.policy_ms])  # the compiling call first
 
 
 @dataclasses.dataclass
@@ -131,8 +189,9 @@ class Trial:
     final_pos_err: float  # c_pos and c_quat at the trial's end (or when it was lost)
     final_quat_err: float
     reason: str
-    plan_ms: list  # per step: the contact query and the plan (ms)
+    plan_ms: list  # per plan: the contact query and the plan (ms)
     cost: list  # to-goal cost (eq. 11 without the command term) per step
+    late: int = 0  # realtime: plans longer than a control period
 
     def summary(self) -> dict:
         d = dataclasses.asdict(self)
@@ -141,10 +200,11 @@ class Trial:
         return d
 
 
-def run_trial(scene: Scene, task: Task, mpc: MPC, seed: int = 0, steps: int = 500, hooks=()) -> Trial:
+def run_trial(scene: Scene, task: Task, mpc: MPC, seed: int = 0, steps: int = 500, hooks=(), realtime=False) -> Trial:
     """One trial of ``steps`` control steps; it ends early once both criteria are met or the
-    object is lost. ``hooks``: see :func:`run` (e.g. ``cfjax.render.Recorder``)."""
-    r = run_trials(scene, mpc, [task], [seed], steps, hooks)
+    object is lost. ``hooks``: see :func:`run` (e.g. ``cfjax.render.Recorder``); ``realtime``:
+    the plant does not wait for the plans (see :func:`run`)."""
+    r = run_trials(scene, mpc, [task], [seed], steps, hooks, realtime)
     return Trial(**r.outcomes[0], plan_ms=r.policy_ms.tolist(), cost=r.cost[:, 0].tolist())
 
 

@@ -200,9 +200,11 @@ def _memory_errors(batch: int):
         raise
 
 
-def _check(backend, trials, steps, seed, solver_caps):
+def _check(backend, trials, steps, seed, solver_caps, realtime):
     """Refuse bad settings before any work; returns the solver caps to use."""
     checks.one_of("backend", backend, BACKENDS)
+    if realtime and backend != "mujoco":
+        raise checks.InvalidInput(f"realtime runs on the mujoco backend (a plant per trial), not {backend!r}")
     if trials <= 0 or steps <= 0:
         raise checks.InvalidInput(f"trials and steps must be > 0, got {trials} and {steps}")
     checks.seeds("seed", seed, trials)
@@ -295,7 +297,8 @@ class Settings:
       ``cfjax.optimizers.OPTIMIZERS``. preset: the planner of every row (``cfjax.presets.PRESETS``).
       chunk: ``mjx``: control steps per compiled call. solver_caps: ``mjx``: MJX's iteration caps
       (None for ``mujoco``). masses: ((mesh path, kg), ...). assets: the meshes' folder (None:
-      ``CFJAX_ASSETS``).
+      ``CFJAX_ASSETS``). realtime: ``mujoco``: the plants do not wait for the plans (each trial
+      plans alone; ``cfjax.loop.run``).
     """
 
     steps: int = 500
@@ -306,6 +309,7 @@ class Settings:
     solver_caps: tuple | None = None
     masses: tuple = ()
     assets: str | None = None
+    realtime: bool = False
 
     def scenes(self, names) -> dict[str, Scene]:
         """The scene of each object name (or mesh path) in ``names``."""
@@ -329,16 +333,17 @@ class Sweep:
 
 
 def prepare(task="sliding", objects=None, targets=None, trials=20, steps=500, backend="mjx", optimizer="hybrid",
-            chunk=25, assets=None, solver_caps=None, seed=0, preset=presets.DEFAULT_PRESET) -> tuple[Sweep, dict]:
+            chunk=25, assets=None, solver_caps=None, seed=0, preset=presets.DEFAULT_PRESET,
+            realtime=False) -> tuple[Sweep, dict]:
     """Check a sweep before any trial runs (see :func:`run` for the arguments): every setting,
     object and target, and that the preset reaches every target. Returns the :class:`Sweep` and
     its scenes by object."""
-    solver_caps = _check(backend, trials, steps, seed, solver_caps)
+    solver_caps = _check(backend, trials, steps, seed, solver_caps, realtime)
     checks.one_of("preset", preset, presets.PRESETS)
     checks.one_of("optimizer", optimizer, OPTIMIZERS)
     masses = dict((o, None) if isinstance(o, str) else tuple(o) for o in objects or ())  # object -> kg or None
     settings = Settings(steps, backend, optimizer, preset, chunk, solver_caps,
-                        tuple((o, m) for o, m in masses.items() if m is not None), assets)
+                        tuple((o, m) for o, m in masses.items() if m is not None), assets, realtime)
     rows = selection(task, None if objects is None else list(masses), targets)
     scenes = settings.scenes(o for _, o, _ in rows)
     rows = pick_moves(expand_resting(rows, scenes), scenes)
@@ -355,8 +360,9 @@ def execute(sweep: Sweep, batches: list[Batch], scenes=None, progress=True, conc
     scenes = scenes or st.scenes(b.object_name for b in batches)
     group = {o: presets.get(st.preset, s) for o, s in scenes.items()}
     mpcs = {o: p.mpc(scenes[o], st.optimizer) for o, p in group.items()}
-    shown = _Progress(len(batches) * st.steps, f"{sum(len(b.jobs) for b in batches)} trials, {len(batches)} batches",
-                      progress)
+    runs = lambda b: len(b.jobs) if st.realtime else 1  # realtime: a batch's trials run one after another
+    shown = _Progress(sum(map(runs, batches)) * st.steps,
+                      f"{sum(len(b.jobs) for b in batches)} trials, {len(batches)} batches", progress)
 
     def inputs(b: Batch):
         o = b.object_name
@@ -371,8 +377,10 @@ def execute(sweep: Sweep, batches: list[Batch], scenes=None, progress=True, conc
     def on_cpu(b):
         scene, mpc, task_list, seeds = inputs(b)
         shown.phase(f"{b.object_name}, {len(b.jobs)} trials: the first step compiles the plan")
-        r = loop.run_trials(scene, mpc, task_list, seeds, st.steps, hooks=[lambda plants: shown.steps(1)])
-        shown.steps(st.steps - r.steps)
+        stepped = []
+        r = loop.run_trials(scene, mpc, task_list, seeds, st.steps, [lambda plants: shown.steps(1) or stepped.append(1)],
+                            st.realtime)
+        shown.steps(runs(b) * st.steps - len(stepped))
         return r.outcomes, {"compile_s": r.first_s, "run_s": r.run_s, "steps": r.steps}
 
     def in_turn(b):
@@ -402,13 +410,13 @@ def summary(sweep: Sweep, batches: list[Batch], outcomes, timings, compile_s, ru
             "batches": [{"object": b.object_name, "trials": len(b.jobs), **tm} for b, tm in zip(batches, timings)],
             "trials_per_s": n_trials / max(run_s, 1e-9), "device": info["device"], "devices": len(jax.devices()),
             "backend": st.backend, "solver_caps": st.solver_caps, "peak_memory_bytes": stats.get("peak_bytes_in_use"),
-            "steps": st.steps, "seed": sweep.seed, "optimizer": st.optimizer, "preset": st.preset,
+            "steps": st.steps, "seed": sweep.seed, "optimizer": st.optimizer, "preset": st.preset, "realtime": st.realtime,
             "masses": dict(st.masses), "machine": info, **extra}
 
 
 def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backend="mjx", batch_size=None,
         optimizer="hybrid", chunk=25, assets=None, progress=True, solver_caps=None, concurrent=None, seed=0,
-        preset=presets.DEFAULT_PRESET) -> dict:
+        preset=presets.DEFAULT_PRESET, realtime=False) -> dict:
     """Run a sweep in this process; returns the result dict (``rows``, ``wall_s``, ``compile_s``,
     ``device``, ...).
 
@@ -420,7 +428,8 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     shards are such batches). ``solver_caps``: see :func:`cfjax.plant.mjx_plant` (``mjx``
     backend only; default :data:`MJX_SOLVER_CAPS`; (100, 50) gives the model's own).
     ``concurrent`` (``mjx`` backend, default True): step the compiled batches at once (see the
-    module docstring). ``compile_s`` and ``run_s`` are the two phases' wall times (one at a time:
+    module docstring). ``realtime`` (``mujoco`` backend): the plants do not wait for the plans
+    (``cfjax.loop.run``); each trial plans alone, one after another. ``compile_s`` and ``run_s`` are the two phases' wall times (one at a time:
     the sum of the batches' own); ``wall_s`` is the whole call; ``batches`` has each batch's
     object, trials, ``compile_s``, ``run_s`` and ``steps`` run.
     """
@@ -428,7 +437,7 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     if concurrent and backend != "mjx":
         raise checks.InvalidInput(f"concurrent batches need the mjx backend, not {backend!r}")
     sw, scenes = prepare(task, objects, targets, trials, steps, backend, optimizer, chunk, assets, solver_caps, seed,
-                         preset)
+                         preset, realtime)
     concurrent = backend == "mjx" and concurrent is not False
     batches = sw.batches(batch_size)
     t0 = time.perf_counter()

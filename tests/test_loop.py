@@ -1,0 +1,67 @@
+"""The CPU closed loop in realtime: the plant runs on while the policy computes."""
+
+import time
+
+import numpy as np
+import pytest
+
+from cfjax import loop, presets
+from cfjax.plant import Plant
+
+TURN = np.r_[np.zeros(6), 1.0]  # joint 7 at 1 rad/s
+
+
+class Slow:
+    """A policy that takes ``seconds`` per call and commands :data:`TURN`; records when it was called."""
+
+    def __init__(self, seconds):
+        self.seconds, self.calls = seconds, []
+
+    def __call__(self, k, qpos, qvel):
+        self.calls.append(k)
+        time.sleep(self.seconds)
+        return TURN[None]
+
+
+def _run(cube, policy, realtime, steps=12):
+    plant = Plant(cube)
+    plant.reset(cube.initial_qpos())
+    task, _ = presets.build(cube, "z+90", preset="sliding")
+    return loop.run(cube, [plant], policy, loop.stack([task]), steps, until_done=False, realtime=realtime), plant
+
+
+def test_a_plan_slower_than_the_period_holds_the_previous_command_until_it_is_done(cube):
+    slow = Slow(0.05)  # 2.5 periods of 20 ms
+    r, plant = _run(cube, slow, realtime=True)
+    gaps = np.diff(slow.calls)
+    assert len(slow.calls) >= 2 and np.all(gaps >= 3), slow.calls  # the next plan starts once this one is done
+    assert r.late == len(slow.calls)
+    j0 = cube.initial_qpos()[6]
+    moved = plant.qpos[6] - j0
+    assert moved > 0.1  # the command took effect once its plan was done
+
+    waiting, plant_w = _run(cube, Slow(0.05), realtime=False)
+    assert waiting.late == 0
+    assert plant_w.qpos[6] - j0 > moved + 0.04  # a waiting plant turns from the first step, 50 ms (0.05 rad) sooner
+
+
+def test_a_fast_policy_in_realtime_plans_every_period(cube):
+    fast = Slow(0.0)
+    r, _ = _run(cube, fast, realtime=True)
+    assert fast.calls == list(range(12)) and r.late == 0
+
+
+def test_realtime_runs_one_plant_at_a_time(cube):
+    task, _ = presets.build(cube, "z+90", preset="sliding")
+    with pytest.raises(ValueError, match="one plant at a time"):
+        loop.run(cube, [Plant(cube), Plant(cube)], Slow(0.0), loop.stack([task, task]), 2, realtime=True)
+
+
+def test_a_realtime_sweep_plans_each_trial_alone_and_counts_late_plans(cube):
+    from cfjax import sweep
+
+    out = sweep.run("sliding", ["cube"], ["z+90"], trials=2, steps=30, backend="mujoco", preset="sliding",
+                    realtime=True, progress=False)
+    outs = out["rows"][0]["outcomes"]
+    assert out["realtime"] and [o["seed"] for o in outs] == [0, 1]
+    assert all(0 <= o["late"] <= 30 for o in outs)
