@@ -29,7 +29,6 @@ import dataclasses
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from cfjax import checks, model, presets, robot
@@ -110,7 +109,6 @@ class Controller:
         self.observer = Observer(scene, self.mpc.params, self.mpc.body, predictor, gain, velocity_gain, tuple(jump))
         self.limit = np.asarray(self.mpc.limit)
         self._query = MujocoContacts(scene)
-        self._tray = jax.jit(robot.tray_kinematics(*scene.mount))
         self.renormalised = 0
         self._warm_up(target, seed)
 
@@ -186,7 +184,8 @@ class Controller:
         age = t - self.observer.pose_t
         contacts = self._query(np.asarray(x.qpos()))
         u, ps, info = self.mpc.plan(self._plan_state, x, contacts, self.task)
-        u, ok, cost = np.asarray(u), bool(info["ok"]), float(info["cost"])
+        u, info = jax.device_get((u, info))  # one transfer
+        ok, cost = bool(info["ok"]), float(info["cost"])
         ms = 1000 * (time.perf_counter() - t0)
         if not ok or not np.all(np.isfinite(u)):
             self.observer.remember(t, x, contacts, np.zeros(7))
@@ -198,9 +197,8 @@ class Controller:
 
     def _off_tray(self, q, p) -> str | None:
         """Why the object at ``p`` (3,) is off the tray at joints ``q``, or None."""
-        T, _, _ = self._tray(jnp.asarray(q))
-        T = np.asarray(T)
-        local = T[:3, :3].T @ (p - T[:3, 3])
+        pos, R = self._query.tray_pose(q)
+        local = R.T @ (p - pos)
         half = self.scene.tray_half
         side = np.abs(local[:2]) - half[:2]
         height = local[2] - half[2]

@@ -76,7 +76,7 @@ class Observer:
             if not new:
                 return None
             self.pose_t = pose[0]
-            return model.State(q_o=jnp.asarray(np.r_[pose[1], pose[2]]), v_o=jnp.zeros(6), q_r=jnp.asarray(q), v_r=jnp.asarray(dq))
+            return model.State(q_o=np.r_[pose[1], pose[2]], v_o=np.zeros(6), q_r=np.asarray(q, float), v_r=np.asarray(dq, float))
         if not new:
             return self._replay(len(self._buf) - 1, self._buf[-1][1], t, q, dq)
         if self._jumped(pose):  # knocked or re-acquired: a new start, not a correction
@@ -96,26 +96,20 @@ class Observer:
         """Whether ``pose`` is further than ``jump`` (m, rad) from the estimate at its capture time."""
         tp, p_m, q_m = pose
         x = min(self._buf, key=lambda e: abs(e[0] - tp))[1]
-        angle = float(quat_angle(jnp.asarray(q_m), x.q_o[3:]))
-        return bool(np.linalg.norm(p_m - np.asarray(x.q_o[:3])) > self.jump[0] or angle > self.jump[1])
+        return bool(_jumped(x.q_o, p_m, q_m, np.asarray(self.jump)))
 
     def _correct(self, x: model.State, pose) -> model.State:
         tp, p_m, q_m = pose
-        e_p = p_m - np.asarray(x.q_o[:3])
-        dq = np.asarray(quat_mul(jnp.asarray(q_m), quat_conj(x.q_o[3:])))
-        e_r = 2 * np.sign(dq[0] or 1.0) * dq[1:]  # world-frame rotation vector (small angles)
-        quat = quat_mul(axis_angle(e_r + 1e-12, self.gain * np.linalg.norm(e_r)), x.q_o[3:])
-        R = np.asarray(quat_to_mat(quat))
-        dv = self.velocity_gain * np.r_[e_p, R.T @ e_r] / max(tp - self.pose_t, self.period)
-        return x.replace(q_o=jnp.concatenate([x.q_o[:3] + self.gain * e_p, quat / jnp.linalg.norm(quat)]), v_o=x.v_o + dv)
+        dt = max(tp - self.pose_t, self.period)
+        return _host(_correct(x, p_m, q_m, self.gain, self.velocity_gain / dt))
 
     def _predict(self, x: model.State, u, contacts) -> model.State:
         """``x`` one period later under command ``u``."""
         if self.predictor == "cf":
-            return self._cf_step(self.params, self.body, x, jnp.asarray(u), contacts)
-        self._sim.reset(np.asarray(x.qpos()), np.asarray(x.qvel()))
+            return _host(self._cf_step(self.params, self.body, x, jnp.asarray(u), contacts))
+        self._sim.place(np.r_[x.q_r, x.q_o], np.r_[x.v_r, x.v_o])
         self._sim.step(u, self.period)
-        return jax.tree.map(jnp.asarray, self._sim.state())  # JAX's dtypes, so the planner never recompiles
+        return self._sim.state()
 
     def _replay(self, k, x, t, q, dq) -> model.State:
         """Step estimate ``x`` of call ``k`` to time ``t`` with the commands sent since, refreshing
@@ -127,11 +121,36 @@ class Observer:
             for _ in range(_periods(t_next - t_j, self.period)):
                 x = self._predict(x, u_j, c_j)
             if last:
-                x = x.replace(q_r=jnp.asarray(q), v_r=jnp.asarray(dq))
+                x = x.replace(q_r=np.asarray(q, float), v_r=np.asarray(dq, float))
             else:
                 x = x.replace(q_r=self._buf[j + 1][1].q_r, v_r=self._buf[j + 1][1].v_r)
                 self._buf[j + 1] = (t_next, x, *self._buf[j + 1][2:])
         return x
+
+
+def _host(x: model.State) -> model.State:
+    """``x`` as float64 NumPy arrays: every estimate has the same types, so the planner it is
+    given compiles once, and the MuJoCo predictor steps it without a transfer per call."""
+    return jax.tree.map(lambda a: np.asarray(a, float), x)
+
+
+@jax.jit
+def _jumped(q_o, p_m, q_m, jump):
+    """Whether the pose (``p_m`` (3,), ``q_m`` (4,)) is further than ``jump`` (m, rad) from ``q_o`` (7,)."""
+    return (jnp.linalg.norm(p_m - q_o[:3]) > jump[0]) | (quat_angle(q_m, q_o[3:]) > jump[1])
+
+
+@jax.jit
+def _correct(x: model.State, p_m, q_m, gain, rate):
+    """``x`` corrected toward the pose (``p_m``, ``q_m``): position and orientation by ``gain`` of
+    the difference, the velocity by ``rate`` (1/s) times it."""
+    e_p = p_m - x.q_o[:3]
+    dq = quat_mul(q_m, quat_conj(x.q_o[3:]))
+    e_r = 2 * jnp.where(dq[0] < 0, -1.0, 1.0) * dq[1:]  # world-frame rotation vector (small angles)
+    quat = quat_mul(axis_angle(e_r + 1e-12, gain * jnp.linalg.norm(e_r)), x.q_o[3:])
+    quat = quat / jnp.linalg.norm(quat)
+    dv = rate * jnp.concatenate([e_p, quat_to_mat(quat).T @ e_r])
+    return x.replace(q_o=jnp.concatenate([x.q_o[:3] + gain * e_p, quat]), v_o=x.v_o + dv)
 
 
 def _periods(dt, period) -> int:

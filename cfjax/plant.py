@@ -46,6 +46,12 @@ class Plant:
         self.data.qvel[:] = 0.0 if qvel is None else qvel
         mujoco.mj_forward(self.model, self.data)
 
+    def place(self, qpos, qvel):
+        """Set the state without resetting the simulation (a reset costs as much as ~7 control
+        periods of stepping here); the next :meth:`step` starts from it, with the solver's warm
+        start of the last. For predictors."""
+        self.data.qpos[:], self.data.qvel[:] = qpos, qvel
+
     def step(self, u, h: float | None = None):
         """Command joint velocities ``u`` (7,) (clipped to the FR3's limits) for ``h`` seconds
         (default: the scene's control period)."""

@@ -33,6 +33,13 @@ class MujocoContacts:
         self._assemble = jax.jit(lambda f: assemble(f, verts, half, n_contacts, mu, n_d))
         self._jacp, self._jacr = np.zeros((3, scene.plant.nv)), np.zeros((3, scene.plant.nv))
 
+    def tray_pose(self, q):
+        """The tray's position (3,) and rotation matrix (3, 3) at joints ``q`` (7,)."""
+        m, d, s = self.scene.plant, self.data, self.scene
+        d.qpos[:7] = q
+        mujoco.mj_kinematics(m, d)
+        return d.xpos[s.tray_body].copy(), d.xmat[s.tray_body].reshape(3, 3).copy()
+
     def __call__(self, qpos) -> Contacts:
         m, d, s = self.scene.plant, self.data, self.scene
         qpos = np.asarray(qpos, dtype=float)
@@ -48,12 +55,16 @@ class MujocoContacts:
         K = self.MAX_DETECTED
         dist, normal, pos = np.ones(K), np.tile([0.0, 0.0, 1.0], (K, 1)), np.zeros((K, 3))
         on_tray, ok = np.zeros(K, bool), np.zeros(K, bool)
-        found = [c for c in d.contact[: d.ncon] if s.object_geom in (c.geom1, c.geom2) and c.dist <= 0]
-        for k, c in enumerate(sorted(found, key=lambda c: c.dist)[:K]):
-            sign = 1.0 if c.geom2 == s.object_geom else -1.0  # MuJoCo's normal: geom1 → geom2
-            env = c.geom1 if sign > 0 else c.geom2
-            dist[k], normal[k], pos[k] = c.dist, sign * c.frame[:3], c.pos + 0.5 * MARGIN * tray_R[:, 2]
-            on_tray[k], ok[k] = m.geom_bodyid[env] == s.tray_body, True
+        c = d.contact  # MuJoCo's contact arrays, ncon rows
+        geom, c_dist = c.geom[: d.ncon], c.dist[: d.ncon]
+        mine = np.flatnonzero((geom == s.object_geom).any(axis=1) & (c_dist <= 0))
+        mine = mine[np.argsort(c_dist[mine], kind="stable")][:K]
+        n = len(mine)
+        sign = np.where(geom[mine, 1] == s.object_geom, 1.0, -1.0)  # MuJoCo's normal: geom1 → geom2
+        env = np.where(sign > 0, geom[mine, 0], geom[mine, 1])
+        dist[:n], normal[:n] = c_dist[mine], sign[:, None] * c.frame[mine, :3]
+        pos[:n] = c.pos[mine] + 0.5 * MARGIN * tray_R[:, 2]
+        on_tray[:n], ok[:n] = m.geom_bodyid[env] == s.tray_body, True
         f = Frames(obj_pos, obj_R, tray_pos, tray_R, self._jacp[:, :7].copy(), self._jacr[:, :7].copy(),
                    dist, normal, pos, on_tray, ok)
         return self._assemble(f)
