@@ -88,6 +88,19 @@ class MPC:
 
         return jax.jit(predict)
 
+    def problem(self, state: model.State, contacts: Contacts, task: Task) -> Problem:
+        """The optimizer's problem at ``state`` (pure): the horizon's cost toward the end of the
+        route's current move, exact and smooth, the command bound and the sampling basis."""
+        limit = jnp.asarray(self.limit)  # made here: under a trace, one made outside would be kept as a leaked tracer
+        task = task.toward(state.q_o[3:])  # the end of the route's current move
+        requery = None if self.requery is None else self.requery(state.qpos())
+        opts = {"update_phi": self.update_phi, "requery": requery}
+        smooth = self.params.replace(smoothing=GRADIENT_SMOOTHING)
+        cost = functools.partial(horizon_cost, self.params, self.body, task, state, contacts, **opts)
+        smooth_cost = functools.partial(horizon_cost, smooth, self.body, task, state, contacts, **opts)
+        basis = None if self.noise_basis is None else self.noise_basis(state)
+        return Problem(cost, smooth_cost, limit, basis)
+
     @functools.cached_property
     def plan_fn(self):
         """``plan_fn(opt_state, state, contacts, task) -> (u, opt_state, info)``, pure.
@@ -95,18 +108,10 @@ class MPC:
         ``u`` (7,) is the first command (zero if the optimizer failed), within ``limit`` as the
         optimizers keep every plan; ``info`` holds the plan's predicted cost and ``ok``.
         """
-        smooth = self.params.replace(smoothing=GRADIENT_SMOOTHING)
 
         def plan(ps, state: model.State, contacts: Contacts, task: Task):
-            limit = jnp.asarray(self.limit)  # made here: under a trace, one made outside would be kept as a leaked tracer
-            task = task.toward(state.q_o[3:])  # the end of the route's current move
-            requery = None if self.requery is None else self.requery(state.qpos())
-            opts = {"update_phi": self.update_phi, "requery": requery}
-            cost = functools.partial(horizon_cost, self.params, self.body, task, state, contacts, **opts)
-            smooth_cost = functools.partial(horizon_cost, smooth, self.body, task, state, contacts, **opts)
             warm = jnp.concatenate([ps.plan[1:], ps.plan[-1:]])  # shift the last solution by one step
-            basis = None if self.noise_basis is None else self.noise_basis(state)
-            ps, c = self.optimizer.update(ps.with_plan(warm), Problem(cost, smooth_cost, limit, basis))
+            ps, c = self.optimizer.update(ps.with_plan(warm), self.problem(state, contacts, task))
             ok = jnp.isfinite(c) & jnp.all(jnp.isfinite(ps.plan))
             ps = ps.with_plan(jnp.where(ok, ps.plan, 0.0))
             return ps.plan[0], ps, {"cost": c, "ok": ok}
