@@ -24,6 +24,8 @@ from cfjax import checks
 from cfjax._pytree import pytree_dataclass
 
 OPTIMIZERS = ("mppi", "gradient", "hybrid")
+#: The hybrid's gradient steps after sampling.
+REFINER_STEPS = 3
 #: Per-joint sampling std (rad/s): small on the arm's joints, large on joint 7, which turns the
 #: tray in its plane (the sliding and twisting motions).
 NOISE = (0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.6)
@@ -169,7 +171,7 @@ def gradient(n_steps: int = 10, optimizer: optax.GradientTransformation | None =
 def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None) -> Optimizer:
     """Sampling, then gradient refinement; keeps the refined plan only where it lowers the exact cost."""
     sampler = sampler or mppi()
-    refiner = refiner or gradient(n_steps=3)
+    refiner = refiner or gradient(n_steps=REFINER_STEPS)
 
     def init(key, horizon):
         return HybridState(sampler.init(key, horizon), refiner.init(key, horizon))

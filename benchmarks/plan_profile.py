@@ -1,0 +1,77 @@
+"""Where a reorienting plan's time goes, stage by stage, and what its sampling budget costs.
+
+    python benchmarks/plan_profile.py [--calls 30] [--budgets 256x2,128x2,128x1,64x2] [--json PATH]
+
+The default planner (``reorient``: hybrid, H = 20, the tray's face contacts re-queried at every
+predicted state, tray-space sampling) plans the cube's x+90 flip from rest. Each stage is jitted
+and timed alone on the same problem (``MPC.problem``): the face-contact query of one state, one
+rollout's cost, one gradient of the smooth cost, one batch of the sampler's rollouts, the sampler
+(MPPI) and the refiner (gradient steps) alone, and the whole plan. Then the whole plan with other
+sampling budgets (samples × iterations). Medians with [p10, p90] over ``--calls`` calls after
+warm-up, in ms, side by side in one run.
+"""
+
+import argparse
+
+import common
+import jax
+import jax.numpy as jnp
+
+from cfjax import optimizers, presets, report
+from cfjax.scene import build_scene
+
+TARGET = "x+90"
+
+
+def stages(mpc, planner, task, x, contacts, calls) -> dict:
+    """ms per call of each stage of ``mpc``'s plan (made from ``planner``, a
+    ``cfjax.presets.PlannerPreset``, with the hybrid optimizer) from ``x`` (see the module docstring)."""
+    ps = mpc.init(jax.random.PRNGKey(0))  # the hybrid's: the sampler's state and the refiner's
+    problem = lambda: mpc.problem(x, contacts, task)
+    pl = planner
+    sampler = optimizers.mppi(pl.n_samples, pl.n_iters, pl.noise, pl.temperature, pl.knots)
+    refiner = optimizers.gradient(n_steps=optimizers.REFINER_STEPS)
+    plans = jnp.zeros((pl.n_samples, mpc.horizon, 7))
+    fns = {
+        "face contacts of one state": lambda: mpc.requery(x.qpos())(x.qpos()),
+        "one rollout's cost": lambda: problem().cost(ps.plan),
+        "one gradient of the smooth cost": lambda: jax.grad(problem().smooth_cost)(ps.plan),
+        f"{pl.n_samples} rollouts' costs (one sampling iteration)": lambda: jax.vmap(problem().cost)(plans),
+        "the sampler (MPPI) alone": lambda: sampler.update(ps.sampler, problem()),
+        "the refiner (gradient steps) alone": lambda: refiner.update(ps.refiner, problem()),
+        "the whole plan": lambda: mpc.plan_fn(ps, x, contacts, task),
+    }
+    return {name: common.timed(jax.jit(f), repeat=calls)[1] for name, f in fns.items()}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--calls", type=int, default=30)
+    ap.add_argument("--budgets", default="256x2,128x2,128x1,64x2", help="samples x iterations of the sampler")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+    info = common.header()
+    scene = build_scene("cube")
+    _, x, contacts = common.resting(scene)
+    preset = presets.get("reorient", scene)
+    task = preset.task(scene, TARGET)
+    mpc = preset.mpc(scene)
+    parts = stages(mpc, preset.planner, task, x, contacts, args.calls)
+    budgets = {}
+    for b in args.budgets.split(","):
+        samples, iters = (int(v) for v in b.split("x"))
+        m = preset.mpc(scene, n_samples=samples, n_iters=iters)
+        ps = m.init(jax.random.PRNGKey(0))
+        budgets[b] = common.timed(m.plan, ps, x, contacts, task, repeat=args.calls)[1]
+    out = {"machine": info, "target": TARGET, "planner": vars(preset.planner), "stages_ms": parts, "budgets_ms": budgets}
+    if args.json:
+        report.write_json(args.json, out)
+
+    fmt = lambda s: f"{s['median']:.2f} [{s['p10']:.2f}, {s['p90']:.2f}]"
+    print(f"reorient planner, cube, {TARGET} from rest: H = {mpc.horizon}")
+    print(report.table(["stage", "ms: median [p10, p90]"], [(k, fmt(v)) for k, v in parts.items()]))
+    print(report.table(["samples x iterations", "whole plan ms"], [(k, fmt(v)) for k, v in budgets.items()]))
+
+
+if __name__ == "__main__":
+    main()
