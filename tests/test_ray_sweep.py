@@ -86,6 +86,17 @@ def test_a_worker_killed_mid_shard_is_retried_and_nothing_is_lost_or_counted_twi
     assert trials(out) == in_process
 
 
+def test_a_shard_that_fails_on_its_worker_is_reported_beside_the_others_results(tmp_path, box_stl):
+    pytest.importorskip("ray")
+    mesh = box_stl(tmp_path / "brick.stl", (0.06, 0.05, 0.04))
+    sw, _ = sweep.prepare(**(SMALL | {"objects": ["cube", (str(mesh), 0.1)], "trials": 1, "steps": 10}))
+    mesh.unlink()  # as on a node without the mesh
+    out = ray_sweep.run(sw, SHARD, tmp_path / "shards", num_cpus=2, progress=False)
+    assert [f["object"] for f in out["failed_shards"]] == [str(mesh)]
+    assert "does not exist" in out["failed_shards"][0]["error"]
+    assert [r["object"] for r in out["rows"]] == ["cube"]
+
+
 def test_a_failed_shard_is_reported_and_the_others_are_kept():
     sw, _ = sweep.prepare(**SMALL)
     batches = sw.batches(SHARD)
