@@ -130,8 +130,10 @@ REORIENT_WEIGHTS = Weights(6.0, 4.0, 5.0, 0.0, 1e-4, 5e-3)
 #: and yaw rates (rad/s, x y z), then each joint (rad/s).
 REORIENT_NOISE = (0.2, 0.2, 0.2, 2.0, 2.0, 0.6) + (0.05,) * 7
 #: Reorienting plans over 20 steps (0.4 s: a flip's launch and landing), re-queries the tray's face
-#: contacts along the horizon and samples smooth (5 knots) tray motions.
-REORIENT_PLANNER = PlannerPreset(horizon=20, horizon_contacts="face", sampling="tray", noise=REORIENT_NOISE, knots=5)
+#: contacts along the horizon and samples smooth (5 knots) tray motions: one iteration of 96
+#: samples, as successful on the cube's flips as 2 × 256 and 4× faster (``benchmarks/budget.py``).
+REORIENT_PLANNER = PlannerPreset(horizon=20, horizon_contacts="face", sampling="tray", noise=REORIENT_NOISE, knots=5,
+                                 n_samples=96, n_iters=1)
 
 #: The length (m) the reorienting planner was tuned at: the cube's pendulum length, from the edge
 #: it tips over to its centre of mass (its side over √2).
