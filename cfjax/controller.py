@@ -131,7 +131,7 @@ class Controller:
         x = self.estimate
         if x is None:
             return None
-        return self.mpc.predict(x, self._query(np.asarray(x.qpos())), self._plan_state.plan)
+        return self.mpc.predict(x, self._query(np.r_[x.q_r, x.q_o]), self._plan_state.plan)
 
     @property
     def estimate(self) -> model.State | None:
@@ -182,7 +182,7 @@ class Controller:
         if x is None:
             return Command(np.zeros(7), False, "no object pose yet")
         age = t - self.observer.pose_t
-        contacts = self._query(np.asarray(x.qpos()))
+        contacts = self._query(np.r_[x.q_r, x.q_o])  # the estimate is on the host (NumPy)
         u, ps, info = self.mpc.plan(self._plan_state, x, contacts, self.task)
         u, info = jax.device_get((u, info))  # one transfer
         ok, cost = bool(info["ok"]), float(info["cost"])
