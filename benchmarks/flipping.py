@@ -75,7 +75,7 @@ class Logged:
     def __call__(self, k, qpos, qvel):
         u = self.policy(k, qpos, qvel)
         x, c = self.plant.state(), self.policy.query(qpos[0])
-        pred = self.predict(x, c, self.policy.state.plan[0])
+        pred = self.predict(x, c, self.policy.plans[0])
         d, s = self.plant.data, self.scene
         R = d.xmat[s.tray_body].reshape(3, 3)
         n_con = sum(s.object_body in (s.plant.geom_bodyid[c.geom1], s.plant.geom_bodyid[c.geom2]) for c in d.contact[: d.ncon])

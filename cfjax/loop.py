@@ -127,21 +127,32 @@ def run(scene: Scene, plants: list[Plant], policy, tasks: Task, steps: int, hook
 
 class MPCPolicy:
     """The MPC as a policy for a batch of trials: a MuJoCo contact query per plant, then one
-    vmapped plan call for all. ``tasks``: a batched Task; ``seeds``: the sampler's, one per trial."""
+    vmapped plan call for all, or the plan itself for one trial (on a CPU a vmap of one plans
+    ~1.5× slower). ``tasks``: a batched Task; ``seeds``: the sampler's, one per trial."""
 
     def __init__(self, scene: Scene, mpc: MPC, tasks: Task, seeds):
         self.query = MujocoContacts(scene)
-        self.plan = mpc.batched_plan  # compiled once per MPC, not per trial
-        self.state = jax.vmap(mpc.init)(jnp.stack([jax.random.PRNGKey(s) for s in seeds]))
-        self.tasks = tasks
-        self.info = None  # the last plans' {"cost", "ok"}
+        self.one = len(seeds) == 1
+        keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
+        if self.one:  # both compiled once per MPC, not per trial
+            self.plan, self.state, self.tasks = mpc.plan, mpc.init(keys[0]), jax.tree.map(lambda a: a[0], tasks)
+        else:
+            self.plan, self.state, self.tasks = mpc.batched_plan, jax.vmap(mpc.init)(keys), tasks
+
+    @property
+    def plans(self):
+        """(n, H, 7) each trial's last plan (rad/s)."""
+        return self.state.plan[None] if self.one else self.state.plan
 
     def _plan(self, qpos, qvel):
+        if self.one:
+            u, state, info = self.plan(self.state, model.State.from_mujoco(qpos[0], qvel[0]), self.query(qpos[0]), self.tasks)
+            return u[None], state, info
         x = model.State.from_mujoco(jnp.asarray(qpos), jnp.asarray(qvel))
         return self.plan(self.state, x, stack([self.query(q) for q in qpos]), self.tasks)
 
     def __call__(self, k, qpos, qvel):
-        u, self.state, self.info = self._plan(qpos, qvel)
+        u, self.state, _ = self._plan(qpos, qvel)
         return u
 
     def warm_up(self, qpos, qvel):
