@@ -54,7 +54,8 @@ def _parser():
                          formatter_class=_HelpFormatter)
     run.add_argument("--object", default="cube", help="cube | duck | teapot | PATH.stl (with --mass)")
     run.add_argument("--mass", type=float, default=None, help="object mass (kg); required for a mesh path")
-    run.add_argument("--target", default="z+90", help="z+90 | z-90 | z180 | x+90 | ... | w,x,y,z: any resting orientation")
+    run.add_argument("--target", default="z+90", help="z+90 | z-90 | z180 | x+90 | ... | w,x,y,z: any resting orientation "
+                                                         "(one that starts with '-' as --target=-0.5,...)")
     run.add_argument("--preset", default=presets.DEFAULT_PRESET,
                      help="reorient (any target) | sliding (faster, turns about the vertical only)")
     run.add_argument("--trials", type=int, default=1)
@@ -74,7 +75,8 @@ def _parser():
     sw.add_argument("--objects", default=None,
                     help="comma-separated cube | duck | teapot | PATH.stl:KG (default: cube,duck,teapot; flipping: cube)")
     sw.add_argument("--targets", default=None,
-                    help="comma-separated names; with quaternions, ';'-separated (z+90;0.7071,0.7071,0,0); or "
+                    help="comma-separated names; with quaternions, ';'-separated (z+90;0.7071,0.7071,0,0; "
+                         "--targets=-0.5,... when the first starts with '-'); or "
                          "'resting': every resting pose x 4 yaws (default: the task's targets)")
     sw.add_argument("--trials", type=int, default=20, help="trials per row (seeds S..S+N-1)")
     sw.add_argument("--seed", type=int, default=0, help="seed S of each row's first trial")
