@@ -15,9 +15,8 @@ the next call starts at the first control period after that. A call longer than 
 ``late``: the control rate drops while it lasts.
 """
 
-import math
-
 import dataclasses
+import math
 import time
 
 import jax
