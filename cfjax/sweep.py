@@ -364,9 +364,12 @@ def execute(sweep: Sweep, batches: list[Batch], scenes=None, progress=True, conc
     shown = _Progress(sum(map(runs, batches)) * st.steps,
                       f"{sum(len(b.jobs) for b in batches)} trials, {len(batches)} batches", progress)
 
+    rows = dict.fromkeys((b.object_name, t) for b in batches for _, t, _ in b.jobs)
+    task_of = {(o, t): group[o].task(scenes[o], t) for o, t in rows}  # one route search per row, not per trial
+
     def inputs(b: Batch):
         o = b.object_name
-        return scenes[o], mpcs[o], [group[o].task(scenes[o], t) for _, t, _ in b.jobs], [s for _, _, s in b.jobs]
+        return scenes[o], mpcs[o], [task_of[o, t] for _, t, _ in b.jobs], [s for _, _, s in b.jobs]
 
     def build(b):
         t0 = time.perf_counter()
