@@ -33,6 +33,8 @@ SCALINGS = ("rowsum", "diagonal", "literal")
 NV = 13
 #: φ̃ of a padding row (m): far enough that it never acts.
 PAD_DIST = 1.0
+#: The contact stiffness κ of the default ``"rowsum"`` scaling: about dead-beat.
+KAPPA = 2.0
 
 
 @pytree_dataclass
@@ -80,15 +82,16 @@ class Params:
 
     h: float
     K_v: tuple
-    kappa: float = 2.0
+    kappa: float = KAPPA
     damping: float = 0.0
     smoothing: float | None = static(None)
     scaling: str = static("rowsum")
 
     @staticmethod
     def of(scene, **kw) -> "Params":
-        """The parameters for ``scene``: its control period and its arm's gains; ``kw`` override."""
-        return Params(**({"h": scene.period, "K_v": tuple(scene.kv)} | kw))
+        """The parameters for ``scene``: its control period, its arm's gains and its contact
+        stiffness; ``kw`` override."""
+        return Params(**({"h": scene.period, "K_v": tuple(scene.kv), "kappa": scene.kappa} | kw))
 
 
 @pytree_dataclass
@@ -209,18 +212,25 @@ def contact_gains(params: Params, J, Qd):
 
 def step(params: Params, body: Body, state: State, u, contacts: Contacts) -> State:
     """One step of length h: the state after commanding joint velocities ``u`` (7,)."""
+    return step_with_torque(params, body, state, u, contacts)[0]
+
+
+def step_with_torque(params: Params, body: Body, state: State, u, contacts: Contacts):
+    """:func:`step`, and the contacts' mean torque on the arm's joints over the step (7,) (N m:
+    J̃_rᵀ β / h, what the FR3 reports as its external torques)."""
     Qd = q_diag(params, body)
     K, D = contact_gains(params, contacts.J, Qd)
-    return _step(params, body, Qd, K, D, state, u, contacts.J, contacts.phi)
+    x, beta = _step(params, body, Qd, K, D, state, u, contacts.J, contacts.phi)
+    return x, contacts.J[:, 6:].T @ beta / params.h
 
 
 def _step(params, body, Qd, K, D, state, u, J, phi):
     h = params.h
     b = jnp.concatenate([body.tau(state.v_o) + body.M() * state.v_o / h, Qd[6:] * h * u])
-    v, _ = _resolve(lambda x: x / Qd, b, J, phi, h, K, D, params.smoothing)
+    v, beta = _resolve(lambda x: x / Qd, b, J, phi, h, K, D, params.smoothing)
     v_o, v_r = v[:6], v[6:]
     q_o = jnp.concatenate([state.q_o[:3] + h * v_o[:3], quat_integrate(state.q_o[3:], v_o[3:], h)])
-    return State(q_o=q_o, v_o=v_o, q_r=state.q_r + h * v_r, v_r=v_r)
+    return State(q_o=q_o, v_o=v_o, q_r=state.q_r + h * v_r, v_r=v_r), beta
 
 
 def rollout(params: Params, body: Body, state: State, us, contacts: Contacts, update_phi: bool = False,
@@ -239,16 +249,16 @@ def rollout(params: Params, body: Body, state: State, us, contacts: Contacts, up
         def f(s, u):
             c = requery(s.qpos())
             K, D = contact_gains(params, c.J, Qd)
-            s2 = _step(params, body, Qd, K, D, s, u, c.J, c.phi)
+            s2 = _step(params, body, Qd, K, D, s, u, c.J, c.phi)[0]
             return s2, s2
 
-        first = _step(params, body, Qd, K, D, state, us[0], contacts.J, contacts.phi)
+        first = _step(params, body, Qd, K, D, state, us[0], contacts.J, contacts.phi)[0]
         _, rest = jax.lax.scan(f, first, us[1:])
         return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
 
     def f(carry, u):
         s, phi = carry
-        s2 = _step(params, body, Qd, K, D, s, u, contacts.J, phi)
+        s2 = _step(params, body, Qd, K, D, s, u, contacts.J, phi)[0]
         if update_phi:
             v = jnp.concatenate([s2.v_o, s2.v_r])
             phi = phi + jnp.repeat(params.h * (contacts.normal @ v), contacts.n_d)

@@ -40,7 +40,7 @@ class Observer:
         self.params, self.body, self.period = params, body, scene.period
         self.gain, self.velocity_gain, self.jump = gain, velocity_gain, jump
         self._cf_step = jax.jit(model.step)
-        self._sim = Plant(scene)
+        self._sim = Plant(scene, torques=False)
         self.reset()
 
     def reset(self):

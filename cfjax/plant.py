@@ -32,12 +32,17 @@ mujoco.set_mju_user_warning(_warn)
 
 
 class Plant:
-    """A MuJoCo simulation of ``scene``, stepped one control period at a time."""
+    """A MuJoCo simulation of ``scene``, stepped one control period at a time; with ``torques`` it
+    keeps the arm's external torques of each step (:attr:`external_torque`), as a robot logs them."""
 
-    def __init__(self, scene: Scene):
+    def __init__(self, scene: Scene, torques: bool = True):
         self.scene = scene
         self.model = scene.plant
         self.data = mujoco.MjData(self.model)
+        self.torques = torques
+        #: (7,) the contacts' torque on the arm's joints, averaged over the last :meth:`step` (N m):
+        #: what the FR3 reports as its external torques (kept only with ``torques``).
+        self.external_torque = np.zeros(7)
 
     def reset(self, qpos, qvel=None):
         """Set the state: ``qpos`` (14,), ``qvel`` (13,) in MuJoCo order (arm first)."""
@@ -57,8 +62,15 @@ class Plant:
         (default: the scene's control period)."""
         h = self.scene.period if h is None else h
         self.data.ctrl[:] = np.clip(u, -robot.DQ_MAX, robot.DQ_MAX)
-        for _ in range(max(1, round(h / self.model.opt.timestep))):
+        n = max(1, round(h / self.model.opt.timestep))
+        if not self.torques:  # one call: a predictor's step, ~0.05 ms cheaper a period
+            mujoco.mj_step(self.model, self.data, nstep=n)
+            return
+        tau = np.zeros(7)
+        for _ in range(n):
             self.substep()
+            tau += self.data.qfrc_constraint[:7]
+        self.external_torque = tau / n
 
     def substep(self):
         """One step of MuJoCo's own timestep under the current command."""

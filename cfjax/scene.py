@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 
 from cfjax import robot
+from cfjax.model import KAPPA
 from cfjax.checks import InvalidInput, positive
 from cfjax.rotations import axis_angle, quat_mul
 
@@ -119,7 +120,9 @@ class Scene:
       mount: ((4, 4) the arm's base in the world, (4, 4) the tray in the flange's frame), for
         ``cfjax.robot.tray_kinematics``.
       friction: μ of every surface. kv: (7,) the arm's velocity gains (N m s/rad).
-      period: the control period (s).
+      period: the control period (s). kappa: the CF model's contact stiffness κ.
+      com: (3,) where the body frame (the centre of mass the model uses) is in the mesh's frame,
+        the frame poses are given in (m); nonzero after ``cfjax.identify.apply``.
     """
 
     obj: ObjectSpec
@@ -136,6 +139,8 @@ class Scene:
     friction: float = FRICTION
     kv: np.ndarray = dataclasses.field(default_factory=lambda: robot.KV.copy())
     period: float = PERIOD
+    kappa: float = KAPPA
+    com: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
 
     @property
     def object_body(self) -> int:
