@@ -63,46 +63,55 @@ class Camera:
         return ready[-1]
 
 
-def mismatched(scene: Scene, friction=1.0, mass=1.0, inertia=1.0) -> Scene:
+def mismatched(scene: Scene, friction=1.0, mass=1.0, inertia=1.0, com=(0.0, 0.0, 0.0)) -> Scene:
     """A copy of ``scene`` whose plant has the object–tray friction, the object's mass and its
-    inertia scaled (the controller keeps the nominal model). MuJoCo takes the larger of two
-    geoms' friction for their contact, so both the object's and the tray's are scaled."""
+    inertia scaled, and its centre of mass moved by ``com`` (3,) (m, in the body frame, which stays
+    the mesh's); the controller keeps the nominal model. MuJoCo takes the larger of two geoms'
+    friction for their contact, so both the object's and the tray's are scaled."""
     m = copy.deepcopy(scene.plant)
     g, b = scene.object_geom, scene.object_body
     m.geom_friction[[g, m.geom("tray").id], 0] *= friction
     m.body_mass[b] *= mass
     m.body_inertia[b] *= inertia
+    m.body_ipos[b] += np.asarray(com, float)
     return dataclasses.replace(scene, plant=m)
 
 
 class BehindCamera:
     """The controller as a :func:`cfjax.loop.run` policy (one plant): at step k (time k times the
     period) it sees the plant's joint readings and the camera's latest pose. ``refused`` counts
-    its zero commands, ``plan_ms`` the planning times of the others."""
+    its zero commands, ``plan_ms`` the planning times of the others. A ``recorder``
+    (:class:`cfjax.logs.Recorder`) gets each observation and command."""
 
-    def __init__(self, controller: Controller, camera: Camera, start: int = 0):
-        self.controller, self.camera, self.start = controller, camera, start
+    def __init__(self, controller: Controller, camera: Camera, start: int = 0, recorder=None):
+        self.controller, self.camera, self.start, self.recorder = controller, camera, start, recorder
         self.refused, self.plan_ms = 0, []
 
     def __call__(self, k, qpos, qvel):
         t = (self.start + k) * self.controller.period
         self.camera.capture(t, qpos[0, 7:10], qpos[0, 10:14])
-        cmd = self.controller(Observation(t=t, q=qpos[0, :7], dq=qvel[0, :7], pose=self.camera.latest(t)))
+        obs = Observation(t=t, q=qpos[0, :7], dq=qvel[0, :7], pose=self.camera.latest(t))
+        cmd = self.controller(obs)
+        if self.recorder is not None:
+            self.recorder.add(obs, cmd.u)
         self.refused += not cmd.ok
         if cmd.ok:
             self.plan_ms.append(cmd.plan_ms)
         return cmd.u[None]
 
 
-def run_trial(scene: Scene, controller: Controller, camera: Camera, target, seed=0, steps=500, plant_scene=None) -> dict:
+def run_trial(scene: Scene, controller: Controller, camera: Camera, target, seed=0, steps=500, plant_scene=None,
+              recorder=None) -> dict:
     """One trial of the paper's protocol with the controller behind ``camera``; the success
-    bookkeeping sees the true state. ``plant_scene`` (default ``scene``) may differ from the model."""
+    bookkeeping sees the true state. ``plant_scene`` (default ``scene``) may differ from the model.
+    A ``recorder`` (:class:`cfjax.logs.Recorder`) logs the trial with the plant's external torques."""
     plant = Plant(plant_scene or scene)
     plant.reset(scene.start_qpos(seed))
     controller.reset(target, seed)
     camera.reset(seed)
-    policy = BehindCamera(controller, camera)
-    r = loop.run(scene, [plant], policy, loop.stack([controller.task]), steps)
+    policy = BehindCamera(controller, camera, recorder=recorder)
+    hooks = () if recorder is None else (lambda plants: recorder.add_torque(plants[0].external_torque),)
+    r = loop.run(scene, [plant], policy, loop.stack([controller.task]), steps, hooks)
     return r.outcomes[0] | {"plan_ms": policy.plan_ms, "zero_commands": policy.refused}
 
 
