@@ -1,7 +1,7 @@
 """The command line: ``cfjax run`` runs closed-loop trials one after another; ``cfjax sweep`` runs
 a whole protocol as batches (MJX plants, or MuJoCo plants with a vmapped planner); ``cfjax
 replay`` runs one trial of a sweep again; ``cfjax poses`` lists an object's resting poses; ``cfjax
-view`` shows the controller live in MuJoCo's viewer.
+view`` shows the controller live in MuJoCo's viewer; ``cfjax identify`` fits the model to logged motion.
 
     cfjax run                                   # cube, z+90, one trial
     cfjax run --target x180 --trials 5 --json out.json --plot cost.png
@@ -33,6 +33,11 @@ EXAMPLES_VIEW = """keys: K knock, N next target, R reset, Space pause, G ghost, 
 examples:
   cfjax view --object duck
   xvfb-run -s "-screen 0 1280x720x24" cfjax view --steps 200 --screenshot view.png"""
+EXAMPLES_IDENTIFY = """examples:
+  cfjax identify run1.npz run2.npz --out fitted.json          the cube's friction, mass, inertia, centre of mass, kappa
+  cfjax identify log.npz --object my.stl --mass 0.15 --parameters friction,inertia
+logs: .npz files with t, q, dq, u, pose_t, pose and optionally tau_ext (see cfjax.logs); use the fit with
+Controller(scene, target, fitted="fitted.json")"""
 EXAMPLES_REPLAY = """examples:
   cfjax replay sweep.json --video failed.gif                  the first failed trial, rendered
   cfjax replay sweep.json --row flipping/cube/x180 --seed 7"""
@@ -44,7 +49,7 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescrip
 
 def _parser():
     import cfjax
-    from cfjax import presets, ray_sweep
+    from cfjax import identify, presets, ray_sweep
     from cfjax.optimizers import OPTIMIZERS
 
     ap = argparse.ArgumentParser(prog="cfjax", description="Contact-implicit MPC with the dynamic CF model.")
@@ -116,6 +121,16 @@ def _parser():
     vw.add_argument("--preset", default=presets.DEFAULT_PRESET, help=" | ".join(presets.PRESETS))
     vw.add_argument("--steps", type=int, default=None, help="close after this many control steps (default: when the window closes)")
     vw.add_argument("--screenshot", default=None, help="save the window as a PNG when it closes")
+
+    idf = sub.add_parser("identify", help="fit the model's friction, mass, inertia, centre of mass and kappa to logged motion",
+                         epilog=EXAMPLES_IDENTIFY, formatter_class=_HelpFormatter)
+    idf.add_argument("logs", nargs="+", help="logged runs (.npz, the format of cfjax.logs)")
+    idf.add_argument("--object", default="cube", help="cube | duck | teapot | PATH.stl (with --mass): the nominal model")
+    idf.add_argument("--mass", type=float, default=None, help="object mass (kg); required for a mesh path")
+    idf.add_argument("--parameters", default=",".join(identify.PARAMETERS), help="which to fit")
+    idf.add_argument("--horizon", type=int, default=identify.HORIZON, help="steps predicted per segment")
+    idf.add_argument("--iterations", type=int, default=300, help="Adam iterations")
+    idf.add_argument("--out", default=None, help="write the fit here (.json), for Controller(..., fitted=PATH)")
 
     rp = sub.add_parser("replay", help="one trial of a sweep again, on the CPU loop (e.g. to render a failure)",
                         epilog=EXAMPLES_REPLAY, formatter_class=_HelpFormatter)
@@ -419,6 +434,32 @@ def _caps(text):
         raise checks.InvalidInput(f"--mjx-solver must be ITER:LS, two integers, got {text!r}") from None
 
 
+def identify_(args) -> dict:
+    from cfjax import checks, identify, logs
+    from cfjax.scene import build_scene
+
+    parameters = [p for p in args.parameters.split(",") if p]
+    for p in parameters:
+        checks.one_of("--parameters entry", p, identify.PARAMETERS)
+    if args.out:
+        checks.writable("--out", args.out, (".json",))
+    runs = [logs.load(path) for path in args.logs]
+    scene = build_scene(args.object, mass=args.mass)
+    print(f"{len(runs)} log(s), {sum(r.duration for r in runs):.1f} s; fitting {', '.join(parameters)} of "
+          f"{scene.obj.name}'s model (compiling first)", flush=True)
+    t0 = time.perf_counter()
+    report = lambda i, loss: print(f"  iteration {i + 1}/{args.iterations}: loss {loss:.4g} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    f = identify.fit(scene, runs, horizon=args.horizon, iterations=args.iterations, parameters=parameters, progress=report)
+    print(f.table())
+    for p in identify.PARAMETERS:
+        if f.identifiable[p] is True and p in parameters and f.relative_std(p) > 0.1:
+            print(f"{p}: about {f.seconds_for(p):.0f} s of such motion would give it to 10 %")
+    if args.out:
+        identify.save(args.out, f)
+        print(f"wrote {args.out}")
+    return {"written": True}
+
+
 def _plot_sweep(out, path):
     import matplotlib
 
@@ -452,7 +493,8 @@ def main(argv=None):
 
     args = _parser().parse_args(argv)
     try:
-        out = {"run": run, "sweep": sweep, "replay": replay, "poses": poses, "view": view}[args.command](args)
+        out = {"run": run, "sweep": sweep, "replay": replay, "poses": poses, "view": view,
+               "identify": identify_}[args.command](args)
     except InvalidInput as e:
         print(f"cfjax: error: {e}", file=sys.stderr)
         return 2

@@ -31,9 +31,10 @@ import time
 import jax
 import numpy as np
 
-from cfjax import checks, model, presets, robot
+from cfjax import checks, identify, model, presets, robot
 from cfjax.observer import Observer
 from cfjax.queries import MujocoContacts
+from cfjax.rotations import quat_to_mat
 from cfjax.scene import Scene
 
 
@@ -87,12 +88,15 @@ class Controller:
       predictor, gain, velocity_gain, jump: the observer's (:class:`cfjax.observer.Observer`).
       pose_timeout: stop when the pose is older than this (s, > 0). quat_tol: the largest
         |‖q‖ − 1| renormalised rather than refused (in (0, 0.5)).
+      fitted: the model's parameters from ``cfjax.identify`` (a :class:`cfjax.identify.Physical`,
+        or the file ``cfjax identify --out`` wrote); poses stay those of the object's mesh frame.
       planner: overrides of the preset's planner (``cfjax.presets.PlannerPreset`` fields).
     """
 
     def __init__(self, scene: Scene, target=None, preset: str = presets.DEFAULT_PRESET, optimizer: str = "hybrid", seed: int = 0,
                  predictor: str = "mujoco", pose_timeout: float = 0.25, gain: float = 1.0, velocity_gain: float = 0.5,
-                 jump=(0.03, 0.5), quat_tol: float = 0.05, **planner):
+                 jump=(0.03, 0.5), quat_tol: float = 0.05, fitted=None, **planner):
+        scene = identify.fitted_scene(scene, fitted)
         self.pose_timeout = checks.positive("pose_timeout", pose_timeout)
         self.quat_tol = checks.positive("quat_tol", quat_tol)
         if self.quat_tol >= 0.5:
@@ -239,4 +243,7 @@ class Controller:
             raise ValueError(f"object quaternion {quat.tolist()} has norm {n:.4f} (tolerance {self.quat_tol})")
         if abs(n - 1.0) > 1e-9:
             self.renormalised += 1
-        return t, q, dq, (tp, p, quat / n)
+        quat = quat / n
+        if self.scene.com.any():  # a fitted centre of mass: the mesh's frame to the body's
+            p = p + np.asarray(quat_to_mat(quat)) @ self.scene.com
+        return t, q, dq, (tp, p, quat)

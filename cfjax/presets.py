@@ -16,7 +16,7 @@ import dataclasses
 
 import numpy as np
 
-from cfjax import checks, model, optimizers, resting, robot, tasks
+from cfjax import checks, identify, model, optimizers, resting, robot, tasks
 from cfjax.contacts import face_contacts
 from cfjax.mpc import MPC, tray_space_basis
 
@@ -196,7 +196,11 @@ def get(name: str, scene) -> Preset:
     return dataclasses.replace(p, planner=scaled(p.planner, scene)) if p is FALLBACK["reorient"] else p
 
 
-def build(scene, target=None, preset: str = DEFAULT_PRESET, optimizer: str = "hybrid", weights=None, **planner):
-    """``(task, mpc)`` for ``scene`` and ``target`` from one preset (:func:`get`); see :meth:`Preset.mpc`."""
+def build(scene, target=None, preset: str = DEFAULT_PRESET, optimizer: str = "hybrid", weights=None, fitted=None,
+          **planner):
+    """``(task, mpc)`` for ``scene`` and ``target`` from one preset (:func:`get`); see :meth:`Preset.mpc`.
+    ``fitted``: parameters from ``cfjax.identify`` (a :class:`cfjax.identify.Physical` or the file
+    ``cfjax identify --out`` wrote) for the model."""
+    scene = identify.fitted_scene(scene, fitted)
     p = get(preset, scene)
     return p.task(scene, target, weights), p.mpc(scene, optimizer, **planner)

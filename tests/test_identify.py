@@ -1,0 +1,160 @@
+"""Calibration from logged motion: the log format and its checks, a fit that recovers the CF model's
+own parameters from its own motion, what the data cannot tell, and the fit in the controller."""
+
+import dataclasses
+import json
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from cfjax import cli, identify, logs, model, robot
+from cfjax.checks import InvalidInput
+from cfjax.controller import Controller, Observation
+from cfjax.plant import Plant
+from cfjax.queries import MujocoContacts
+
+#: What the synthetic plant is: the CF model itself with these parameters.
+TRUTH = dict(friction=0.4, mass=0.15, inertia_scale=(1.5, 1.65, 1.35), kappa=2.0)
+
+
+def cf_log(scene, truth: identify.Physical, seconds=2.0, noise=0.0, motion=1.0):
+    """A log of the CF model as the plant with ``truth``'s parameters: the arm swings about its base
+    (the cube slides back and forth on the tray) and yaws the tray."""
+    t = scene.period * np.arange(round(seconds / scene.period))
+    u = np.zeros((len(t), 7))
+    u[:, 0], u[:, 6] = motion * 1.3 * np.sin(2 * np.pi * 1.5 * t), motion * 0.5 * np.sin(2 * np.pi * 2 * t)
+    return identify.model_log(scene, truth, u, noise)
+
+
+@pytest.fixture(scope="module")
+def truth(cube):
+    return identify.Physical(TRUTH["friction"], TRUTH["mass"], tuple(cube.inertia * np.array(TRUTH["inertia_scale"])),
+                             (0.0, 0.0, 0.0), TRUTH["kappa"])
+
+
+@pytest.fixture(scope="module")
+def log(cube, truth):
+    return cf_log(cube, truth)
+
+
+@pytest.fixture(scope="module")
+def fit(cube, log):
+    return identify.fit(cube, [log], horizon=5, iterations=150, learning_rate=0.05, parameters=("friction", "mass", "inertia"))
+
+
+def test_fit_recovers_the_models_own_parameters(fit, truth, cube):
+    assert fit.fitted.friction == pytest.approx(truth.friction, rel=0.05)
+    assert fit.fitted.mass == pytest.approx(truth.mass, rel=0.05)
+    np.testing.assert_allclose(fit.fitted.inertia[:2], truth.inertia[:2], rtol=0.2)
+    assert all(fit.identifiable[p] is True for p in ("friction", "mass"))
+    assert fit.fitted.com == (0.0, 0.0, 0.0) and fit.fitted.kappa == cube.kappa  # not asked for: nominal
+    assert fit.error_after["final_position_mm"] < 0.25 * fit.error_before["final_position_mm"]
+    assert 0 < fit.std["friction"] < 0.05 and np.isnan(fit.std["kappa"])
+    assert "friction" in fit.table() and "prediction error" in fit.table()
+
+
+def test_without_torques_the_mass_is_reported_unidentifiable(cube, log):
+    f = identify.fit(cube, [dataclasses.replace(log, tau_ext=None)], horizon=5, iterations=30, learning_rate=0.05,
+                     parameters=("friction", "mass"))
+    assert "tau_ext" in f.identifiable["mass"] and f.fitted.mass == pytest.approx(cube.mass)
+    assert f.identifiable["friction"] is True
+
+
+def test_motion_that_does_not_slide_leaves_friction_unidentifiable(cube, truth):
+    still = cf_log(cube, truth, seconds=1.2, noise=0.005, motion=0.0)  # at rest, seen by a poor camera
+    f = identify.fit(cube, [dataclasses.replace(still, tau_ext=None)], horizon=5, iterations=30, parameters=("friction",))
+    assert isinstance(f.identifiable["friction"], str) and "standard deviation" in f.identifiable["friction"]
+    assert f.fitted.friction == pytest.approx(cube.friction)  # kept nominal, not a confident wrong value
+
+
+def test_saved_fit_drives_the_controller(cube, fit, tmp_path):
+    path = identify.save(tmp_path / "fitted.json", fit)
+    p = identify.load(path)
+    assert p.friction == pytest.approx(fit.fitted.friction) and p.mass == pytest.approx(fit.fitted.mass)
+    moved = dataclasses.replace(p, com=(0.004, 0.0, -0.002))
+    s = identify.apply(cube, moved)
+    assert (s.friction, s.mass, s.kappa) == (p.friction, p.mass, p.kappa)
+    np.testing.assert_allclose(s.vertices, cube.vertices - np.array([0.004, 0.0, -0.002]))
+    ctrl = Controller(cube, "z+90", preset="sliding", fitted=path)
+    assert float(ctrl.mpc.body.mass) == pytest.approx(p.mass) and ctrl.scene.friction == pytest.approx(p.friction)
+    q = cube.initial_qpos()
+    cmd = ctrl(Observation(0.0, q[:7], np.zeros(7), (0.0, q[7:10], q[10:14])))
+    assert cmd.ok and np.all(np.abs(cmd.u) <= robot.DQ_MAX)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("{}", "not a file of fitted parameters"),
+    (json.dumps({"fitted": {"friction": -1, "mass": 1, "inertia": [1, 1, 1], "com": [0, 0, 0], "kappa": 2}}), "friction"),
+    (json.dumps({"fitted": {"friction": 1, "mass": 1, "inertia": [1, 1, 3], "com": [0, 0, 0], "kappa": 2}}), "triangle"),
+])
+def test_bad_fit_files_are_refused(tmp_path, text, message):
+    path = tmp_path / "bad.json"
+    path.write_text(text)
+    with pytest.raises(InvalidInput, match=message):
+        identify.load(path)
+
+
+def _arrays(log):
+    return {k: getattr(log, k) for k in logs.REQUIRED + logs.OPTIONAL}
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda a: a | {"t": a["t"][::-1].copy()}, "t must be strictly increasing"),
+    (lambda a: a | {"pose_t": np.r_[a["pose_t"][:3], a["pose_t"][2], a["pose_t"][4:]]}, "pose_t must be strictly increasing"),
+    (lambda a: a | {"q": np.where(np.arange(len(a["q"]))[:, None] == 5, np.nan, a["q"])}, "q contains non-finite"),
+    (lambda a: a | {"u": a["u"][:-1]}, "u must have shape"),
+    (lambda a: a | {"pose": a["pose"] * np.r_[1, 1, 1, 2, 2, 2, 2]}, "unit quaternion"),
+    (lambda a: {k: v for k, v in a.items() if k != "dq"}, "lacks dq"),
+])
+def test_bad_logs_are_refused_naming_the_array(log, tmp_path, change, message):
+    arrays = {k: v for k, v in change(_arrays(log)).items() if v is not None}
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(InvalidInput, match=message):
+        logs.load(tmp_path / "bad.npz")
+
+
+def test_too_little_motion_is_refused_before_fitting(cube, log):
+    short = logs.Log(*(getattr(log, k)[:8] for k in ("t", "q", "dq", "u", "pose_t", "pose", "tau_ext")))
+    with pytest.raises(InvalidInput, match="usable segments"):
+        identify.fit(cube, [short])
+    jittery = dataclasses.replace(log, t=log.t * np.r_[1.0, np.full(len(log.t) - 1, 1.5)])
+    with pytest.raises(InvalidInput, match="every control period"):
+        identify.fit(cube, [jittery])
+
+
+def test_recorder_round_trip(cube, tmp_path):
+    rec = logs.Recorder()
+    q = cube.initial_qpos()
+    for k in range(4):
+        pose = (k * 0.02, q[7:10], q[10:14]) if k % 2 == 0 else None
+        rec.add(Observation(k * 0.02, q[:7], np.zeros(7), pose), np.full(7, 0.1))
+        rec.add_torque(np.ones(7))
+    back = logs.load(logs.save(tmp_path / "run.npz", rec.log()))
+    assert back.t.shape == (4,) and back.pose_t.tolist() == [0.0, 0.04] and back.tau_ext.shape == (4, 7)
+
+
+def test_plant_torques_match_the_models_at_rest(cube):
+    """The convention the mass rests on: MuJoCo's constraint torques on the arm and the CF model's
+    J̃_rᵀβ/h agree for the cube resting on the tray."""
+    plant = Plant(cube)
+    plant.reset(cube.initial_qpos())
+    for _ in range(20):
+        plant.step(np.zeros(7))
+    x, query = plant.state(), MujocoContacts(cube)
+    for _ in range(5):  # the model settles to its own resting depth
+        x, tau = model.step_with_torque(model.Params.of(cube), model.Body.of(cube), x, jnp.zeros(7), query(np.asarray(x.qpos())))
+    np.testing.assert_allclose(np.asarray(tau), plant.external_torque, atol=0.03 * np.abs(plant.external_torque).max())
+    assert np.abs(plant.external_torque).max() > 0.3  # the cube's weight, about 1 N, on the wrist
+
+
+def test_cli_identify(log, tmp_path, capsys):
+    path = logs.save(tmp_path / "run.npz", log)
+    out = tmp_path / "fitted.json"
+    assert cli.main(["identify", str(path), "--parameters", "friction", "--iterations", "20", "--horizon", "5",
+                     "--out", str(out)]) == 0
+    assert identify.load(out).friction > 0 and "prediction error" in capsys.readouterr().out
+    assert cli.main(["identify", str(tmp_path / "missing.npz")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert cli.main(["identify", str(path), "--parameters", "friction,colour"]) == 2
+    assert "colour" in capsys.readouterr().err
