@@ -23,10 +23,15 @@ What the data can tell (:attr:`Fit.identifiable` says it per parameter):
 * Parameters are fitted in forms that keep them physical: log μ, log m, log κ, and the inertia as
   m (b + c, a + c, a + b) with log a, b, c (the mass's second moments along the principal axes),
   which keeps the triangle inequality.
+* The loss is Cauchy's (:data:`ROBUST`) over whitened residuals (:data:`SIGMA`); each segment's
+  start velocity is fitted with the parameters, so that a noisy start does not pass for physics.
 * Uncertainty: the Laplace approximation (Gauss–Newton curvature scaled by the residuals' variance,
-  segments taken ``horizon`` apart so that no pose counts twice). A parameter whose relative
+  the start velocities marginalised, segments taken ``horizon`` apart so that no pose counts
+  twice). It counts the noise, not the model's own error against the plant: see
+  ``benchmarks/RESULTS.md`` for how far the CF model's best parameters are from MuJoCo's. A parameter whose relative
   standard deviation exceeds :data:`UNIDENTIFIABLE` is reported as not identifiable from the log,
-  and kept nominal; :meth:`Fit.seconds_for` says how many seconds of such motion would pin it.
+  and not fitted (kept nominal; the inertia keeps the nominal radii of gyration, so it follows a
+  fitted mass); :meth:`Fit.seconds_for` says how many seconds of such motion would pin it.
 """
 
 import copy
@@ -411,7 +416,7 @@ class Fit:
             s = np.atleast_1d(self.std[name])
             unit = {"friction": "", "mass": "kg", "inertia": "kg m²", "com": "m", "kappa": ""}[name]
             ok = self.identifiable[name]
-            note = "" if ok is True else f"  (kept nominal: {ok})"
+            note = "" if ok is True else f"  (not fitted: {ok})"
             fmt = lambda a: ", ".join(f"{x:.4g}" for x in a)
             rows.append(f"{name:>9}  {fmt(v):>30} ± {fmt(s):<28} nominal {fmt(v0)} {unit}{note}")
         b, a = self.error_before, self.error_after
