@@ -2,7 +2,8 @@
 known to the benchmark and hidden from the fit, prediction error, and the closed loop with the
 fitted model against the nominal one.
 
-    python benchmarks/identify.py [--object cube] [--seconds 30] [--plants 0,1,2,3] [--trials 5] [--json PATH]
+    python benchmarks/identify.py [--object cube] [--seconds 30] [--plants 0,1,2,3,4] [--trials 5]
+                                  [--parameters friction,mass,inertia,com,kappa] [--json PATH]
 
 Each plant (:data:`PLANTS`) is the scene's MuJoCo plant with its friction, mass, inertia and centre
 of mass changed (``cfjax.robustness.mismatched``). Its log: the nominal controller (the default
@@ -89,6 +90,7 @@ def main():
     ap.add_argument("--plants", default=",".join(map(str, range(len(PLANTS)))))
     ap.add_argument("--trials", type=int, default=5, help="closed-loop trials per target and model (0 skips it)")
     ap.add_argument("--iterations", type=int, default=300)
+    ap.add_argument("--parameters", default=",".join(identify.PARAMETERS), help="which the fit may change")
     ap.add_argument("--json", default="benchmarks/out/identify.json")
     ap.add_argument("--tables", default=None, metavar="JSON", help="print the tables of a finished run's JSON, run nothing")
     args = ap.parse_args()
@@ -109,7 +111,7 @@ def main():
         fit_logs = record(scene, plant_scene, args.seconds, 0, ctrl)
         check_logs = record(scene, plant_scene, args.seconds / 2, 50, ctrl)
         log_s = time.perf_counter() - t0
-        f = identify.fit(scene, fit_logs, iterations=args.iterations)
+        f = identify.fit(scene, fit_logs, iterations=args.iterations, parameters=tuple(args.parameters.split(",")))
         print(f"plant {i}: {plant}\n{f.table()}", flush=True)
         segs = identify.segments(scene, check_logs)
         err = {"nominal": identify.prediction_error(scene, segs, nominal), "fitted": identify.prediction_error(scene, segs, f.fitted)}
