@@ -117,10 +117,6 @@ def _from_free(th: dict):
     return jnp.exp(th["friction"]), m, inertia, th["com"], jnp.exp(th["kappa"])
 
 
-#: Any valid parameters: the structure (not the values) of the free parameters' pytree.
-_UNIT = Physical(1.0, 1.0, (1.0, 1.0, 1.0), (0.0, 0.0, 0.0), 1.0)
-
-
 def _physical(th) -> Physical:
     mu, m, inertia, c, kappa = (np.asarray(x, float) for x in _from_free(th))
     return Physical(float(mu), float(m), tuple(inertia.tolist()), tuple(c.tolist()), float(kappa))
@@ -180,11 +176,6 @@ class Segments:
     def __len__(self):
         return len(self.pose0)
 
-    def take(self, idx) -> "Segments":
-        arrays = {f.name: getattr(self, f.name)[idx] for f in dataclasses.fields(self)
-                  if isinstance(getattr(self, f.name), np.ndarray)}
-        return dataclasses.replace(self, **arrays, seconds=self.seconds * len(arrays["pose0"]) / max(len(self), 1))
-
 
 def segments(scene, logs, horizon: int = HORIZON) -> Segments:
     """The segments of ``logs`` (a list of :class:`cfjax.logs.Log`), ``horizon`` steps apart."""
@@ -194,7 +185,10 @@ def segments(scene, logs, horizon: int = HORIZON) -> Segments:
     if any(lg.tau_ext is not None for lg in logs) and not has_tau:
         missing = [lg.name for lg in logs if lg.tau_ext is None]
         raise checks.InvalidInput(f"some logs have tau_ext and {', '.join(missing)} do not: give all or none")
-    n_frames = int(np.ceil(horizon * h * 1.0 / np.min([np.median(np.diff(lg.pose_t)) for lg in logs if len(lg.pose_t) > 1]))) + 2
+    gaps = [np.median(np.diff(lg.pose_t)) for lg in logs if len(lg.pose_t) > 1]
+    if not gaps:
+        raise checks.InvalidInput(f"the logs hold {sum(len(lg.pose_t) for lg in logs)} object pose(s) in all: nothing to fit")
+    n_frames = int(np.ceil(horizon * h / min(gaps))) + 2
     out = []
     for lg in logs:
         dt = np.diff(lg.t)

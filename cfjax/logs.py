@@ -120,7 +120,10 @@ class Recorder:
         self.torques.append(np.asarray(tau_ext, float))
 
     def log(self, name: str = "recorded") -> Log:
-        t, q, dq, u = (np.array(a) for a in zip(*self.rows))
-        pose_t, pose = (np.array(a) for a in zip(*self.poses))
+        columns = list(zip(*self.rows)) or [()] * 4
+        t = np.array(columns[0], float)
+        q, dq, u = (np.array(c, float).reshape(-1, 7) for c in columns[1:])
+        pose_t = np.array([p[0] for p in self.poses], float)
+        pose = np.array([p[1] for p in self.poses], float).reshape(-1, 7)
         tau = np.array(self.torques) if self.torques else None
         return Log(t, q, dq, u, pose_t, pose, tau, name=name)

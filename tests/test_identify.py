@@ -123,6 +123,13 @@ def test_too_little_motion_is_refused_before_fitting(cube, log):
         identify.fit(cube, [jittery])
 
 
+def test_a_log_without_poses_is_refused(cube, log):
+    blind = logs.Log(log.t, log.q, log.dq, log.u, log.pose_t[:1], log.pose[:1], log.tau_ext)
+    with pytest.raises(InvalidInput, match="1 object pose"):
+        identify.fit(cube, [blind])
+    assert len(logs.Recorder().log().t) == 0  # nothing recorded: an empty log, no traceback
+
+
 def test_recorder_round_trip(cube, tmp_path):
     rec = logs.Recorder()
     q = cube.initial_qpos()
