@@ -1,12 +1,15 @@
-"""The reorienting planner with smaller sampling budgets, side by side on the same trials.
+"""A preset's planner with other optimization budgets, side by side on the same trials.
 
-    python benchmarks/budget.py [--budgets 256x2,128x1] [--targets x+90,x-90,x180,y+90,y-90,y180]
-        [--objects cube] [--trials 10] [--seed 0] [--json PATH]
+    python benchmarks/budget.py [--preset reorient] [--budgets 256x2,128x1]
+        [--targets x+90,x-90,x180,y+90,y-90,y180] [--objects cube] [--trials 10] [--seed 0] [--json PATH]
 
-The sampler is nearly all of a reorienting plan's time (``benchmarks/plan_profile.py``), so its
-budget (samples × iterations) sets the plan's speed. Each budget runs the same trials (MuJoCo
-plant, the CPU loop, the plant waiting for each plan) with everything else the default
-``reorient`` planner's. Tune on seeds 0–19; report on 100 and above.
+A budget is ``SxI`` (the sampler's samples × iterations), then optionally ``+N@R`` (the hybrid's N
+Adam steps at rate R after sampling) and ``/F`` (the plan's command bound, F times the arm's
+joint-velocity limits); what a budget leaves out is the preset's. The sampler is nearly all of a
+reorienting plan's time (``benchmarks/plan_profile.py``), so its budget sets the plan's speed;
+the refiner's sets how far a plan descends the model's cost (``benchmarks/ipopt.py``). Each budget
+runs the same trials (MuJoCo plant, the CPU loop, the plant waiting for each plan) with everything
+else the preset's. Tune on seeds 0–19; report on 100 and above.
 """
 
 import argparse
@@ -19,9 +22,24 @@ from cfjax.scene import build_scene
 from cfjax.success import TABLE_HEADERS, summarize, table_row
 
 
+def parse_budget(budget: str) -> dict:
+    """``"SxI[+N@R][/F]"`` as planner settings (``cfjax.presets.PlannerPreset``)."""
+    budget, _, fraction = budget.partition("/")
+    sampling, _, refining = budget.partition("+")
+    samples, iters = (int(v) for v in sampling.split("x"))
+    settings = {"n_samples": samples, "n_iters": iters}
+    if refining:
+        steps, rate = refining.split("@")
+        settings |= {"refiner_steps": int(steps), "refiner_rate": float(rate)}
+    if fraction:
+        settings["speed_fraction"] = float(fraction)
+    return settings
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--budgets", default="256x2,128x1", help="samples x iterations of the sampler")
+    ap.add_argument("--preset", default="reorient", help=" | ".join(presets.PRESETS))
+    ap.add_argument("--budgets", default="256x2,128x1", help="SxI[+N@R][/F], comma-separated (see above)")
     ap.add_argument("--targets", default=",".join(presets.PROTOCOL_TARGETS["flipping"]))
     ap.add_argument("--objects", default="cube")
     ap.add_argument("--trials", type=int, default=10)
@@ -33,12 +51,11 @@ def main():
     targets, rows, out = args.targets.split(","), [], []
     for name in args.objects.split(","):
         scene = build_scene(name)
-        preset = presets.get("reorient", scene)
+        preset = presets.get(args.preset, scene)
         seeds = [args.seed + i for _ in targets for i in range(args.trials)]
         task_list = [preset.task(scene, t) for t in targets for _ in range(args.trials)]
         for budget in args.budgets.split(","):
-            samples, iters = (int(v) for v in budget.split("x"))
-            r = loop.run_trials(scene, preset.mpc(scene, n_samples=samples, n_iters=iters), task_list, seeds, args.steps)
+            r = loop.run_trials(scene, preset.mpc(scene, **parse_budget(budget)), task_list, seeds, args.steps)
             for k, t in enumerate(targets):
                 outcomes = r.outcomes[k * args.trials:(k + 1) * args.trials]
                 row = summarize(outcomes) | {"object": scene.obj.name, "target": t, "budget": budget}
@@ -47,7 +64,7 @@ def main():
             print(f"{scene.obj.name} {budget}: {r.run_s:.0f} s", flush=True)
     if args.json:
         report.write_json(args.json, {"rows": out, "machine": info, "seed": args.seed, "trials": args.trials})
-    print(report.table(["object", "target", "samples x iterations", *TABLE_HEADERS], rows))
+    print(report.table(["object", "target", "budget", *TABLE_HEADERS], rows))
     for budget in args.budgets.split(","):
         mine = [o for r in out if r["budget"] == budget for o in r["outcomes"]]
         print(f"{budget}: success {100 * np.mean([o['success'] for o in mine]):.1f} %, "

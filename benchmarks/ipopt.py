@@ -1,19 +1,23 @@
 """IPOPT (the paper's solver, through CasADi) against cfjax's optimizers on the same MPC problem.
 
     pip install -e '.[casadi]'
-    python benchmarks/ipopt.py [--states 60] [--loop-trials 3] [--json PATH]
+    python benchmarks/ipopt.py [--seeds 100,101,102] [--steps 100] [--loop-trials 3] [--json PATH]
 
-The problem is the one cfjax solves every control step: the CF model (eqs. 3–9, the default K/D
-built from the frozen J̃), horizon H = 6, the costs of eqs. (11)–(12), contacts frozen at the
-current state, |u| within the FR3's limits. CasADi transcribes it by multiple shooting (states and
+The problem is the one the sliding preset solves every control step: the CF model (eqs. 3–9, the
+default K/D built from the frozen J̃), horizon H = 6, the costs of eqs. (11)–(12), contacts frozen
+at the current state, |u| within the preset's bound (``presets.SPEED_FRACTION`` of the FR3's
+limits). CasADi transcribes it by multiple shooting (states and
 commands as variables, the model step as equality constraints) with the smooth max of the
 gradient planner (softplus, sharpness 1e4), and IPOPT solves it warm-started from the previous
-solution shifted by one step, as the paper's code would. States are recorded from real closed-loop
-trials (cube sliding z+90 and flipping x+90). Each solver's plan is scored with cfjax's exact cost.
-The cfjax solvers: the three optimizers with their defaults, 100 Adam steps, and
-``optimizers.multistart`` of 40 Adam steps (rate 0.1) from 8 starts (the warm start and 7
-perturbed by 0.6 rad/s).
-Then a few closed-loop sliding trials are driven by IPOPT.
+solution shifted by one step, as the paper's code would. The states are every step of closed-loop
+trials, one per seed: the cube sliding z+90 under the sliding preset, and flipping x+90 under the
+reorienting preset (lift-off, flight and landing); every solver goes through each trial's states in
+order, warm-started from its own last solution. Each solver's plan is scored with cfjax's exact
+cost, divided by IPOPT's on the same state. The cfjax solvers: the default hybrid (the sliding
+preset's), each of its parts alone, each optimizer with its own defaults, the hybrid as it was
+before (2 × 256 samples, 3 Adam steps at 0.05) and ``optimizers.multistart`` of 40 Adam steps
+(rate 0.1) from 8 starts (the warm start and 7 perturbed by 0.6 rad/s). Then a few closed-loop
+sliding trials are driven by IPOPT.
 """
 
 import argparse
@@ -27,7 +31,7 @@ import numpy as np
 import optax
 from tqdm import tqdm
 
-from cfjax import loop, model, optimizers, presets, report, robot, tasks
+from cfjax import loop, model, optimizers, presets, report, tasks
 from cfjax.mpc import GRADIENT_SMOOTHING, horizon_cost
 from cfjax.plant import Plant
 from cfjax.queries import MujocoContacts
@@ -37,7 +41,7 @@ from cfjax.scene import build_scene
 class IpoptMPC:
     """The MPC problem in CasADi/IPOPT, built once with the contacts and task as parameters."""
 
-    def __init__(self, scene, params, body, horizon=6, n_rows=32, max_iter=100):
+    def __init__(self, scene, params, body, limit, horizon=6, n_rows=32, max_iter=100):
         import casadi as ca
 
         self.ca, self.H, self.R = ca, horizon, n_rows
@@ -91,7 +95,7 @@ class IpoptMPC:
                 "ipopt.warm_start_init_point": "yes", "ipopt.sb": "yes"}
         self.solver = ca.nlpsol("mpc", "ipopt", {"x": z, "p": par, "f": cost, "g": ca.vertcat(*g_eq)}, opts)
         self.nx, self.params, self.body = nx, params, body
-        lim = np.tile(robot.DQ_MAX, horizon)
+        lim = np.tile(np.asarray(limit), horizon)
         self.lbz = np.r_[np.full(nx * (horizon + 1), -np.inf), -lim]
         self.ubz = np.r_[np.full(nx * (horizon + 1), np.inf), lim]
         self.warm = None
@@ -117,15 +121,26 @@ class IpoptMPC:
 
 
 class Recording:
-    """The sliding preset's MPC as a policy for one plant, keeping the (state, contacts) it planned from."""
+    """An MPC as the policy of one plant, keeping the (state, contacts) of every step it planned from."""
 
-    def __init__(self, scene, task, seed):
-        self.policy = loop.MPCPolicy(scene, presets.get("sliding", scene).mpc(scene), loop.stack([task]), [seed])
+    def __init__(self, scene, mpc, task, seed):
+        self.policy = loop.MPCPolicy(scene, mpc, loop.stack([task]), [seed])
         self.states = []
 
     def __call__(self, k, qpos, qvel):
         self.states.append((model.State.from_mujoco(jnp.asarray(qpos[0]), jnp.asarray(qvel[0])), self.policy.query(qpos[0])))
         return self.policy(k, qpos, qvel)
+
+
+def record(scene, mpc, task, seeds, steps):
+    """Per seed, the states of one closed-loop trial under ``mpc``: every step until it ends (both
+    criteria met, or the object lost) or ``steps``."""
+    trials = []
+    for seed in seeds:
+        recording = Recording(scene, mpc, task, seed)
+        one_plant_run(scene, recording, task, seed, steps)
+        trials.append(recording.states)
+    return trials
 
 
 class IpoptPolicy:
@@ -149,63 +164,98 @@ def one_plant_run(scene, policy, task, seed, steps, until_done=True):
     return loop.run(scene, [plant], policy, loop.stack([task]), steps, until_done=until_done)
 
 
+def solve_all(solve, trials):
+    """``solve(warm, x, c) -> (warm, plan, ms)`` over each trial's states in order, warm-started
+    within a trial (None at its start). Returns (plans, ms), one per state."""
+    plans, ms = [], []
+    for states in trials:
+        warm = None
+        for x, c in states:
+            warm, plan, dt = solve(warm, x, c)
+            plans.append(plan), ms.append(dt)
+    return plans, ms
+
+
+def ratios_table(label, per, first):
+    """Rows of (problem, solver, median ms, cost / IPOPT's: median, mean, p90, first states' median, speed-up)."""
+    ip_cost, ip_ms = np.array(per["ipopt"]["cost"]), np.median(per["ipopt"]["ms"])
+    rows = []
+    for name, r in per.items():
+        ratio = np.array(r["cost"]) / ip_cost
+        ms = float(np.median(r["ms"]))
+        rows.append((label, name, f"{ms:.2f}", f"{np.median(ratio):.3f}", f"{ratio.mean():.3f}", f"{np.quantile(ratio, 0.9):.3f}",
+                     f"{np.median(ratio[first]):.3f}", "1.0" if name == "ipopt" else f"{ip_ms / ms:.0f}"))
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--states", type=int, default=60, help="states recorded per task")
+    ap.add_argument("--seeds", default="100,101,102", help="the trials the states are recorded from (settings were chosen on 0,1,2)")
+    ap.add_argument("--steps", type=int, default=100, help="most states recorded per trial")
     ap.add_argument("--loop-trials", type=int, default=3)
     ap.add_argument("--loop-steps", type=int, default=300)
     ap.add_argument("--json", default="benchmarks/out/ipopt.json")
     args = ap.parse_args()
+    seeds = [int(s) for s in args.seeds.split(",")]
     info = common.header()
     scene = build_scene("cube")
     params, body = model.Params.of(scene), model.Body.of(scene)
-    sliding = presets.get("sliding", scene)
-    problems = {"sliding z+90": sliding.task(scene, "z+90"), "flipping x+90": presets.get("reorient", scene).task(scene, "x+90")}
+    sliding, reorient = presets.get("sliding", scene), presets.get("reorient", scene)
+    problems = {"sliding z+90": (sliding.task(scene, "z+90"), sliding.mpc(scene)),
+                "flipping x+90": (reorient.task(scene, "x+90"), reorient.mpc(scene))}
     exact = jax.jit(lambda task, x, c, plan: horizon_cost(params, body, task, x, c, plan))
-    result, rows = {"machine": info, "problems": {}}, []
-    for label, task in problems.items():
-        recording = Recording(scene, task, 0)
-        one_plant_run(scene, recording, task, 0, args.states, until_done=False)
-        states = recording.states
-        per = {}
-        ipopt = IpoptMPC(scene, params, body)
-        costs, times = [], []
-        for x, c in tqdm(states, desc=f"ipopt {label}"):
+    frozen = sliding.mpc(scene, horizon_contacts="frozen")  # the paper's frozen φ̃, as IPOPT's
+    o, adam = optimizers, optax.adam
+    variants = {
+        "mppi, 2 x 256 (its defaults)": o.mppi(),
+        f"mppi, 1 x {o.HYBRID_SAMPLES} (the hybrid's sampler)": o.mppi(o.HYBRID_SAMPLES, n_iters=1),
+        "gradient, 10 steps at 0.05 (its defaults)": o.gradient(),
+        f"gradient, {o.REFINER_STEPS} steps at {o.REFINER_RATE} (the hybrid's refiner)": o.gradient(o.REFINER_STEPS, adam(o.REFINER_RATE)),
+        f"hybrid (default): 1 x {o.HYBRID_SAMPLES}, then {o.REFINER_STEPS} steps": None,
+        "hybrid before: 2 x 256, then 3 steps at 0.05": o.hybrid(o.mppi(), o.gradient(3)),
+        "multistart, 8 x 40 steps at 0.1": o.multistart(o.gradient(40, adam(0.1)), 8, 0.6),
+    }
+    result, rows = {"machine": info, "seeds": seeds, "problems": {}}, []
+    for label, (task, recorder) in problems.items():
+        trials = record(scene, recorder, task, seeds, args.steps)
+        tqdm.write(f"{label}: {sum(map(len, trials))} states from trials of {[len(t) for t in trials]} steps")
+        first = np.concatenate([np.arange(len(t)) < 20 for t in trials])
+        score = lambda plans: [float(exact(task, x, c, jnp.asarray(p))) for (x, c), p in zip((s for t in trials for s in t), plans)]
+        ipopt = IpoptMPC(scene, params, body, frozen.limit)
+
+        def ipopt_solve(warm, x, c):
+            ipopt.warm = warm
             plan, dt = ipopt.solve(x, c, task)
-            costs.append(float(exact(task, x, c, jnp.asarray(plan)))), times.append(1000 * dt)
-        per["ipopt"] = {"cost": costs, "ms": times}
-        variants = {"mppi": {}, "gradient": {}, "hybrid": {}, "gradient, 100 steps": {"optimizer": optimizers.gradient(100)},
-                    "gradient, 8 starts x 40 steps": {"optimizer": optimizers.multistart(optimizers.gradient(40, optax.adam(0.1)), 8, 0.6)}}
-        for name, kw in variants.items():
-            mpc = sliding.mpc(scene, name.split(",")[0], horizon_contacts="frozen")  # the paper's frozen φ̃, as IPOPT
-            if kw:
-                mpc = dataclasses.replace(mpc, **kw)
-            ps = mpc.init(jax.random.PRNGKey(0))
-            mpc.plan(ps, *states[0], task)[0].block_until_ready()
-            costs, times = [], []
-            for x, c in tqdm(states, desc=f"{name} {label}"):
+            return ipopt.warm, plan, 1000 * dt
+
+        plans, ms = solve_all(ipopt_solve, tqdm(trials, desc=f"ipopt {label}"))
+        per = {"ipopt": {"cost": score(plans), "ms": ms}}
+        for name, opt in variants.items():
+            mpc = frozen if opt is None else dataclasses.replace(frozen, optimizer=opt)
+            mpc.plan(mpc.init(jax.random.PRNGKey(0)), *trials[0][0], task)[0].block_until_ready()
+
+            def solve(warm, x, c):
+                ps = mpc.init(jax.random.PRNGKey(0)) if warm is None else warm
                 t0 = time.perf_counter()
                 u, ps, _ = mpc.plan(ps, x, c, task)
                 u.block_until_ready()
-                times.append(1000 * (time.perf_counter() - t0))
-                costs.append(float(exact(task, x, c, ps.plan)))
-            per[name] = {"cost": costs, "ms": times}
-        ip_ms = np.median(per["ipopt"]["ms"])
-        for name, r in per.items():
-            ms = report.spread(r["ms"])
-            rows.append((label, name, f"{ms['median']:.2f}", f"{ms['p90']:.2f}", f"{np.median(r['cost']):.3f}",
-                         f"{np.mean(np.array(r['cost']) <= np.array(per['ipopt']['cost']) + 1e-9) * 100:.0f} %",
-                         "1.0" if name == "ipopt" else f"{ip_ms / ms['median']:.1f}"))
-        result["problems"][label] = per
-    print(f"\nMPC solves on {args.states} recorded states per task (H = 6), same process; cost = cfjax's exact horizon cost")
-    print(report.table(["problem", "solver", "median ms", "p90 ms", "median cost", "cost ≤ IPOPT's", "IPOPT ms / this"], rows))
+                return ps, ps.plan, 1000 * (time.perf_counter() - t0)
 
-    ipopt = IpoptMPC(scene, params, body)
+            plans, ms = solve_all(solve, tqdm(trials, desc=f"{name} {label}"))
+            per[name] = {"cost": score(plans), "ms": ms}
+        rows += ratios_table(label, per, first)
+        result["problems"][label] = per | {"trial_lengths": [len(t) for t in trials]}
+    print(f"\nMPC solves (H = 6, contacts frozen) on every state of closed-loop trials, seeds {args.seeds}, same process;"
+          " cost = cfjax's exact horizon cost, divided by IPOPT's on the same state")
+    print(report.table(["problem", "solver", "median ms", "cost/IPOPT median", "mean", "p90", "first 20 steps: median",
+                        "IPOPT ms / this"], rows))
+
+    ipopt = IpoptMPC(scene, params, body, frozen.limit)
     runs = []
     for seed in tqdm(range(args.loop_trials), desc="closed loop, IPOPT"):
-        policy = IpoptPolicy(ipopt, scene, problems["sliding z+90"])
-        o = one_plant_run(scene, policy, problems["sliding z+90"], seed, args.loop_steps).outcomes[0]
-        runs.append(o | {"ms_median": float(np.median(policy.ms))})
+        policy = IpoptPolicy(ipopt, scene, problems["sliding z+90"][0])
+        out = one_plant_run(scene, policy, problems["sliding z+90"][0], seed, args.loop_steps).outcomes[0]
+        runs.append(out | {"ms_median": float(np.median(policy.ms))})
     result["closed_loop_ipopt"] = runs
     print(f"\nclosed loop, sliding cube z+90, IPOPT in the loop, {args.loop_trials} trials of ≤ {args.loop_steps} steps:")
     print(report.table(["seed", "success", "strict", "steps", "solve ms median", "outcome"],

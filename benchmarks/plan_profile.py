@@ -15,6 +15,7 @@ import argparse
 
 import common
 import jax
+import optax
 import jax.numpy as jnp
 
 from cfjax import optimizers, presets, report
@@ -30,7 +31,7 @@ def stages(mpc, planner, task, x, contacts, calls) -> dict:
     problem = lambda: mpc.problem(x, contacts, task)
     pl = planner
     sampler = optimizers.mppi(pl.n_samples, pl.n_iters, pl.noise, pl.temperature, pl.knots)
-    refiner = optimizers.gradient(n_steps=optimizers.REFINER_STEPS)
+    refiner = optimizers.gradient(pl.refiner_steps, optax.adam(pl.refiner_rate))
     plans = jnp.zeros((pl.n_samples, mpc.horizon, 7))
     fns = {
         "face contacts of one state": lambda: mpc.requery(x.qpos())(x.qpos()),

@@ -35,6 +35,9 @@ NV = 13
 PAD_DIST = 1.0
 #: The contact stiffness κ of the default ``"rowsum"`` scaling: about dead-beat.
 KAPPA = 2.0
+#: Steps of a frozen-contact rollout unrolled into one loop iteration: a short horizon runs as
+#: straight-line code (one Adam step of the H = 6 sliding plan ~30 % faster on a CPU).
+UNROLL = 6
 
 
 @pytree_dataclass
@@ -264,7 +267,7 @@ def rollout(params: Params, body: Body, state: State, us, contacts: Contacts, up
             phi = phi + jnp.repeat(params.h * (contacts.normal @ v), contacts.n_d)
         return (s2, phi), s2
 
-    _, traj = jax.lax.scan(f, (state, contacts.phi), us)
+    _, traj = jax.lax.scan(f, (state, contacts.phi), us, unroll=UNROLL)
     return traj
 
 

@@ -24,8 +24,13 @@ from cfjax import checks
 from cfjax._pytree import pytree_dataclass
 
 OPTIMIZERS = ("mppi", "gradient", "hybrid")
-#: The hybrid's gradient steps after sampling.
-REFINER_STEPS = 3
+#: The hybrid's sampling by default: one iteration of 64 samples finds the basin ...
+HYBRID_SAMPLES = 64
+#: ... and 60 Adam steps at rate 0.1 descend it, to IPOPT's cost on recorded states
+#: (``benchmarks/ipopt.py``). A plan descended that far uses the model's errors where they are
+#: large: pair it with a planning speed limit (``cfjax.presets.PlannerPreset.speed_fraction``).
+REFINER_STEPS = 60
+REFINER_RATE = 0.1
 #: Per-joint sampling std (rad/s): small on the arm's joints, large on joint 7, which turns the
 #: tray in its plane (the sliding and twisting motions).
 NOISE = (0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.6)
@@ -169,9 +174,11 @@ def gradient(n_steps: int = 10, optimizer: optax.GradientTransformation | None =
 
 
 def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None) -> Optimizer:
-    """Sampling, then gradient refinement; keeps the refined plan only where it lowers the exact cost."""
-    sampler = sampler or mppi()
-    refiner = refiner or gradient(n_steps=REFINER_STEPS)
+    """Sampling, then gradient refinement; keeps the refined plan only where it lowers the exact
+    cost. By default one iteration of :data:`HYBRID_SAMPLES` samples, then :data:`REFINER_STEPS`
+    Adam steps."""
+    sampler = sampler or mppi(HYBRID_SAMPLES, n_iters=1)
+    refiner = refiner or gradient(REFINER_STEPS, optax.adam(REFINER_RATE))
 
     def init(key, horizon):
         return HybridState(sampler.init(key, horizon), refiner.init(key, horizon))
@@ -207,10 +214,13 @@ def multistart(inner: Optimizer, n_starts: int = 8, spread: float = 0.6) -> Opti
     return Optimizer(init, update)
 
 
-def by_name(name: str, **sampling) -> Optimizer:
-    """The optimizer ``name`` (one of :data:`OPTIMIZERS`) with its defaults; ``sampling`` (e.g.
-    ``noise``, ``knots``, ``n_samples``) configures the sampler of ``mppi`` and ``hybrid``."""
+def by_name(name: str, refiner_steps: int = REFINER_STEPS, refiner_rate: float = REFINER_RATE, **sampling) -> Optimizer:
+    """The optimizer ``name`` (one of :data:`OPTIMIZERS`): ``gradient`` with its defaults, ``mppi``
+    with ``sampling`` (e.g. ``noise``, ``knots``, ``n_samples``), ``hybrid`` with that sampler and
+    ``refiner_steps`` Adam steps at rate ``refiner_rate``."""
     checks.one_of("optimizer", name, OPTIMIZERS)
     if name == "gradient":
         return gradient()
-    return mppi(**sampling) if name == "mppi" else hybrid(mppi(**sampling))
+    if name == "mppi":
+        return mppi(**sampling)
+    return hybrid(mppi(**sampling), gradient(refiner_steps, optax.adam(refiner_rate)))

@@ -30,6 +30,11 @@ MOVES = ("sliding", "flipping")
 PROTOCOL_TARGETS = {"sliding": ("z+90", "z-90", "z180"), "flipping": ("x+90", "x-90", "x180", "y+90", "y-90", "y180")}
 HORIZON_CONTACTS = ("first_order", "frozen", "face")
 SAMPLING = ("joint", "tray")
+#: A plan's command bound by default, as a fraction of the FR3's joint-velocity limits: the default
+#: hybrid descends to IPOPT's cost, and at full speed such plans fling the object off the tray where
+#: the planning model (contacts frozen over the horizon) does not see it; at a fifth they slide it
+#: (``benchmarks/budget.py``, tuning seeds 0–19).
+SPEED_FRACTION = 0.2
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,6 +66,8 @@ class PlannerPreset:
       noise: the sampler's std along its basis (rad/s, or m/s and rad/s for the tray's twist).
       knots: sampled perturbations interpolated between this many knots (None: white).
       n_samples, n_iters, temperature: the sampler's (``cfjax.optimizers.mppi``).
+      refiner_steps, refiner_rate: the hybrid's Adam steps after sampling and their rate.
+      speed_fraction: the plan's command bound, this fraction of the FR3's joint-velocity limits.
     """
 
     horizon: int = 6
@@ -68,21 +75,28 @@ class PlannerPreset:
     sampling: str = "joint"
     noise: tuple = optimizers.NOISE
     knots: int | None = None
-    n_samples: int = 256
-    n_iters: int = 2
+    n_samples: int = optimizers.HYBRID_SAMPLES
+    n_iters: int = 1
     temperature: float = 0.3
+    refiner_steps: int = optimizers.REFINER_STEPS
+    refiner_rate: float = optimizers.REFINER_RATE
+    speed_fraction: float = SPEED_FRACTION
 
     def __post_init__(self):
         checks.one_of("horizon_contacts", self.horizon_contacts, HORIZON_CONTACTS)
         checks.one_of("sampling", self.sampling, SAMPLING)
+        if not 0.0 < self.speed_fraction <= 1.0:
+            raise checks.InvalidInput(f"speed_fraction must be in (0, 1], got {self.speed_fraction!r}")
 
     def make(self, scene, optimizer: str = "hybrid") -> MPC:
         """The MPC for ``scene`` with ``optimizer`` (one of ``cfjax.optimizers.OPTIMIZERS``)."""
-        sampler = {k: getattr(self, k) for k in ("noise", "knots", "n_samples", "n_iters", "temperature")}
+        settings = ("noise", "knots", "n_samples", "n_iters", "temperature", "refiner_steps", "refiner_rate")
+        chosen = {k: getattr(self, k) for k in settings}
         kin = robot.tray_kinematics(*scene.mount)
         face = self.horizon_contacts == "face"
-        return MPC(model.Params.of(scene), model.Body.of(scene), optimizer=optimizers.by_name(optimizer, **sampler),
-                   horizon=self.horizon, update_phi=self.horizon_contacts == "first_order",
+        return MPC(model.Params.of(scene), model.Body.of(scene), optimizer=optimizers.by_name(optimizer, **chosen),
+                   horizon=self.horizon, limit=tuple(self.speed_fraction * np.asarray(robot.DQ_MAX)),
+                   update_phi=self.horizon_contacts == "first_order",
                    requery=face_contacts(scene.vertices, scene.tray_half, kin, scene.friction) if face else None,
                    noise_basis=tray_space_basis(kin) if self.sampling == "tray" else None)
 
@@ -132,8 +146,10 @@ REORIENT_NOISE = (0.2, 0.2, 0.2, 2.0, 2.0, 0.6) + (0.05,) * 7
 #: Reorienting plans over 20 steps (0.4 s: a flip's launch and landing), re-queries the tray's face
 #: contacts along the horizon and samples smooth (5 knots) tray motions: one iteration of 96
 #: samples, as successful on the cube's flips as 2 × 256 and 4× faster (``benchmarks/budget.py``).
+#: Its launches need the arm's full speed; it refines with 3 Adam steps (each costs what 20
+#: face-contact steps cost, forward and back).
 REORIENT_PLANNER = PlannerPreset(horizon=20, horizon_contacts="face", sampling="tray", noise=REORIENT_NOISE, knots=5,
-                                 n_samples=96, n_iters=1)
+                                 n_samples=96, n_iters=1, refiner_steps=3, refiner_rate=0.05, speed_fraction=1.0)
 
 #: The length (m) the reorienting planner was tuned at: the cube's pendulum length, from the edge
 #: it tips over to its centre of mass (its side over √2).

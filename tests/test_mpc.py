@@ -32,6 +32,30 @@ def test_each_optimizer_lowers_the_horizon_cost(setup, name):
     assert np.all(np.abs(np.asarray(u)) <= robot.DQ_MAX + 1e-12)
 
 
+def test_the_default_hybrid_is_no_worse_than_its_sampler_and_beats_the_previous_default(setup):
+    scene, task, x, contacts = setup
+
+    def cost_of_one_plan(optimizer):
+        mpc = MPC(model.Params.of(scene), model.Body.of(scene), optimizer=optimizer)
+        return float(mpc.plan(mpc.init(jax.random.PRNGKey(0)), x, contacts, task)[2]["cost"])
+
+    hybrid = cost_of_one_plan(optimizers.hybrid())
+    sampler = cost_of_one_plan(optimizers.mppi(optimizers.HYBRID_SAMPLES, n_iters=1))  # the same samples
+    previous = cost_of_one_plan(optimizers.hybrid(optimizers.mppi(), optimizers.gradient(3)))
+    assert hybrid <= sampler and hybrid < previous, (hybrid, sampler, previous)
+
+
+def test_a_preset_plans_within_its_speed_fraction_and_refuses_one_out_of_range(cube):
+    task, mpc = presets.build(cube, "z+90", preset="sliding")
+    limit = presets.SPEED_FRACTION * robot.DQ_MAX
+    np.testing.assert_allclose(mpc.limit, limit)
+    x = model.State.from_mujoco(jnp.asarray(cube.initial_qpos()), jnp.zeros(13))
+    u, ps, _ = mpc.plan(mpc.init(jax.random.PRNGKey(0)), x, MujocoContacts(cube)(cube.initial_qpos()), task)
+    assert np.all(np.abs(np.asarray(ps.plan)) <= limit + 1e-6)
+    with pytest.raises(InvalidInput, match="speed_fraction must be in"):
+        presets.get("sliding", cube).mpc(cube, speed_fraction=1.5)
+
+
 def test_control_loop_never_recompiles_and_stays_within_limits(setup):
     scene, task, _, _ = setup
     mpc = MPC(model.Params.of(scene), model.Body.of(scene))

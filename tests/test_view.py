@@ -58,7 +58,7 @@ def test_the_viewer_runs_the_loop_draws_the_ghost_and_the_path_and_takes_a_knock
         assert (stats["steps"], stats["knocks"], stats["reason"]) == (100, 1, "")  # planning on after the knock
         assert stats["sim_s"] >= 100 * 0.02 - 1e-9 and stats["rtf"] > 0
     drawn, hidden = (np.asarray(Image.open(shots[k]).convert("RGB")).astype(int) for k in ("drawn", "hidden"))
-    assert GREEN(drawn).sum() > 20 and MAGENTA(drawn).sum() > 1000
+    assert GREEN(drawn).sum() > 20 and MAGENTA(drawn).sum() > 100  # the ghost shows where it stands out of the cube
     assert GREEN(hidden).sum() < 5 and MAGENTA(hidden).sum() < 50  # toggled off: neither is drawn
 
 
