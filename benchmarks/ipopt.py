@@ -158,10 +158,11 @@ class IpoptPolicy:
         return np.where(np.isfinite(plan[:1]), plan[:1], 0.0)
 
 
-def one_plant_run(scene, policy, task, seed, steps, until_done=True):
+def one_plant_run(scene, policy, task, seed, steps):
+    """One trial of ``policy`` from ``scene.start_qpos(seed)``, until it ends or ``steps``."""
     plant = Plant(scene)
     plant.reset(scene.start_qpos(seed))
-    return loop.run(scene, [plant], policy, loop.stack([task]), steps, until_done=until_done)
+    return loop.run(scene, [plant], policy, loop.stack([task]), steps)
 
 
 def solve_all(solve, trials):

@@ -36,7 +36,7 @@ PAD_DIST = 1.0
 #: The contact stiffness κ of the default ``"rowsum"`` scaling: about dead-beat.
 KAPPA = 2.0
 #: Steps of a frozen-contact rollout unrolled into one loop iteration: a short horizon runs as
-#: straight-line code (one Adam step of the H = 6 sliding plan ~30 % faster on a CPU).
+#: straight-line code, without a loop's per-step overhead.
 UNROLL = 6
 
 
