@@ -136,8 +136,11 @@ class Preset:
         return dataclasses.replace(self.planner, **planner).make(scene, optimizer)
 
 
-#: Sliding: Table II's cube weights.
-SLIDING_WEIGHTS = Weights(6.0, 2.0, 0.8, 0.0, 1e-5, 9e-3)
+#: Sliding, for objects without weights of their own: Table II's cube weights with a firm joint
+#: term (w3 = 4 where Table II has 0.8). With the weak one the tray wanders under an untuned object
+#: and is left raised and tilted, the object resting 2–3 cm from its reference
+#: (``benchmarks/untuned.py --preset sliding``, seeds 0–4: strict 76 %).
+SLIDING_WEIGHTS = Weights(6.0, 2.0, 4.0, 0.0, 1e-5, 9e-3)
 #: Reorienting: the paper-style weights with a firm joint term (w3 = 5) so the tray comes back level.
 REORIENT_WEIGHTS = Weights(6.0, 4.0, 5.0, 0.0, 1e-4, 5e-3)
 #: Reorienting's tray-space sampling std: the tray's point under the object (m/s, x y z), its tilt
