@@ -15,8 +15,8 @@ import argparse
 
 import common
 import jax
-import optax
 import jax.numpy as jnp
+import optax
 
 from cfjax import optimizers, presets, report
 from cfjax.scene import build_scene
