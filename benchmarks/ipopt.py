@@ -14,9 +14,10 @@ trials, one per seed: the cube sliding z+90 under the sliding preset, and flippi
 reorienting preset (lift-off, flight and landing); every solver goes through each trial's states in
 order, warm-started from its own last solution. Each solver's plan is scored with cfjax's exact
 cost, divided by IPOPT's on the same state. The cfjax solvers: the default hybrid (the sliding
-preset's), each of its parts alone, each optimizer with its own defaults, the hybrid as it was
-before (2 × 256 samples, 3 Adam steps at 0.05) and ``optimizers.multistart`` of 40 Adam steps
-(rate 0.1) from 8 starts (the warm start and 7 perturbed by 0.6 rad/s). Then a few closed-loop
+preset's), each of its parts alone, the hybrid from one start, each optimizer with its own
+defaults, two earlier hybrids from one start (1 × 64 samples then 60 Adam steps at 0.1; 2 × 256
+samples then 3 steps at 0.05) and ``optimizers.multistart`` of 40 Adam steps (rate 0.1) from 8
+starts (the warm start and 7 perturbed by 0.6 rad/s). Then a few closed-loop
 sliding trials are driven by IPOPT.
 """
 
@@ -211,9 +212,11 @@ def main():
         "mppi, 2 x 256 (its defaults)": o.mppi(),
         f"mppi, 1 x {o.HYBRID_SAMPLES} (the hybrid's sampler)": o.mppi(o.HYBRID_SAMPLES, n_iters=1),
         "gradient, 10 steps at 0.05 (its defaults)": o.gradient(),
-        f"gradient, {o.REFINER_STEPS} steps at {o.REFINER_RATE} (the hybrid's refiner)": o.gradient(o.REFINER_STEPS, adam(o.REFINER_RATE)),
-        f"hybrid (default): 1 x {o.HYBRID_SAMPLES}, then {o.REFINER_STEPS} steps": None,
-        "hybrid before: 2 x 256, then 3 steps at 0.05": o.hybrid(o.mppi(), o.gradient(3)),
+        f"gradient, {o.REFINER_STEPS} steps at {o.REFINER_RATE} (the hybrid's refiner, one start)": o.gradient(o.REFINER_STEPS, adam(o.REFINER_RATE)),
+        f"hybrid (default): 1 x {o.HYBRID_SAMPLES}, then {o.REFINER_STEPS} steps from {o.HYBRID_STARTS} starts": None,
+        f"hybrid from one start: 1 x {o.HYBRID_SAMPLES}, then {o.REFINER_STEPS} steps": o.hybrid(n_starts=1),
+        "hybrid, 1 x 64, then 60 steps at 0.1 (one start)": o.hybrid(o.mppi(64, n_iters=1), o.gradient(60, adam(0.1)), n_starts=1),
+        "hybrid before: 2 x 256, then 3 steps at 0.05": o.hybrid(o.mppi(), o.gradient(3), n_starts=1),
         "multistart, 8 x 40 steps at 0.1": o.multistart(o.gradient(40, adam(0.1)), 8, 0.6),
     }
     result, rows = {"machine": info, "seeds": seeds, "problems": {}}, []

@@ -8,8 +8,8 @@ between calls, so a plan is a pure function of its inputs and jit-compiles once.
 
 * :func:`mppi`: sampling (model predictive path integral), rollouts in parallel with ``vmap``;
 * :func:`gradient`: gradient descent through the smooth model with an optax optimizer;
-* :func:`hybrid`: sampling to find the basin, then gradient steps to refine it;
-* :func:`multistart`: any of them from several starts at once, the best kept.
+* :func:`multistart`: any of them from several starts at once, the best kept;
+* :func:`hybrid`: sampling, then gradient descent from several starts around the sampled plan.
 """
 
 from collections.abc import Callable
@@ -24,13 +24,18 @@ from cfjax import checks
 from cfjax._pytree import pytree_dataclass
 
 OPTIMIZERS = ("mppi", "gradient", "hybrid")
-#: The hybrid's sampling by default: one iteration of 64 samples finds the basin ...
-HYBRID_SAMPLES = 64
-#: ... and 60 Adam steps at rate 0.1 descend it, to IPOPT's cost on recorded states
-#: (``benchmarks/ipopt.py``). A plan descended that far uses the model's errors where they are
-#: large: pair it with a planning speed limit (``cfjax.presets.PlannerPreset.speed_fraction``).
-REFINER_STEPS = 60
+#: The hybrid by default: one iteration of 16 samples, then 30 Adam steps at rate 0.1 from 4
+#: starts (the sampled plan and 3 copies perturbed by 0.6 rad/s), the best kept. One descent stops
+#: in the basin it starts in, and the warm start's basin is often not the best: from 4 starts the
+#: plans reach IPOPT's cost state by state (``benchmarks/ipopt.py``), where one descent of 60
+#: steps leaves a tenth of the states 5 % or more above it, and more samples before it do not help.
+#: A plan descended that far uses the model's errors where they are large: pair it with a planning
+#: speed limit (``cfjax.presets.PlannerPreset.speed_fraction``).
+HYBRID_SAMPLES = 16
+REFINER_STEPS = 30
 REFINER_RATE = 0.1
+HYBRID_STARTS = 4
+START_SPREAD = 0.6
 #: Per-joint sampling std (rad/s): small on the arm's joints, large on joint 7, which turns the
 #: tray in its plane (the sliding and twisting motions).
 NOISE = (0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.6)
@@ -173,27 +178,7 @@ def gradient(n_steps: int = 10, optimizer: optax.GradientTransformation | None =
     return Optimizer(init, update)
 
 
-def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None) -> Optimizer:
-    """Sampling, then gradient refinement; keeps the refined plan only where it lowers the exact
-    cost. By default one iteration of :data:`HYBRID_SAMPLES` samples, then :data:`REFINER_STEPS`
-    Adam steps."""
-    sampler = sampler or mppi(HYBRID_SAMPLES, n_iters=1)
-    refiner = refiner or gradient(REFINER_STEPS, optax.adam(REFINER_RATE))
-
-    def init(key, horizon):
-        return HybridState(sampler.init(key, horizon), refiner.init(key, horizon))
-
-    def update(state: HybridState, problem: Problem):
-        sampled, c_sampled = sampler.update(state.sampler, problem)
-        refined, c_refined = refiner.update(state.refiner.with_plan(sampled.plan), problem)
-        better = c_refined < c_sampled
-        plan = jnp.where(better, refined.plan, sampled.plan)
-        return HybridState(sampled.with_plan(plan), refined.with_plan(plan)), jnp.minimum(c_refined, c_sampled)
-
-    return Optimizer(init, update)
-
-
-def multistart(inner: Optimizer, n_starts: int = 8, spread: float = 0.6) -> Optimizer:
+def multistart(inner: Optimizer, n_starts: int = 8, spread: float = START_SPREAD) -> Optimizer:
     """``inner`` run in parallel (vmap) from the warm start and from ``n_starts − 1`` copies of it
     perturbed by N(0, spread²) rad/s (clipped to the limits); keeps the plan of least exact cost.
     For non-convex problems where one descent stops in a poorer local minimum."""
@@ -214,13 +199,39 @@ def multistart(inner: Optimizer, n_starts: int = 8, spread: float = 0.6) -> Opti
     return Optimizer(init, update)
 
 
-def by_name(name: str, refiner_steps: int = REFINER_STEPS, refiner_rate: float = REFINER_RATE, **sampling) -> Optimizer:
+def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None, n_starts: int = HYBRID_STARTS,
+           spread: float = START_SPREAD) -> Optimizer:
+    """Sampling, then gradient refinement from ``n_starts`` starts (the sampled plan and copies of
+    it perturbed by N(0, spread²) rad/s, refined in parallel by :func:`multistart`; one start: the
+    refiner alone); keeps the best refined plan only where it lowers the exact cost. By default
+    one iteration of :data:`HYBRID_SAMPLES` samples, then :data:`REFINER_STEPS` Adam steps from
+    :data:`HYBRID_STARTS` starts."""
+    sampler = sampler or mppi(HYBRID_SAMPLES, n_iters=1)
+    refiner = refiner or gradient(REFINER_STEPS, optax.adam(REFINER_RATE))
+    if n_starts > 1:
+        refiner = multistart(refiner, n_starts, spread)
+
+    def init(key, horizon):
+        return HybridState(sampler.init(key, horizon), refiner.init(key, horizon))
+
+    def update(state: HybridState, problem: Problem):
+        sampled, c_sampled = sampler.update(state.sampler, problem)
+        refined, c_refined = refiner.update(state.refiner.with_plan(sampled.plan), problem)
+        better = c_refined < c_sampled
+        plan = jnp.where(better, refined.plan, sampled.plan)
+        return HybridState(sampled.with_plan(plan), refined.with_plan(plan)), jnp.minimum(c_refined, c_sampled)
+
+    return Optimizer(init, update)
+
+
+def by_name(name: str, refiner_steps: int = REFINER_STEPS, refiner_rate: float = REFINER_RATE,
+            n_starts: int = HYBRID_STARTS, **sampling) -> Optimizer:
     """The optimizer ``name`` (one of :data:`OPTIMIZERS`): ``gradient`` with its defaults, ``mppi``
     with ``sampling`` (e.g. ``noise``, ``knots``, ``n_samples``), ``hybrid`` with that sampler and
-    ``refiner_steps`` Adam steps at rate ``refiner_rate``."""
+    ``refiner_steps`` Adam steps at rate ``refiner_rate`` from ``n_starts`` starts."""
     checks.one_of("optimizer", name, OPTIMIZERS)
     if name == "gradient":
         return gradient()
     if name == "mppi":
         return mppi(**sampling)
-    return hybrid(mppi(**sampling), gradient(refiner_steps, optax.adam(refiner_rate)))
+    return hybrid(mppi(**sampling), gradient(refiner_steps, optax.adam(refiner_rate)), n_starts)

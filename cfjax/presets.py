@@ -66,7 +66,8 @@ class PlannerPreset:
       noise: the sampler's std along its basis (rad/s, or m/s and rad/s for the tray's twist).
       knots: sampled perturbations interpolated between this many knots (None: white).
       n_samples, n_iters, temperature: the sampler's (``cfjax.optimizers.mppi``).
-      refiner_steps, refiner_rate: the hybrid's Adam steps after sampling and their rate.
+      refiner_steps, refiner_rate, n_starts: the hybrid's Adam steps after sampling, their rate and
+        how many starts they descend from (``cfjax.optimizers.hybrid``).
       speed_fraction: the plan's command bound, this fraction of the FR3's joint-velocity limits.
     """
 
@@ -80,6 +81,7 @@ class PlannerPreset:
     temperature: float = 0.3
     refiner_steps: int = optimizers.REFINER_STEPS
     refiner_rate: float = optimizers.REFINER_RATE
+    n_starts: int = optimizers.HYBRID_STARTS
     speed_fraction: float = SPEED_FRACTION
 
     def __post_init__(self):
@@ -87,10 +89,12 @@ class PlannerPreset:
         checks.one_of("sampling", self.sampling, SAMPLING)
         if not 0.0 < self.speed_fraction <= 1.0:
             raise checks.InvalidInput(f"speed_fraction must be in (0, 1], got {self.speed_fraction!r}")
+        if not (isinstance(self.n_starts, int) and self.n_starts >= 1):
+            raise checks.InvalidInput(f"n_starts must be a positive integer, got {self.n_starts!r}")
 
     def make(self, scene, optimizer: str = "hybrid") -> MPC:
         """The MPC for ``scene`` with ``optimizer`` (one of ``cfjax.optimizers.OPTIMIZERS``)."""
-        settings = ("noise", "knots", "n_samples", "n_iters", "temperature", "refiner_steps", "refiner_rate")
+        settings = ("noise", "knots", "n_samples", "n_iters", "temperature", "refiner_steps", "refiner_rate", "n_starts")
         chosen = {k: getattr(self, k) for k in settings}
         kin = robot.tray_kinematics(*scene.mount)
         face = self.horizon_contacts == "face"
@@ -149,10 +153,11 @@ REORIENT_NOISE = (0.2, 0.2, 0.2, 2.0, 2.0, 0.6) + (0.05,) * 7
 #: Reorienting plans over 20 steps (0.4 s: a flip's launch and landing), re-queries the tray's face
 #: contacts along the horizon and samples smooth (5 knots) tray motions: one iteration of 96
 #: samples, as successful on the cube's flips as 2 × 256 and 4× faster (``benchmarks/budget.py``).
-#: Its launches need the arm's full speed; it refines with 3 Adam steps (each costs what 20
-#: face-contact steps cost, forward and back).
+#: Its launches need the arm's full speed; it refines with 3 Adam steps from one start (each step
+#: costs what 20 face-contact steps cost, forward and back).
 REORIENT_PLANNER = PlannerPreset(horizon=20, horizon_contacts="face", sampling="tray", noise=REORIENT_NOISE, knots=5,
-                                 n_samples=96, n_iters=1, refiner_steps=3, refiner_rate=0.05, speed_fraction=1.0)
+                                 n_samples=96, n_iters=1, refiner_steps=3, refiner_rate=0.05, n_starts=1,
+                                 speed_fraction=1.0)
 
 #: The length (m) the reorienting planner was tuned at: the cube's pendulum length, from the edge
 #: it tips over to its centre of mass (its side over √2).

@@ -32,7 +32,7 @@ def test_each_optimizer_lowers_the_horizon_cost(setup, name):
     assert np.all(np.abs(np.asarray(u)) <= robot.DQ_MAX + 1e-12)
 
 
-def test_the_default_hybrid_is_no_worse_than_its_sampler_and_beats_the_previous_default(setup):
+def test_the_default_hybrid_is_no_worse_than_its_parts_and_beats_the_previous_default(setup):
     scene, task, x, contacts = setup
 
     def cost_of_one_plan(optimizer):
@@ -41,8 +41,9 @@ def test_the_default_hybrid_is_no_worse_than_its_sampler_and_beats_the_previous_
 
     hybrid = cost_of_one_plan(optimizers.hybrid())
     sampler = cost_of_one_plan(optimizers.mppi(optimizers.HYBRID_SAMPLES, n_iters=1))  # the same samples
-    previous = cost_of_one_plan(optimizers.hybrid(optimizers.mppi(), optimizers.gradient(3)))
-    assert hybrid <= sampler and hybrid < previous, (hybrid, sampler, previous)
+    one_descent = cost_of_one_plan(optimizers.hybrid(n_starts=1))  # the same samples, one start
+    previous = cost_of_one_plan(optimizers.hybrid(optimizers.mppi(), optimizers.gradient(3), n_starts=1))
+    assert hybrid <= sampler and hybrid <= one_descent * (1 + 1e-6) and hybrid < previous, (hybrid, sampler, one_descent, previous)
 
 
 def test_a_preset_plans_within_its_speed_fraction_and_refuses_one_out_of_range(cube):
@@ -54,6 +55,8 @@ def test_a_preset_plans_within_its_speed_fraction_and_refuses_one_out_of_range(c
     assert np.all(np.abs(np.asarray(ps.plan)) <= limit + 1e-6)
     with pytest.raises(InvalidInput, match="speed_fraction must be in"):
         presets.get("sliding", cube).mpc(cube, speed_fraction=1.5)
+    with pytest.raises(InvalidInput, match="n_starts must be a positive integer, got 0"):
+        presets.get("sliding", cube).mpc(cube, n_starts=0)
 
 
 def test_control_loop_never_recompiles_and_stays_within_limits(setup):
