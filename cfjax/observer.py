@@ -13,11 +13,11 @@ estimate restarts it there at rest (a knock, or the tracker re-acquiring).
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 
 from cfjax import checks, model
 from cfjax.plant import Plant
-from cfjax.rotations import axis_angle, quat_angle, quat_conj, quat_mul, quat_to_mat
 from cfjax.scene import Scene
 
 PREDICTORS = ("mujoco", "cf")
@@ -96,12 +96,12 @@ class Observer:
         """Whether ``pose`` is further than ``jump`` (m, rad) from the estimate at its capture time."""
         tp, p_m, q_m = pose
         x = min(self._buf, key=lambda e: abs(e[0] - tp))[1]
-        return bool(_jumped(x.q_o, p_m, q_m, np.asarray(self.jump)))
+        return _jumped(x.q_o, p_m, q_m, self.jump)
 
     def _correct(self, x: model.State, pose) -> model.State:
         tp, p_m, q_m = pose
         dt = max(tp - self.pose_t, self.period)
-        return _host(_correct(x, p_m, q_m, self.gain, self.velocity_gain / dt))
+        return _correct(x, p_m, q_m, self.gain, self.velocity_gain / dt)
 
     def _predict(self, x: model.State, u, contacts) -> model.State:
         """``x`` one period later under command ``u``."""
@@ -134,23 +134,28 @@ def _host(x: model.State) -> model.State:
     return jax.tree.map(lambda a: np.asarray(a, float), x)
 
 
-@jax.jit
-def _jumped(q_o, p_m, q_m, jump):
+def _jumped(q_o, p_m, q_m, jump) -> bool:
     """Whether the pose (``p_m`` (3,), ``q_m`` (4,)) is further than ``jump`` (m, rad) from ``q_o`` (7,)."""
-    return (jnp.linalg.norm(p_m - q_o[:3]) > jump[0]) | (quat_angle(q_m, q_o[3:]) > jump[1])
+    angle = 2.0 * np.arccos(min(abs(float(np.dot(q_m, q_o[3:]))), 1.0))
+    return bool(np.linalg.norm(p_m - q_o[:3]) > jump[0] or angle > jump[1])
 
 
-@jax.jit
-def _correct(x: model.State, p_m, q_m, gain, rate):
+def _correct(x: model.State, p_m, q_m, gain, rate) -> model.State:
     """``x`` corrected toward the pose (``p_m``, ``q_m``): position and orientation by ``gain`` of
-    the difference, the velocity by ``rate`` (1/s) times it."""
+    the difference, the velocity by ``rate`` (1/s) times it. NumPy and MuJoCo's quaternion
+    functions, in float64: on the host, where the estimate lives, a call costs a few microseconds."""
     e_p = p_m - x.q_o[:3]
-    dq = quat_mul(q_m, quat_conj(x.q_o[3:]))
-    e_r = 2 * jnp.where(dq[0] < 0, -1.0, 1.0) * dq[1:]  # world-frame rotation vector (small angles)
-    quat = quat_mul(axis_angle(e_r + 1e-12, gain * jnp.linalg.norm(e_r)), x.q_o[3:])
-    quat = quat / jnp.linalg.norm(quat)
-    dv = rate * jnp.concatenate([e_p, quat_to_mat(quat).T @ e_r])
-    return x.replace(q_o=jnp.concatenate([x.q_o[:3] + gain * e_p, quat]), v_o=x.v_o + dv)
+    q_o, conj, dq, turn, quat, R = np.ascontiguousarray(x.q_o[3:], float), *(np.empty(n) for n in (4, 4, 4, 4, 9))
+    mujoco.mju_negQuat(conj, q_o)
+    mujoco.mju_mulQuat(dq, np.ascontiguousarray(q_m, float), conj)
+    e_r = 2 * (-1.0 if dq[0] < 0 else 1.0) * dq[1:]  # world-frame rotation vector (small angles)
+    axis = e_r + 1e-12
+    mujoco.mju_axisAngle2Quat(turn, axis / np.linalg.norm(axis), gain * np.linalg.norm(e_r))
+    mujoco.mju_mulQuat(quat, turn, q_o)
+    quat /= np.linalg.norm(quat)
+    mujoco.mju_quat2Mat(R, quat)
+    dv = rate * np.r_[e_p, R.reshape(3, 3).T @ e_r]
+    return x.replace(q_o=np.r_[x.q_o[:3] + gain * e_p, quat], v_o=x.v_o + dv)
 
 
 def _periods(dt, period) -> int:

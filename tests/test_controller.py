@@ -120,6 +120,24 @@ def test_observer_tracks_the_object_through_camera_latency(cube, ctrl, predictor
 
 
 
+def test_a_pose_correction_moves_the_estimate_by_its_gain_and_the_velocity_by_its_rate():
+    from cfjax import model
+    from cfjax.observer import _correct, _jumped
+
+    a = np.deg2rad(4.0)  # the estimate 4 degrees about z from the pose, 1 cm away in x
+    x = model.State(q_o=np.r_[0.1, 0.2, 0.3, 1.0, 0, 0, 0], v_o=np.zeros(6), q_r=np.zeros(7), v_r=np.zeros(7))
+    p_m, q_m = np.array([0.11, 0.2, 0.3]), np.array([np.cos(a / 2), 0, 0, np.sin(a / 2)])
+    full = _correct(x, p_m, q_m, 1.0, 10.0)
+    np.testing.assert_allclose(full.q_o, np.r_[p_m, q_m], atol=1e-3 * a)  # gain 1: at the pose (small-angle rotation vector)
+    e_r = 2 * np.sin(a / 2)
+    np.testing.assert_allclose(full.v_o, 10.0 * np.r_[0.01, 0, 0, 0, 0, e_r], atol=1e-9)  # the rate times the error, body frame
+    half = _correct(x, p_m, q_m, 0.5, 0.0)
+    np.testing.assert_allclose(half.q_o[:3], [0.105, 0.2, 0.3])
+    assert abs(2 * np.arctan2(half.q_o[6], half.q_o[3]) - a / 2) < 1e-3 * a and not half.v_o.any()
+    assert not _jumped(x.q_o, p_m, q_m, (0.03, 0.5)) and _jumped(x.q_o, p_m, q_m, (0.005, 0.5))
+    assert _jumped(x.q_o, x.q_o[:3], q_m, (0.03, 0.05))  # 4 degrees beyond a 0.05 rad bound
+
+
 @pytest.mark.parametrize("bad, words", [
     ({"pose": (0.0, np.zeros(3))}, "object pose must be"),
     ({"pose": {"t": 0.0, "p": np.zeros(3)}}, "object pose must be"),
