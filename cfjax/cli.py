@@ -86,7 +86,7 @@ def _parser():
     sw.add_argument("--trials", type=int, default=20, help="trials per row (seeds S..S+N-1)")
     sw.add_argument("--seed", type=int, default=0, help="seed S of each row's first trial")
     sw.add_argument("--steps", type=int, default=500)
-    sw.add_argument("--backend", default="mjx", help="mjx | mujoco")
+    sw.add_argument("--backend", default=None, help="mjx | mujoco (default: mjx with an accelerator, mujoco on a CPU)")
     sw.add_argument("--batch-size", type=int, default=None, help="most trials advanced at once (default: a whole row group)")
     sw.add_argument("--optimizer", default="hybrid", help=" | ".join(OPTIMIZERS))
     sw.add_argument("--preset", default=presets.DEFAULT_PRESET, help=" | ".join(presets.PRESETS) + " (the planner of every row)")
@@ -311,7 +311,7 @@ def sweep(args) -> dict:
     else:
         out = engine.run(**selected, batch_size=args.batch_size, concurrent=False if args.one_at_a_time else None)
     print(report.table(["task", "object", "target", *TABLE_HEADERS], [table_row((r["task"], r["object"], r["target"]), r) for r in out["rows"]]))
-    print(f"{sum(r['trials'] for r in out['rows'])} trials x {args.steps} steps on {out['device']} ({args.backend}): "
+    print(f"{sum(r['trials'] for r in out['rows'])} trials x {args.steps} steps on {out['device']} ({out['backend']}): "
           + (f"{out['wall_s']:.1f} s wall on Ray ({out['resumed']} shards resumed); the shards' compile "
              f"{out['compile_s']:.1f} s and stepping {out['run_s']:.1f} s, summed over workers"
              if args.executor == "ray" else

@@ -13,6 +13,9 @@ planner preset (``cfjax.presets``) for every row → :func:`collect` (per-row su
   batch at a time).
 * ``mujoco``: a CPU MuJoCo plant per trial and one vmapped plan call per step, through the CPU
   loop (:func:`cfjax.loop.run_trials`), on the same seeds as ``mjx``, for comparing the two.
+
+Without a backend named, a sweep runs ``mjx`` where JAX has an accelerator and ``mujoco`` where it
+has only the CPU (:func:`default_backend`).
 """
 
 import contextlib
@@ -43,6 +46,13 @@ RESTING = "resting"
 AUTO = "auto"
 #: The mjx backend's caps on MJX's Newton and line-search iterations (``benchmarks/mjx_solver.py``).
 MJX_SOLVER_CAPS = (10, 10)
+
+
+def default_backend() -> str:
+    """``"mjx"`` where JAX runs on an accelerator, ``"mujoco"`` on a CPU: there the mjx program takes
+    about a minute to compile for one object and steps fewer trials a second than a MuJoCo plant
+    per trial (``benchmarks/compile.py``; RESULTS §7–8)."""
+    return "mujoco" if jax.default_backend() == "cpu" else "mjx"
 
 
 def selection(task: str, objects=None, targets=None) -> list[tuple[str, str, str]]:
@@ -332,12 +342,14 @@ class Sweep:
         return make_batches(self.rows, self.trials, batch_size, self.seed)
 
 
-def prepare(task="sliding", objects=None, targets=None, trials=20, steps=500, backend="mjx", optimizer="hybrid",
+def prepare(task="sliding", objects=None, targets=None, trials=20, steps=500, backend=None, optimizer="hybrid",
             chunk=25, assets=None, solver_caps=None, seed=0, preset=presets.DEFAULT_PRESET,
             realtime=False) -> tuple[Sweep, dict]:
     """Check a sweep before any trial runs (see :func:`run` for the arguments): every setting,
-    object and target, and that the preset reaches every target. Returns the :class:`Sweep` and
-    its scenes by object."""
+    object and target, and that the preset reaches every target. Returns the :class:`Sweep` (its
+    settings name the backend, :func:`default_backend` where none is given) and its scenes by
+    object."""
+    backend = default_backend() if backend is None else backend
     solver_caps = _check(backend, trials, steps, seed, solver_caps, realtime)
     checks.one_of("preset", preset, presets.PRESETS)
     checks.one_of("optimizer", optimizer, OPTIMIZERS)
@@ -417,13 +429,14 @@ def summary(sweep: Sweep, batches: list[Batch], outcomes, timings, compile_s, ru
             "masses": dict(st.masses), "machine": info, **extra}
 
 
-def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backend="mjx", batch_size=None,
+def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backend=None, batch_size=None,
         optimizer="hybrid", chunk=25, assets=None, progress=True, solver_caps=None, concurrent=None, seed=0,
         preset=presets.DEFAULT_PRESET, realtime=False) -> dict:
     """Run a sweep in this process; returns the result dict (``rows``, ``wall_s``, ``compile_s``,
     ``device``, ...).
 
-    ``objects``: names, mesh paths, or (mesh path, mass in kg) pairs. ``preset``: the planner
+    ``objects``: names, mesh paths, or (mesh path, mass in kg) pairs. ``backend``: one of
+    :data:`BACKENDS` (None: :func:`default_backend`). ``preset``: the planner
     for every row (``cfjax.presets.PRESETS``). Trials of one object run as one batch (at most
     ``batch_size`` trials at a time); trial i of a row uses seed ``seed + i``. A trial's outcome
     depends on its batch as well as its seed (a vmapped plan's floating-point rounding differs with
@@ -437,10 +450,11 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     object, trials, ``compile_s``, ``run_s`` and ``steps`` run.
     """
     check_batch_size("batch size", batch_size)
-    if concurrent and backend != "mjx":
-        raise checks.InvalidInput(f"concurrent batches need the mjx backend, not {backend!r}")
     sw, scenes = prepare(task, objects, targets, trials, steps, backend, optimizer, chunk, assets, solver_caps, seed,
                          preset, realtime)
+    backend = sw.settings.backend
+    if concurrent and backend != "mjx":
+        raise checks.InvalidInput(f"concurrent batches need the mjx backend, not {backend!r}")
     concurrent = backend == "mjx" and concurrent is not False
     batches = sw.batches(batch_size)
     t0 = time.perf_counter()

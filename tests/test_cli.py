@@ -46,7 +46,7 @@ def test_cli_writes_json_and_equal_seeds_give_equal_results(tmp_path):
         (["run", "--plot", "cost.xyz"], "must end in .png or .pdf"),
         (["run", "--video", "out.mp4"], "must end in .gif"),
         (["sweep", "--objects", "thing.stl:heavy"], "PATH:KG"),
-        (["sweep", "--realtime", "--trials", "1"], "realtime runs on the mujoco backend (a plant per trial), not 'mjx'"),
+        (["sweep", "--realtime", "--backend", "mjx", "--trials", "1"], "realtime runs on the mujoco backend (a plant per trial), not 'mjx'"),
     ],
 )
 def test_cli_refuses_bad_input(argv, message, capsys):

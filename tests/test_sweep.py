@@ -84,7 +84,7 @@ def test_sharded_sweep_gives_the_same_outcomes_on_4_virtual_devices():
         (dict(trials=0), "must be > 0"),
         (dict(backend="gpu"), "accepted: mjx, mujoco"),
         (dict(task="juggle"), "accepted: sliding, flipping, all, auto"),
-        (dict(solver_caps=(10, 0)), "two positive iteration counts, got \\(10, 0\\)"),
+        (dict(backend="mjx", solver_caps=(10, 0)), "two positive iteration counts, got \\(10, 0\\)"),
         (dict(backend="mujoco", solver_caps=(10, 10)), "mjx backend only"),
         (dict(backend="mujoco", concurrent=True), "need the mjx backend"),
         (dict(seed=-1), "seed must be in \\[0, "),
@@ -93,6 +93,16 @@ def test_sharded_sweep_gives_the_same_outcomes_on_4_virtual_devices():
 def test_bad_selections_are_refused(kw, message):
     with pytest.raises(InvalidInput, match=message):
         sweep.run(**(dict(SMALL, targets=["z+90"]) | kw))
+
+
+def test_without_a_backend_a_sweep_runs_mujoco_on_a_cpu_and_mjx_on_an_accelerator(monkeypatch):
+    selection = {k: v for k, v in SMALL.items() if k != "progress"}
+    assert sweep.prepare(**selection)[0].settings.backend == "mujoco"  # the tests run on a CPU
+    monkeypatch.setattr(sweep.jax, "default_backend", lambda: "gpu")
+    settings = sweep.prepare(**selection)[0].settings
+    assert settings.backend == "mjx" and settings.solver_caps == sweep.MJX_SOLVER_CAPS
+    with pytest.raises(InvalidInput, match="realtime runs on the mujoco backend"):
+        sweep.prepare(**selection, realtime=True)
 
 
 def test_batches_cut_each_group_and_collect_gives_the_rows_back():
