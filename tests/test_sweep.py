@@ -41,7 +41,7 @@ def _outcomes(out):
 def test_batches_stepped_at_once_give_the_outcomes_of_batches_one_at_a_time():
     """A group split by batch_size into two batches, both compiled and then stepped at once from two
     threads, gives each trial the outcome it gets with the batches one after another."""
-    kw = dict(SMALL, targets=["z+90", "z180"], steps=40, batch_size=2)
+    kw = dict(SMALL, targets=["z+90", "z180"], steps=40, batch_size=2, backend="mjx")
     runs = [sweep.run(concurrent=c, **kw) for c in (True, False)]
     assert [r["concurrent"] for r in runs] == [True, False]
     assert [(b["trials"], b["steps"]) for b in runs[0]["batches"]] == [(2, 40), (2, 40)]
