@@ -42,9 +42,7 @@ def main():
     ap.add_argument("--json", default="benchmarks/out/compile.json")
     args = ap.parse_args()
     import common
-    from cfjax import report
-
-    from cfjax import sweep
+    from cfjax import report, sweep
 
     info = common.header()
     out = {}
