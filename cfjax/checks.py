@@ -13,6 +13,7 @@ class InvalidInput(ValueError):
 
 #: The largest magnitude a float32 holds: JAX's default precision.
 FLOAT32_MAX = float(np.finfo(np.float32).max)
+FLOAT64_MAX = float(np.finfo(np.float64).max)
 
 
 def finite(name: str, x, shape: tuple | None = None, float32: bool = False) -> np.ndarray:
@@ -24,8 +25,9 @@ def finite(name: str, x, shape: tuple | None = None, float32: bool = False) -> n
         raise InvalidInput(f"{name} must be numeric, got {x!r}") from e
     if shape is not None and a.shape != tuple(shape):
         raise InvalidInput(f"{name} must have shape {tuple(shape)}, got {a.shape}")
-    bad = ~(np.abs(a) <= (FLOAT32_MAX if float32 else np.inf))
-    if np.any(bad):
+    limit = FLOAT32_MAX if float32 else FLOAT64_MAX
+    if not np.abs(a).max(initial=0.0) <= limit:  # one reduction; NaN fails it too
+        bad = ~(np.abs(a) <= limit)
         where = " in float32" if float32 else ""
         if a.ndim == 0:
             raise InvalidInput(f"{name} = {x!r} is non-finite{where}")

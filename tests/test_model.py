@@ -206,6 +206,7 @@ def test_gradient_matches_finite_differences(cube):
     [
         ("q_o", [0.1, 0.5, 0.6, 1.0, 0.2, 0.0, 0.0], "unit quaternion"),
         ("q_o", [np.nan, 0.5, 0.6, 1.0, 0.0, 0.0, 0.0], "non-finite"),
+        ("v_o", [0.0, -np.inf, 0.0, 0.0, 0.0, 0.0], "non-finite"),
         ("v_r", np.zeros(6), "shape"),
     ],
 )
