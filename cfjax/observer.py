@@ -76,7 +76,7 @@ class Observer:
             if not new:
                 return None
             self.pose_t = pose[0]
-            return model.State(q_o=np.r_[pose[1], pose[2]], v_o=np.zeros(6), q_r=np.asarray(q, float), v_r=np.asarray(dq, float))
+            return model.State(q_o=np.concatenate([pose[1], pose[2]]), v_o=np.zeros(6), q_r=np.asarray(q, float), v_r=np.asarray(dq, float))
         if not new:
             return self._replay(len(self._buf) - 1, self._buf[-1][1], t, q, dq)
         if self._jumped(pose):  # knocked or re-acquired: a new start, not a correction
@@ -107,7 +107,7 @@ class Observer:
         """``x`` one period later under command ``u``."""
         if self.predictor == "cf":
             return _host(self._cf_step(self.params, self.body, x, jnp.asarray(u), contacts))
-        self._sim.place(np.r_[x.q_r, x.q_o], np.r_[x.v_r, x.v_o])
+        self._sim.place(np.concatenate([x.q_r, x.q_o]), np.concatenate([x.v_r, x.v_o]))
         self._sim.step(u, self.period)
         return self._sim.state()
 
@@ -154,8 +154,8 @@ def _correct(x: model.State, p_m, q_m, gain, rate) -> model.State:
     mujoco.mju_mulQuat(quat, turn, q_o)
     quat /= np.linalg.norm(quat)
     mujoco.mju_quat2Mat(R, quat)
-    dv = rate * np.r_[e_p, R.reshape(3, 3).T @ e_r]
-    return x.replace(q_o=np.r_[x.q_o[:3] + gain * e_p, quat], v_o=x.v_o + dv)
+    dv = rate * np.concatenate([e_p, R.reshape(3, 3).T @ e_r])
+    return x.replace(q_o=np.concatenate([x.q_o[:3] + gain * e_p, quat]), v_o=x.v_o + dv)
 
 
 def _periods(dt, period) -> int:

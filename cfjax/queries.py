@@ -29,45 +29,52 @@ class MujocoContacts:
     def __init__(self, scene: Scene, n_contacts: int = 8, n_d: int = 4):
         self.scene = scene
         self.data = mujoco.MjData(scene.plant)
-        verts, half, mu = scene.vertices, scene.tray_half, scene.friction
-        self._assemble = jax.jit(lambda f: assemble(f, verts, half, n_contacts, mu, n_d))
+        self._tray, self._object, self._geom = scene.tray_body, scene.object_body, scene.object_geom
+        self._geom_body = scene.plant.geom_bodyid
+        verts, half, mu, K = scene.vertices, scene.tray_half, scene.friction, self.MAX_DETECTED
+        self._assemble = jax.jit(lambda flat: assemble(Frames.from_flat(flat, K), verts, half, n_contacts, mu, n_d))
+        # the frames are written in place into one array, handed to the jit in one transfer
+        sizes = {name: int(np.prod(shape)) for name, shape in Frames.shapes(K).items()}
+        self._flat = np.zeros(sum(sizes.values()))
+        ends = np.cumsum(list(sizes.values()))
+        self._f = {name: self._flat[e - n:e].reshape(shape) for (name, shape), n, e
+                   in zip(Frames.shapes(K).items(), sizes.values(), ends)}
         self._jacp, self._jacr = np.zeros((3, scene.plant.nv)), np.zeros((3, scene.plant.nv))
 
     def tray_pose(self, q):
         """The tray's position (3,) and rotation matrix (3, 3) at joints ``q`` (7,)."""
-        m, d, s = self.scene.plant, self.data, self.scene
+        d = self.data
         d.qpos[:7] = q
-        mujoco.mj_kinematics(m, d)
-        return d.xpos[s.tray_body].copy(), d.xmat[s.tray_body].reshape(3, 3).copy()
+        mujoco.mj_kinematics(self.scene.plant, d)
+        return d.xpos[self._tray].copy(), d.xmat[self._tray].reshape(3, 3).copy()
 
     def __call__(self, qpos) -> Contacts:
-        m, d, s = self.scene.plant, self.data, self.scene
-        qpos = np.asarray(qpos, dtype=float)
+        m, d, f = self.scene.plant, self.data, self._f
         d.qpos[:] = qpos
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
-        mujoco.mj_jacBody(m, d, self._jacp, self._jacr, s.tray_body)
-        tray_pos, tray_R = d.xpos[s.tray_body].copy(), d.xmat[s.tray_body].reshape(3, 3).copy()
-        obj_pos, obj_R = d.xpos[s.object_body].copy(), d.xmat[s.object_body].reshape(3, 3).copy()
-        d.qpos[7:10] -= MARGIN * tray_R[:, 2]
+        mujoco.mj_jacBody(m, d, self._jacp, self._jacr, self._tray)
+        f["tray_pos"][:], f["tray_R"][:] = d.xpos[self._tray], d.xmat[self._tray].reshape(3, 3)
+        f["obj_pos"][:], f["obj_R"][:] = d.xpos[self._object], d.xmat[self._object].reshape(3, 3)
+        f["tray_jacp"][:], f["tray_jacr"][:] = self._jacp[:, :7], self._jacr[:, :7]
+        z = f["tray_R"][:, 2]
+        d.qpos[7:10] -= MARGIN * z
         mujoco.mj_kinematics(m, d)
         mujoco.mj_collision(m, d)
-        K = self.MAX_DETECTED
-        dist, normal, pos = np.ones(K), np.tile([0.0, 0.0, 1.0], (K, 1)), np.zeros((K, 3))
-        on_tray, ok = np.zeros(K, bool), np.zeros(K, bool)
         c = d.contact  # MuJoCo's contact arrays, ncon rows
         geom, c_dist = c.geom[: d.ncon], c.dist[: d.ncon]
-        mine = np.flatnonzero((geom == s.object_geom).any(axis=1) & (c_dist <= 0))
-        mine = mine[np.argsort(c_dist[mine], kind="stable")][:K]
+        mine = np.flatnonzero((geom == self._geom).any(axis=1) & (c_dist <= 0))
+        mine = mine[np.argsort(c_dist[mine], kind="stable")][: self.MAX_DETECTED]
         n = len(mine)
-        sign = np.where(geom[mine, 1] == s.object_geom, 1.0, -1.0)  # MuJoCo's normal: geom1 → geom2
+        sign = np.where(geom[mine, 1] == self._geom, 1.0, -1.0)  # MuJoCo's normal: geom1 → geom2
         env = np.where(sign > 0, geom[mine, 0], geom[mine, 1])
-        dist[:n], normal[:n] = c_dist[mine], sign[:, None] * c.frame[mine, :3]
-        pos[:n] = c.pos[mine] + 0.5 * MARGIN * tray_R[:, 2]
-        on_tray[:n], ok[:n] = m.geom_bodyid[env] == s.tray_body, True
-        f = Frames(obj_pos, obj_R, tray_pos, tray_R, self._jacp[:, :7].copy(), self._jacr[:, :7].copy(),
-                   dist, normal, pos, on_tray, ok)
-        return self._assemble(f)
+        f["det_dist"][:] = 1.0
+        f["det_normal"][:] = (0.0, 0.0, 1.0)
+        f["det_pos"][:], f["det_on_tray"][:], f["det_ok"][:] = 0.0, 0.0, 0.0
+        f["det_dist"][:n], f["det_normal"][:n] = c_dist[mine], sign[:, None] * c.frame[mine, :3]
+        f["det_pos"][:n] = c.pos[mine] + 0.5 * MARGIN * z
+        f["det_on_tray"][:n], f["det_ok"][:n] = self._geom_body[env] == self._tray, 1.0
+        return self._assemble(self._flat.copy())  # a copy: the jit may read it after the next call wrote
 
 
 def mjx_contacts(scene: Scene, n_contacts: int = 8, n_d: int = 4):
