@@ -29,6 +29,7 @@ import dataclasses
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from cfjax import checks, identify, model, presets, robot
@@ -109,6 +110,7 @@ class Controller:
             raise checks.InvalidInput(f"jump must be two distances > 0 (m, rad), got {jump.tolist()}")
         self.scene, self.preset = scene, presets.get(preset, scene)
         self.mpc = self.preset.mpc(scene, optimizer, **planner)
+        self._plan = jax.jit(lambda *args: _packed(*self.mpc.plan_fn(*args)))
         self.period = scene.period
         self.observer = Observer(scene, self.mpc.params, self.mpc.body, predictor, gain, velocity_gain, tuple(jump))
         self.limit = np.asarray(self.mpc.limit)
@@ -135,7 +137,7 @@ class Controller:
         x = self.estimate
         if x is None:
             return None
-        return self.mpc.predict(x, self._query(np.r_[x.q_r, x.q_o]), self._plan_state.plan)
+        return self.mpc.predict(x, self._query(np.concatenate([x.q_r, x.q_o])), self._plan_state.plan)
 
     @property
     def estimate(self) -> model.State | None:
@@ -186,10 +188,10 @@ class Controller:
         if x is None:
             return Command(np.zeros(7), False, "no object pose yet")
         age = t - self.observer.pose_t
-        contacts = self._query(np.r_[x.q_r, x.q_o])  # the estimate is on the host (NumPy)
-        u, ps, info = self.mpc.plan(self._plan_state, x, contacts, self.task)
-        u, info = jax.device_get((u, info))  # one transfer
-        ok, cost = bool(info["ok"]), float(info["cost"])
+        contacts = self._query(np.concatenate([x.q_r, x.q_o]))  # the estimate is on the host (NumPy)
+        ps, out = self._plan(self._plan_state, x, contacts, self.task)
+        out = np.asarray(out)
+        u, cost, ok = out[:7], float(out[7]), bool(out[8])
         ms = 1000 * (time.perf_counter() - t0)
         if not ok or not np.all(np.isfinite(u)):
             self.observer.remember(t, x, contacts, np.zeros(7))
@@ -247,3 +249,9 @@ class Controller:
         if self.scene.com.any():  # a fitted centre of mass: the mesh's frame to the body's
             p = p + np.asarray(quat_to_mat(quat)) @ self.scene.com
         return t, q, dq, (tp, p, quat)
+
+
+def _packed(u, plan_state, info):
+    """The plan's outputs with the host's part in one array, [u (7,), cost, ok]: read back in one
+    transfer where three cost ~0.2 ms after a plan on a 2-core CPU."""
+    return plan_state, jnp.concatenate([u, info["cost"][None], info["ok"][None].astype(u.dtype)])

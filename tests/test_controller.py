@@ -56,7 +56,7 @@ def test_small_quaternion_drift_is_renormalised_and_counted(cube, ctrl):
 
 def test_loop_with_a_noisy_late_camera_never_recompiles_and_stays_in_limits(cube, ctrl):
     out = run_trial(cube, ctrl, Camera(pos_noise=0.002, rot_noise_deg=1.0, latency=0.025, drop=0.1), "z+90", seed=0, steps=60)
-    assert ctrl.mpc.plan._cache_size() == 1
+    assert ctrl._plan._cache_size() == 1
     assert out["zero_commands"] <= 3  # only until the first late pose arrives
     assert len(out["plan_ms"]) >= 50 or out["success"], out["reason"]
 
