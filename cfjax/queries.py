@@ -34,11 +34,8 @@ class MujocoContacts:
         verts, half, mu, K = scene.vertices, scene.tray_half, scene.friction, self.MAX_DETECTED
         self._assemble = jax.jit(lambda flat: assemble(Frames.from_flat(flat, K), verts, half, n_contacts, mu, n_d))
         # the frames are written in place into one array, handed to the jit in one transfer
-        sizes = {name: int(np.prod(shape)) for name, shape in Frames.shapes(K).items()}
-        self._flat = np.zeros(sum(sizes.values()))
-        ends = np.cumsum(list(sizes.values()))
-        self._f = {name: self._flat[e - n:e].reshape(shape) for (name, shape), n, e
-                   in zip(Frames.shapes(K).items(), sizes.values(), ends)}
+        self._flat = np.zeros(sum(int(np.prod(shape)) for shape in Frames.shapes(K).values()))
+        self._f = Frames.split(self._flat, K)
         self._jacp, self._jacr = np.zeros((3, scene.plant.nv)), np.zeros((3, scene.plant.nv))
 
     def tray_pose(self, q):
