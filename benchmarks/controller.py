@@ -4,9 +4,9 @@
 
 The cube slides to z+90 under ``cfjax.controller.Controller`` behind a 40 Hz camera with 30 ms
 of latency (``cfjax.robustness``), the plant restarted from each seed's start when the trial
-ends. Each call is timed whole and in its parts: the plan (``MPC.plan_fn``, as the controller compiled it), the contact query and
-the observer (each waited for); the rest (checks, the tray's kinematics, conversions) is what
-remains. Medians with [p10, p90] over the calls after the first, in ms.
+ends. Each call is timed whole and in its parts: the plan (``MPC.plan_fn`` as the controller compiled
+it, the assembly of the contacts fused in), the contact query (MuJoCo's part, on the host) and the
+observer (each waited for); the rest (checks, the tray's kinematics, conversions) is what remains. Medians with [p10, p90] over the calls after the first, in ms.
 """
 
 import argparse
@@ -52,8 +52,8 @@ def main():
 
     scene = build_scene("cube")
     ctrl = Controller(scene, "z+90", preset=args.preset, predictor=args.predictor)
-    plan, query, observer = Timed(ctrl._plan), Timed(ctrl._query), Timed(ctrl.observer)
-    ctrl._plan, ctrl._query, ctrl.observer = plan, query, observer  # the controller calls these
+    plan, query, observer = Timed(ctrl._plan), Timed(ctrl._query.frames), Timed(ctrl.observer)
+    ctrl._plan, ctrl._query.frames, ctrl.observer = plan, query, observer  # the controller calls these
     camera, plant = Camera(latency=0.03), Plant(scene)
     calls = {"call": [], "plan": [], "contact query": [], "observer": []}  # per call that planned
     timed = {"plan": plan, "contact query": query, "observer": observer}

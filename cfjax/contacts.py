@@ -66,30 +66,6 @@ class Frames:
     det_on_tray: jax.Array
     det_ok: jax.Array
 
-    @staticmethod
-    def shapes(k: int) -> dict:
-        """Each field's shape for ``k`` detector contacts, in the order they are packed."""
-        return {"obj_pos": (3,), "obj_R": (3, 3), "tray_pos": (3,), "tray_R": (3, 3), "tray_jacp": (3, 7),
-                "tray_jacr": (3, 7), "det_dist": (k,), "det_normal": (k, 3), "det_pos": (k, 3), "det_on_tray": (k,),
-                "det_ok": (k,)}
-
-    @staticmethod
-    def split(flat, k: int) -> dict:
-        """The fields packed in one array ``flat`` (those of :meth:`shapes` raveled one after
-        another, the flags as 0/1), each a slice of it: views, for a NumPy ``flat``, to write into."""
-        fields, i = {}, 0
-        for name, shape in Frames.shapes(k).items():
-            n = int(np.prod(shape))
-            fields[name] = flat[i:i + n].reshape(shape)
-            i += n
-        return fields
-
-    @classmethod
-    def from_flat(cls, flat, k: int) -> "Frames":
-        """The frames packed in ``flat`` (see :meth:`split`): one transfer from the host, not eleven."""
-        f = cls.split(flat, k)
-        return cls(**f | {"det_on_tray": f["det_on_tray"] > 0.5, "det_ok": f["det_ok"] > 0.5})
-
 
 def _cone_rows(n, ref, jac_rel, dist, mu, n_d):
     """One contact's rows: φ̃ (n_d,), J̃ (n_d, 13), J_n (13,), from its (3, 13) relative Jacobian."""

@@ -110,11 +110,12 @@ class Controller:
             raise checks.InvalidInput(f"jump must be two distances > 0 (m, rad), got {jump.tolist()}")
         self.scene, self.preset = scene, presets.get(preset, scene)
         self.mpc = self.preset.mpc(scene, optimizer, **planner)
-        self._plan = jax.jit(lambda *args: _packed(*self.mpc.plan_fn(*args)))
-        self.period = scene.period
-        self.observer = Observer(scene, self.mpc.params, self.mpc.body, predictor, gain, velocity_gain, tuple(jump))
-        self.limit = np.asarray(self.mpc.limit)
         self._query = MujocoContacts(scene)
+        self._plan = jax.jit(lambda ps, x, frames, task: _packed(*self.mpc.plan_fn(ps, x, self._query.from_frames(frames), task)))
+        self.period = scene.period
+        self.observer = Observer(scene, self.mpc.params, self.mpc.body, self._query.from_frames, predictor, gain,
+                                 velocity_gain, tuple(jump))
+        self.limit = np.asarray(self.mpc.limit)
         self.renormalised = 0
         self._warm_up(target, seed)
 
@@ -188,17 +189,17 @@ class Controller:
         if x is None:
             return Command(np.zeros(7), False, "no object pose yet")
         age = t - self.observer.pose_t
-        contacts = self._query(np.concatenate([x.q_r, x.q_o]))  # the estimate is on the host (NumPy)
-        ps, out = self._plan(self._plan_state, x, contacts, self.task)
+        frames = self._query.frames(np.concatenate([x.q_r, x.q_o]))  # the estimate is on the host (NumPy)
+        ps, out = self._plan(self._plan_state, x, frames, self.task)
         out = np.asarray(out)
         u, cost, ok = out[:7], float(out[7]), bool(out[8])
         ms = 1000 * (time.perf_counter() - t0)
         if not ok or not np.all(np.isfinite(u)):
-            self.observer.remember(t, x, contacts, np.zeros(7))
+            self.observer.remember(t, x, frames, np.zeros(7))
             return Command(np.zeros(7), False, "the optimizer failed (non-finite cost or plan)", cost, ms, age)
         self._plan_state = ps
         u = np.clip(u, -self.limit, self.limit)  # the robot's boundary: never a command past the limits
-        self.observer.remember(t, x, contacts, u)
+        self.observer.remember(t, x, frames, u)
         return Command(u, True, "", cost, ms, age)
 
     def _off_tray(self, q, p) -> str | None:

@@ -21,7 +21,7 @@ from cfjax.plant import Plant
 from cfjax.scene import Scene
 
 PREDICTORS = ("mujoco", "cf")
-#: Estimates (and the contacts and commands of their calls) kept for replaying late poses.
+#: Estimates (and the contact frames and commands of their calls) kept for replaying late poses.
 HISTORY = 10
 
 
@@ -29,24 +29,25 @@ class Observer:
     """The object's state estimate, from joint readings every period and poses when they come.
 
     Args:
-      scene: the scene. params, body: the CF model (for ``predictor="cf"``).
+      scene: the scene. params, body: the CF model, and ``contacts(frames) -> Contacts`` of a
+        call's contact frames (``MujocoContacts.from_frames``), for ``predictor="cf"``.
       predictor: ``"mujoco"`` or ``"cf"`` (see the module docstring). gain, velocity_gain: the
         corrections (1 trusts the camera fully). jump: (m, rad) see the module docstring.
     """
 
-    def __init__(self, scene: Scene, params: model.Params, body: model.Body, predictor="mujoco", gain=1.0,
+    def __init__(self, scene: Scene, params: model.Params, body: model.Body, contacts, predictor="mujoco", gain=1.0,
                  velocity_gain=0.5, jump=(0.03, 0.5)):
         self.predictor = checks.one_of("predictor", predictor, PREDICTORS)
         self.params, self.body, self.period = params, body, scene.period
         self.gain, self.velocity_gain, self.jump = gain, velocity_gain, jump
-        self._cf_step = jax.jit(model.step)
+        self._cf_step = jax.jit(lambda p, b, x, u, frames: model.step(p, b, x, u, contacts(frames)))
         self._sim = Plant(scene, torques=False)
         self.reset()
 
     def reset(self):
         """Forget every pose and estimate."""
         self.pose_t = None  # capture time of the last pose used
-        self._buf = []  # (t, State estimate, contacts there, command sent) of the last calls
+        self._buf = []  # (t, State estimate, contact frames there, command sent) of the last calls
 
     def forget(self):
         """Drop the estimates (the next pose starts afresh) but keep the pose clock."""
@@ -57,14 +58,14 @@ class Observer:
         """The latest estimate, or None."""
         return self._buf[-1][1] if self._buf else None
 
-    def remember(self, t, x, contacts, u):
-        """Keep the estimate ``x`` of time ``t``, the contacts there and the command ``u`` sent."""
-        self._buf = (self._buf + [(t, x, contacts, u)])[-HISTORY:]
+    def remember(self, t, x, frames, u):
+        """Keep the estimate ``x`` of time ``t``, the contact frames there and the command ``u`` sent."""
+        self._buf = (self._buf + [(t, x, frames, u)])[-HISTORY:]
 
     def __call__(self, t, q, dq, pose) -> model.State | None:
         """The state estimate at time ``t``.
 
-        The estimates of the last calls are kept with the contacts and commands of those calls.
+        The estimates of the last calls are kept with the contact frames and commands of those calls.
         The newest is stepped through the predictor to ``t`` (not at all for a repeated time; over
         every period of a gap, with the command that was held); a new pose corrects the estimate of
         the call nearest its capture time (position and orientation by ``gain`` of the difference,
@@ -103,10 +104,10 @@ class Observer:
         dt = max(tp - self.pose_t, self.period)
         return _correct(x, p_m, q_m, self.gain, self.velocity_gain / dt)
 
-    def _predict(self, x: model.State, u, contacts) -> model.State:
+    def _predict(self, x: model.State, u, frames) -> model.State:
         """``x`` one period later under command ``u``."""
         if self.predictor == "cf":
-            return _host(self._cf_step(self.params, self.body, x, jnp.asarray(u), contacts))
+            return _host(self._cf_step(self.params, self.body, x, jnp.asarray(u), frames))
         self._sim.place(np.concatenate([x.q_r, x.q_o]), np.concatenate([x.v_r, x.v_o]))
         self._sim.step(u, self.period)
         return self._sim.state()

@@ -16,26 +16,67 @@ from cfjax.rotations import quat_to_mat
 from cfjax.scene import Scene
 
 
+#: The kinematics' fields of :class:`Frames` and their shapes, packed first in
+#: :meth:`MujocoContacts.frames`; MuJoCo's contacts follow, one row each (:data:`ROW`).
+KINEMATICS = {"obj_pos": (3,), "obj_R": (3, 3), "tray_pos": (3,), "tray_R": (3, 3), "tray_jacp": (3, 7), "tray_jacr": (3, 7)}
+#: A contact's row: distance, normal (MuJoCo's, geom1 → geom2), position, geom1, geom2.
+ROW = 9
+
+
+def _unpack(flat, k: int) -> dict:
+    """The kinematics' fields and ``"contacts"`` (k, ROW) of a packed array, as slices of it:
+    views, for a NumPy ``flat``, to write into."""
+    fields, i = {}, 0
+    for name, shape in (KINEMATICS | {"contacts": (k, ROW)}).items():
+        n = int(np.prod(shape))
+        fields[name] = flat[i:i + n].reshape(shape)
+        i += n
+    return fields
+
+
+def _frames(kinematics: dict, dist, normal, pos, g1, g2, scene: Scene, ok=True) -> Frames:
+    """:class:`Frames` from the kinematics and a detector's contacts (MuJoCo's: ``dist`` (K,),
+    ``normal`` (K, 3) geom1 → geom2, ``pos`` (K, 3), geoms ``g1``, ``g2`` (K,) int), those of
+    the object with a distance ≤ 0 and ``ok`` kept."""
+    obj, tray = scene.object_geom, scene.tray_body
+    sign = jnp.where(g2 == obj, 1.0, -1.0)  # oriented tray/floor → object
+    env = jnp.where(sign > 0, g1, g2)
+    return Frames(**kinematics, det_dist=dist, det_normal=sign[:, None] * normal,
+                  det_pos=pos + 0.5 * MARGIN * kinematics["tray_R"][:, 2],
+                  det_on_tray=jnp.asarray(scene.plant.geom_bodyid)[env] == tray,
+                  det_ok=((g1 == obj) | (g2 == obj)) & (dist <= 0) & ok)
+
+
 class MujocoContacts:
     """Contact queries on the CPU with MuJoCo (``mj_collision``, ``mj_jacBody``).
 
     ``MujocoContacts(scene)(qpos) -> Contacts`` for ``qpos`` (14,) in MuJoCo order
-    [arm 7, object position 3, object quaternion 4].
+    [arm 7, object position 3, object quaternion 4]; in two halves, MuJoCo's part on the host
+    (:meth:`frames`, one array) and the assembly, pure (:attr:`from_frames`), for a plan that
+    fuses it.
     """
 
-    #: Detector contacts considered (MuJoCo reports a few per geom pair).
+    #: Detector contacts considered (MuJoCo reports a few per geom pair); beyond, the deepest.
     MAX_DETECTED = 16
 
     def __init__(self, scene: Scene, n_contacts: int = 8, n_d: int = 4):
         self.scene = scene
         self.data = mujoco.MjData(scene.plant)
-        self._tray, self._object, self._geom = scene.tray_body, scene.object_body, scene.object_geom
-        self._geom_body = scene.plant.geom_bodyid
+        self._tray, self._object = scene.tray_body, scene.object_body
         verts, half, mu, K = scene.vertices, scene.tray_half, scene.friction, self.MAX_DETECTED
-        self._assemble = jax.jit(lambda flat: assemble(Frames.from_flat(flat, K), verts, half, n_contacts, mu, n_d))
-        # the frames are written in place into one array, handed to the jit in one transfer
-        self._flat = np.zeros(sum(int(np.prod(shape)) for shape in Frames.shapes(K).values()))
-        self._f = Frames.split(self._flat, K)
+
+        def from_frames(flat) -> Contacts:
+            f = _unpack(flat, K)
+            c = f.pop("contacts")
+            g1, g2 = c[:, 7].astype(int), c[:, 8].astype(int)
+            return assemble(_frames(f, c[:, 0], c[:, 1:4], c[:, 4:7], g1, g2, scene), verts, half, n_contacts, mu, n_d)
+
+        #: ``from_frames(flat) -> Contacts`` of :meth:`frames`' array: pure, to jit or to fuse.
+        self.from_frames = from_frames
+        self._assemble = jax.jit(from_frames)
+        self._flat = np.zeros(sum(int(np.prod(s)) for s in KINEMATICS.values()) + K * ROW)
+        self._f = _unpack(self._flat, K)
+        self._none = np.array([1.0, 0, 0, 1, 0, 0, 0, -1, -1])  # a row of no contact
         self._jacp, self._jacr = np.zeros((3, scene.plant.nv)), np.zeros((3, scene.plant.nv))
 
     def tray_pose(self, q):
@@ -46,6 +87,12 @@ class MujocoContacts:
         return d.xpos[self._tray].copy(), d.xmat[self._tray].reshape(3, 3).copy()
 
     def __call__(self, qpos) -> Contacts:
+        return self._assemble(self.frames(qpos))
+
+    def frames(self, qpos) -> np.ndarray:
+        """MuJoCo's kinematics and contacts at ``qpos`` (14,), packed in one array (the
+        kinematics' fields of :data:`KINEMATICS`, then MAX_DETECTED rows of :data:`ROW`): what
+        :attr:`from_frames` assembles. A new array each call (a jit may still read the last)."""
         m, d, f = self.scene.plant, self.data, self._f
         d.qpos[:] = qpos
         mujoco.mj_kinematics(m, d)
@@ -54,24 +101,15 @@ class MujocoContacts:
         f["tray_pos"][:], f["tray_R"][:] = d.xpos[self._tray], d.xmat[self._tray].reshape(3, 3)
         f["obj_pos"][:], f["obj_R"][:] = d.xpos[self._object], d.xmat[self._object].reshape(3, 3)
         f["tray_jacp"][:], f["tray_jacr"][:] = self._jacp[:, :7], self._jacr[:, :7]
-        z = f["tray_R"][:, 2]
-        d.qpos[7:10] -= MARGIN * z
+        d.qpos[7:10] -= MARGIN * f["tray_R"][:, 2]
         mujoco.mj_kinematics(m, d)
         mujoco.mj_collision(m, d)
-        c = d.contact  # MuJoCo's contact arrays, ncon rows
-        geom, c_dist = c.geom[: d.ncon], c.dist[: d.ncon]
-        mine = np.flatnonzero((geom == self._geom).any(axis=1) & (c_dist <= 0))
-        mine = mine[np.argsort(c_dist[mine], kind="stable")][: self.MAX_DETECTED]
-        n = len(mine)
-        sign = np.where(geom[mine, 1] == self._geom, 1.0, -1.0)  # MuJoCo's normal: geom1 → geom2
-        env = np.where(sign > 0, geom[mine, 0], geom[mine, 1])
-        f["det_dist"][:] = 1.0
-        f["det_normal"][:] = (0.0, 0.0, 1.0)
-        f["det_pos"][:], f["det_on_tray"][:], f["det_ok"][:] = 0.0, 0.0, 0.0
-        f["det_dist"][:n], f["det_normal"][:n] = c_dist[mine], sign[:, None] * c.frame[mine, :3]
-        f["det_pos"][:n] = c.pos[mine] + 0.5 * MARGIN * z
-        f["det_on_tray"][:n], f["det_ok"][:n] = self._geom_body[env] == self._tray, 1.0
-        return self._assemble(self._flat.copy())  # a copy: the jit may read it after the next call wrote
+        c, rows, K = d.contact, f["contacts"], self.MAX_DETECTED
+        pick = slice(0, d.ncon) if d.ncon <= K else np.argsort(c.dist[: d.ncon], kind="stable")[:K]
+        n = min(d.ncon, K)
+        rows[:] = self._none
+        rows[:n, 0], rows[:n, 1:4], rows[:n, 4:7], rows[:n, 7:] = c.dist[pick], c.frame[pick, :3], c.pos[pick], c.geom[pick]
+        return self._flat.copy()
 
 
 def mjx_contacts(scene: Scene, n_contacts: int = 8, n_d: int = 4):
@@ -80,28 +118,19 @@ def mjx_contacts(scene: Scene, n_contacts: int = 8, n_d: int = 4):
 
     m = mjx.put_model(scene.plant)
     verts, half, mu = scene.vertices, scene.tray_half, scene.friction
-    obj_geom, tray_body = scene.object_geom, scene.tray_body
-    geom_body = jnp.asarray(scene.plant.geom_bodyid)
 
     def query(qpos):
         d = mjx.com_pos(m, mjx.kinematics(m, mjx.make_data(m).replace(qpos=qpos)))
-        tray_pos, tray_R = d.xpos[tray_body], d.xmat[tray_body]
-        jacp, jacr = mjx.jac(m, d, tray_pos, tray_body)
+        tray_pos, tray_R = d.xpos[scene.tray_body], d.xmat[scene.tray_body]
+        jacp, jacr = mjx.jac(m, d, tray_pos, scene.tray_body)
         shifted = qpos.at[7:10].add(-MARGIN * tray_R[:, 2])
         c = mjx.collision(m, mjx.kinematics(m, d.replace(qpos=shifted)))._impl.contact
-        g1, g2 = c.geom[:, 0], c.geom[:, 1]
-        sign = jnp.where(g2 == obj_geom, 1.0, -1.0)
-        env = jnp.where(sign > 0, g1, g2)
         # MJX's convex collider repeats a point when it finds fewer than its fixed count
         same = (jnp.abs(c.pos[:, None] - c.pos[None]).max(-1) < 1e-9) & (jnp.abs(c.dist[:, None] - c.dist[None]) < 1e-9)
         repeat = jnp.tril(same, k=-1).any(axis=1)
-        f = Frames(
-            obj_pos=qpos[7:10], obj_R=quat_to_mat(qpos[10:14] / jnp.linalg.norm(qpos[10:14])),
-            tray_pos=tray_pos, tray_R=tray_R, tray_jacp=jacp[:7].T, tray_jacr=jacr[:7].T,
-            det_dist=c.dist, det_normal=sign[:, None] * c.frame[:, 0], det_pos=c.pos + 0.5 * MARGIN * tray_R[:, 2],
-            det_on_tray=geom_body[env] == tray_body,
-            det_ok=((g1 == obj_geom) | (g2 == obj_geom)) & (c.dist <= 0) & ~repeat,
-        )
+        kinematics = dict(obj_pos=qpos[7:10], obj_R=quat_to_mat(qpos[10:14] / jnp.linalg.norm(qpos[10:14])),
+                          tray_pos=tray_pos, tray_R=tray_R, tray_jacp=jacp[:7].T, tray_jacr=jacr[:7].T)
+        f = _frames(kinematics, c.dist, c.frame[:, 0], c.pos, c.geom[:, 0], c.geom[:, 1], scene, ok=~repeat)
         return assemble(f, verts, half, n_contacts, mu, n_d)
 
     return query
