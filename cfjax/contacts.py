@@ -9,7 +9,8 @@ the contact separates.
 Where contacts come from:
 
 * the tray's top face: every vertex of the object's collision hull (the box's corners) that lies
-  over the face within ``MARGIN`` of it. For a convex hull on a flat face this is the exact
+  over the face within ``MARGIN`` of it and in the hull's lower half along the face's normal (the
+  top of an object under 2 ``MARGIN`` thick is no contact: :func:`reachable`). For a convex hull on a flat face this is the exact
   support set; collision detectors report only part of it for meshes (MuJoCo's multi-point CCD
   gave 3 of a duck's 6 base vertices, MJX's collider at most 4), which lets the model tip the
   object over an edge of the partial support.
@@ -67,6 +68,14 @@ class Frames:
     det_ok: jax.Array
 
 
+def reachable(dist):
+    """(V,) which of the hull's vertices, at distances ``dist`` (V,) (m) above the tray's face,
+    can touch it: those within MARGIN and in the lower half of the hull's extent along the face's
+    normal. A vertex of a thin object's top counted as a contact would stiffen nothing and soften
+    every row beside it (the model's gains scale by row sums: a 3 cm tile sank 6 mm)."""
+    return dist <= jnp.minimum(MARGIN, 0.5 * (dist.min() + dist.max()))
+
+
 def _cone_rows(n, ref, jac_rel, dist, mu, n_d):
     """One contact's rows: φ̃ (n_d,), J̃ (n_d, 13), J_n (13,), from its (3, 13) relative Jacobian."""
     ref = jnp.where(jnp.abs(jnp.dot(ref[0], n)) < 0.9, ref[0], ref[1])
@@ -90,12 +99,15 @@ def assemble(f: Frames, verts, tray_half, n_contacts, mu, n_d) -> Contacts:
     w = f.obj_pos + verts @ f.obj_R.T
     local = (w - f.tray_pos) @ f.tray_R
     v_dist = local[:, 2] - tray_half[2]
-    v_ok = (v_dist <= MARGIN) & jnp.all(jnp.abs(local[:, :2]) <= tray_half[:2], axis=1)
+    v_ok = reachable(v_dist) & jnp.all(jnp.abs(local[:, :2]) <= tray_half[:2], axis=1)
     v_point = w - v_dist[:, None] * z
-    # detector: the rest (floor, rim); undo the margin shift
+    # detector: the rest (floor, rim); undo the margin shift. A contact on the tray's underside is
+    # the shift's artefact: an object under 2 MARGIN − the tray's thickness tall, moved MARGIN
+    # down, comes out below the tray, and the detector pushes it on through.
     d_dist = f.det_dist + MARGIN * (f.det_normal @ z)
     face = f.det_on_tray & (f.det_normal @ z > FACE_COS)
-    d_ok = f.det_ok & ~face & (d_dist <= MARGIN)
+    underside = f.det_on_tray & (f.det_normal @ z < -FACE_COS)
+    d_ok = f.det_ok & ~face & ~underside & (d_dist <= MARGIN)
 
     dist = jnp.concatenate([v_dist, d_dist])
     ok = jnp.concatenate([v_ok, d_ok])
@@ -161,7 +173,7 @@ def face_contacts(verts, tray_half, kin, mu, n_contacts: int = 8, n_d: int = 4):
             w = p_o + small_matmul(verts, R_o.T)
             local = small_matmul(w - p_t, R_t)
             dist = local[:, 2] - tray_half[2]
-            ok = (dist <= MARGIN) & jnp.all(jnp.abs(local[:, :2]) <= half, axis=1)
+            ok = reachable(dist) & jnp.all(jnp.abs(local[:, :2]) <= half, axis=1)
             if k < len(verts):
                 _, idx = jax.lax.top_k(jnp.where(ok, -dist, -jnp.inf), k)
                 w, dist, ok = w[idx], dist[idx], ok[idx]

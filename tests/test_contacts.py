@@ -4,11 +4,12 @@ import mujoco
 import numpy as np
 import pytest
 
-from cfjax import model, robot
+from cfjax import loop, model, robot
 from cfjax.contacts import face_contacts
 from cfjax.model import PAD_DIST
 from cfjax.queries import MujocoContacts, mjx_contacts
 from cfjax.rotations import axis_angle, quat_mul
+from cfjax.scene import ObjectSpec, build_scene
 
 
 def _tilted(scene, dz=-0.002, angle=0.05, axis=(1.0, 0.3, 0.0)):
@@ -54,6 +55,19 @@ def test_normal_jacobian_matches_finite_differences_of_distance(cube):
         qm[k] -= eps
         fd = (query(qp).phi[::4][:4] - query(qm).phi[::4][:4]) / (2 * eps)
         np.testing.assert_allclose(fd, np.asarray(c.normal)[:4, col], atol=1e-4)
+
+
+def test_a_thin_object_rests_on_its_base_alone():
+    """A tile 3 cm tall, moved MARGIN (3 cm) down for the detector, comes out below the 1 cm
+    tray, where MuJoCo's shortest way out is down: no contact may push it that way, and its top
+    (within MARGIN of the face) is no contact either. Resting, it stays put in the CF model."""
+    tile = build_scene(ObjectSpec("tile", 0.05, half_size=(0.02, 0.02, 0.015)))
+    c = MujocoContacts(tile)(tile.initial_qpos())
+    normals = np.asarray(c.normal)[np.asarray(c.active), :3]
+    assert len(normals) == 4 and np.all(normals[:, 2] > 0.99)
+    x = model.State.from_mujoco(jnp.asarray(tile.initial_qpos()), jnp.zeros(13))
+    traj = loop.simulate_model(tile, model.Params.of(tile), model.Body.of(tile), x, loop.hold_arm(tile), 50)
+    assert np.abs(np.asarray(traj.q_o[:, :3]) - tile.p_ref).max() < 2e-3
 
 
 def test_padding_and_dropping(cube):
