@@ -103,7 +103,7 @@ class IpoptMPC:
 
     def solve(self, x: model.State, contacts, task):
         """(plan (H, 7), seconds)."""
-        Kd, Dd = model.contact_gains(self.params, contacts.J, model.q_diag(self.params, self.body))
+        Kd, Dd = model.contact_gains(self.params, contacts.J, model.q_diag(self.params, self.body), contacts.n_d)
         x0 = np.r_[np.asarray(x.q_o), np.asarray(x.v_o), np.asarray(x.q_r)]
         par = np.r_[np.asarray(contacts.J).ravel(order="F"), np.asarray(contacts.phi), np.asarray(Kd), np.asarray(Dd),
                     x0, np.asarray(task.weights), np.asarray(task.p_ref), np.asarray(task.quat_ref), np.asarray(task.q_ref)]

@@ -16,6 +16,10 @@ implementation's units; here the gains are built from the rows' coupling A = J̃
   correction is normalised by everything that moves with it (the other rows of the same cone,
   the other contacts of the same face), so κ does not depend on the number of contacts. Since
   Σ|A_rs| over-counts the coupling, κ ≈ 2 is about dead-beat: the cube rests 0.4 mm deep.
+* ``"contact"``: ``"rowsum"``'s largest Σ_s |A_rs| over a contact's n_d rows, for each of them:
+  one gain per cone, so that at rest its rows' tangential impulses cancel. With a gain per row, an
+  object whose contacts are not symmetric about its centre of mass creeps at rest
+  (``benchmarks/at_rest.py``).
 * ``"diagonal"``: K = κ / A_rr, D = d h² / A_rr (each row's own effective mass).
 * ``"literal"``: K = κ I, D = d I, the paper's form.
 """
@@ -28,7 +32,7 @@ from cfjax._pytree import pytree_dataclass, static
 from cfjax.rotations import quat_integrate
 
 GRAVITY = (0.0, 0.0, -9.81)
-SCALINGS = ("rowsum", "diagonal", "literal")
+SCALINGS = ("rowsum", "contact", "diagonal", "literal")
 #: Velocity dimension: the object's 6, the arm's 7.
 NV = 13
 #: φ̃ of a padding row (m): far enough that it never acts.
@@ -203,12 +207,15 @@ def q_diag(params: Params, body: Body, n_r: int = 7):
     return jnp.concatenate([body.M() / params.h**2, Kv / params.h])
 
 
-def contact_gains(params: Params, J, Qd):
-    """K and D (each (R,) diagonal, or scalars for ``"literal"``) for J̃ (R, 13) and Q's diagonal."""
+def contact_gains(params: Params, J, Qd, n_d: int):
+    """K and D (each (R,) diagonal, or scalars for ``"literal"``) for J̃ (R, 13) of contacts of
+    ``n_d`` rows each and Q's diagonal."""
     if params.scaling == "literal":
         return jnp.asarray(params.kappa), jnp.asarray(params.damping)
     A = (J / Qd) @ J.T
-    scale = jnp.abs(A).sum(axis=1) if params.scaling == "rowsum" else jnp.diagonal(A)
+    scale = jnp.diagonal(A) if params.scaling == "diagonal" else jnp.abs(A).sum(axis=1)
+    if params.scaling == "contact":
+        scale = jnp.repeat(scale.reshape(-1, n_d).max(axis=1), n_d)
     inv = jnp.where(scale > 0, 1.0 / jnp.where(scale > 0, scale, 1.0), 0.0)
     return params.kappa * inv, params.damping * params.h**2 * inv
 
@@ -222,7 +229,7 @@ def step_with_torque(params: Params, body: Body, state: State, u, contacts: Cont
     """:func:`step`, and the contacts' mean torque on the arm's joints over the step (7,) (N m:
     J̃_rᵀ β / h, what the FR3 reports as its external torques)."""
     Qd = q_diag(params, body)
-    K, D = contact_gains(params, contacts.J, Qd)
+    K, D = contact_gains(params, contacts.J, Qd, contacts.n_d)
     x, beta = _step(params, body, Qd, K, D, state, u, contacts.J, contacts.phi)
     return x, contacts.J[:, 6:].T @ beta / params.h
 
@@ -247,11 +254,11 @@ def rollout(params: Params, body: Body, state: State, us, contacts: Contacts, up
     predicted state. Returns the states after each step (stacked, H).
     """
     Qd = q_diag(params, body)
-    K, D = contact_gains(params, contacts.J, Qd)
+    K, D = contact_gains(params, contacts.J, Qd, contacts.n_d)
     if requery is not None:
         def f(s, u):
             c = requery(s.qpos())
-            K, D = contact_gains(params, c.J, Qd)
+            K, D = contact_gains(params, c.J, Qd, c.n_d)
             s2 = _step(params, body, Qd, K, D, s, u, c.J, c.phi)[0]
             return s2, s2
 

@@ -105,6 +105,27 @@ def test_rest_on_level_tray(cube):
     assert angle.max() < 1.0, angle.max()
 
 
+def test_one_gain_per_cone_gives_each_row_of_a_contact_its_most_coupled_rows_gain(cube):
+    c = MujocoContacts(cube)(np.asarray(_state(cube).qpos()))
+    Qd = model.q_diag(model.Params.of(cube), model.Body.of(cube))
+    K_row, _ = model.contact_gains(model.Params.of(cube), c.J, Qd, c.n_d)
+    K_cone, _ = model.contact_gains(model.Params.of(cube, scaling="contact"), c.J, Qd, c.n_d)
+    K_row, K_cone = np.asarray(K_row).reshape(-1, c.n_d), np.asarray(K_cone).reshape(-1, c.n_d)
+    np.testing.assert_allclose(K_cone, np.repeat(K_row.min(axis=1, keepdims=True), c.n_d, axis=1), rtol=1e-12)
+    assert np.ptp(K_row[np.asarray(c.active)], axis=1).max() > 0  # rows of one contact differ per row
+
+
+def test_one_gain_per_cone_stops_the_duck_creeping_at_rest(duck):
+    """The duck's contacts are not symmetric about its centre of mass: with a gain per row their
+    rows' tangential impulses do not cancel and it creeps on a level tray; with one per cone it stays."""
+    def drift(scaling):
+        traj = simulate_model(duck, model.Params.of(duck, scaling=scaling), model.Body.of(duck), _state(duck), _hold(duck), 100)
+        return np.linalg.norm(np.asarray(traj.q_o[-1, :2]) - duck.p_ref[:2])
+
+    rowsum, cone = drift("rowsum"), drift("contact")
+    assert cone < 3e-3 and cone < rowsum / 5, (cone, rowsum)
+
+
 @pytest.fixture(scope="module")
 def long_tray():
     return build_scene("cube", tray_size=(1.6, 0.3))
