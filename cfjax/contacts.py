@@ -71,8 +71,9 @@ class Frames:
 def reachable(dist):
     """(V,) which of the hull's vertices, at distances ``dist`` (V,) (m) above the tray's face,
     can touch it: those within MARGIN and in the lower half of the hull's extent along the face's
-    normal. A vertex of a thin object's top counted as a contact would stiffen nothing and soften
-    every row beside it (the model's gains scale by row sums: a 3 cm tile sank 6 mm)."""
+    normal. A vertex of a thin object's top counted as a contact would hold nothing and soften
+    every row beside it, the model's gains scaling by row sums (``benchmarks/at_rest.py``: the
+    3 cm slab)."""
     return dist <= jnp.minimum(MARGIN, 0.5 * (dist.min() + dist.max()))
 
 
