@@ -10,10 +10,10 @@ Where contacts come from:
 
 * the tray's top face: every vertex of the object's collision hull (the box's corners) that lies
   over the face within ``MARGIN`` of it and in the hull's lower half along the face's normal (the
-  top of an object under 2 ``MARGIN`` thick is no contact: :func:`reachable`). For a convex hull on a flat face this is the exact
-  support set; collision detectors report only part of it for meshes (MuJoCo's multi-point CCD
-  gave 3 of a duck's 6 base vertices, MJX's collider at most 4), which lets the model tip the
-  object over an edge of the partial support.
+  top of an object under 2 ``MARGIN`` thick is no contact: :func:`reachable`). For a convex hull
+  on a flat face this is the exact support set; collision detectors report only part of it for
+  meshes (MuJoCo's multi-point CCD gave 3 of a duck's 6 base vertices, MJX's collider at most 4),
+  which lets the model tip the object over an edge of the partial support.
 * everything else (the floor, the tray's rim and sides): a collision detector
   (``cfjax.queries``: MuJoCo's ``mj_collision`` or ``mjx.collision``) hands its contacts to
   :func:`assemble` as :class:`Frames`. Contacts are wanted slightly before touching but MJX has
