@@ -1,6 +1,6 @@
 """A preset's planner with other optimization budgets, side by side on the same trials.
 
-    python benchmarks/budget.py [--preset reorient] [--budgets 256x2,128x1]
+    python benchmarks/budget.py [--preset reorient] [--budgets 256x2,128x1] [--weights "W;W"]
         [--targets x+90,x-90,x180,y+90,y-90,y180] [--objects cube] [--trials 10] [--seed 0] [--json PATH]
 
 A budget is ``SxI`` (the sampler's samples × iterations), then optionally ``+N@R`` (the hybrid's N
@@ -9,7 +9,8 @@ F times the arm's joint-velocity limits); what a budget leaves out is the preset
 reorienting plan's time (``benchmarks/plan_profile.py``), so its budget sets the plan's speed;
 the refiner's sets how far a plan descends the model's cost (``benchmarks/ipopt.py``). Each budget
 runs the same trials (MuJoCo plant, the CPU loop, the plant waiting for each plan) with everything
-else the preset's. Tune on seeds 0–19; report on 100 and above.
+else the preset's. ``--weights`` runs each budget with other cost weights too (sets of six,
+w1..w6 of eq. 11; default: the preset's). Tune on seeds 0–19; report on 100 and above.
 """
 
 import argparse
@@ -39,10 +40,22 @@ def parse_budget(budget: str) -> dict:
     return settings
 
 
+def parse_weights(text: str) -> tuple:
+    """``"w1,..,w6"`` as six floats; anything else is refused with the text."""
+    try:
+        w = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        w = ()
+    if len(w) != 6:
+        raise SystemExit(f"--weights: each set is six numbers w1,..,w6, got {text!r}")
+    return w
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--preset", default="reorient", help=" | ".join(presets.PRESETS))
     ap.add_argument("--budgets", default="256x2,128x1", help="SxI[+N@R][*M][/F], comma-separated (see above)")
+    ap.add_argument("--weights", default=None, help="w1,..,w6 sets, semicolon-separated (default: the preset's)")
     ap.add_argument("--targets", default=",".join(presets.PROTOCOL_TARGETS["flipping"]))
     ap.add_argument("--objects", default="cube")
     ap.add_argument("--trials", type=int, default=10)
@@ -50,27 +63,30 @@ def main():
     ap.add_argument("--steps", type=int, default=500)
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
+    weight_sets = [None] if args.weights is None else [parse_weights(w) for w in args.weights.split(";")]
     info = common.header()
     targets, rows, out = args.targets.split(","), [], []
     for name in args.objects.split(","):
         scene = build_scene(name)
         preset = presets.get(args.preset, scene)
         seeds = [args.seed + i for _ in targets for i in range(args.trials)]
-        task_list = [preset.task(scene, t) for t in targets for _ in range(args.trials)]
-        for budget in args.budgets.split(","):
-            r = loop.run_trials(scene, preset.mpc(scene, **parse_budget(budget)), task_list, seeds, args.steps)
-            for k, t in enumerate(targets):
-                outcomes = r.outcomes[k * args.trials:(k + 1) * args.trials]
-                row = summarize(outcomes) | {"object": scene.obj.name, "target": t, "budget": budget}
-                out.append(row | {"outcomes": outcomes})
-                rows.append(table_row((scene.obj.name, t, budget), row))
-            print(f"{scene.obj.name} {budget}: {r.run_s:.0f} s", flush=True)
+        for w in weight_sets:
+            task_list = [preset.task(scene, t, w) for t in targets for _ in range(args.trials)]
+            w = ",".join(f"{v:g}" for v in (preset.weights.as_tuple() if w is None else w))
+            for budget in args.budgets.split(","):
+                r = loop.run_trials(scene, preset.mpc(scene, **parse_budget(budget)), task_list, seeds, args.steps)
+                for k, t in enumerate(targets):
+                    outcomes = r.outcomes[k * args.trials:(k + 1) * args.trials]
+                    row = summarize(outcomes) | {"object": scene.obj.name, "target": t, "budget": budget, "weights": w}
+                    out.append(row | {"outcomes": outcomes})
+                    rows.append(table_row((scene.obj.name, t, budget, w), row))
+                print(f"{scene.obj.name} {budget} w={w}: {r.run_s:.0f} s", flush=True)
     if args.json:
         report.write_json(args.json, {"rows": out, "machine": info, "seed": args.seed, "trials": args.trials})
-    print(report.table(["object", "target", "budget", *TABLE_HEADERS], rows))
-    for budget in args.budgets.split(","):
-        mine = [o for r in out if r["budget"] == budget for o in r["outcomes"]]
-        print(f"{budget}: success {100 * np.mean([o['success'] for o in mine]):.1f} %, "
+    print(report.table(["object", "target", "budget", "weights", *TABLE_HEADERS], rows))
+    for key in dict.fromkeys((r["budget"], r["weights"]) for r in out):
+        mine = [o for r in out if (r["budget"], r["weights"]) == key for o in r["outcomes"]]
+        print(f"{key[0]} w={key[1]}: success {100 * np.mean([o['success'] for o in mine]):.1f} %, "
               f"strict {100 * np.mean([o['success_strict'] for o in mine]):.1f} % of {len(mine)} trials")
 
 
