@@ -72,15 +72,15 @@ def main():
         seeds = [args.seed + i for _ in targets for i in range(args.trials)]
         for w in weight_sets:
             task_list = [preset.task(scene, t, w) for t in targets for _ in range(args.trials)]
-            w = ",".join(f"{v:g}" for v in (preset.weights.as_tuple() if w is None else w))
+            label = ",".join(f"{v:g}" for v in (preset.weights.as_tuple() if w is None else w))
             for budget in args.budgets.split(","):
                 r = loop.run_trials(scene, preset.mpc(scene, **parse_budget(budget)), task_list, seeds, args.steps)
                 for k, t in enumerate(targets):
                     outcomes = r.outcomes[k * args.trials:(k + 1) * args.trials]
-                    row = summarize(outcomes) | {"object": scene.obj.name, "target": t, "budget": budget, "weights": w}
+                    row = summarize(outcomes) | {"object": scene.obj.name, "target": t, "budget": budget, "weights": label}
                     out.append(row | {"outcomes": outcomes})
-                    rows.append(table_row((scene.obj.name, t, budget, w), row))
-                print(f"{scene.obj.name} {budget} w={w}: {r.run_s:.0f} s", flush=True)
+                    rows.append(table_row((scene.obj.name, t, budget, label), row))
+                print(f"{scene.obj.name} {budget} w={label}: {r.run_s:.0f} s", flush=True)
     if args.json:
         report.write_json(args.json, {"rows": out, "machine": info, "seed": args.seed, "trials": args.trials})
     print(report.table(["object", "target", "budget", "weights", *TABLE_HEADERS], rows))
