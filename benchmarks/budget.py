@@ -18,7 +18,7 @@ import argparse
 import common
 import numpy as np
 
-from cfjax import loop, presets, report
+from cfjax import checks, loop, presets, report
 from cfjax.scene import build_scene
 from cfjax.success import TABLE_HEADERS, summarize, table_row
 
@@ -43,12 +43,9 @@ def parse_budget(budget: str) -> dict:
 def parse_weights(text: str) -> tuple:
     """``"w1,..,w6"`` as six floats; anything else is refused with the text."""
     try:
-        w = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        w = ()
-    if len(w) != 6:
-        raise SystemExit(f"--weights: each set is six numbers w1,..,w6, got {text!r}")
-    return w
+        return tuple(checks.finite(f"--weights set {text!r}", text.split(","), (6,)))
+    except checks.InvalidInput as e:
+        raise SystemExit(str(e)) from None
 
 
 def main():
