@@ -92,6 +92,8 @@ def run(scene: Scene, plants: list[Plant], policy, tasks: Task, steps: int, hook
         if done.all():
             break
         now = k * per_period
+        if realtime and pending is not None and pending[0] <= now:  # a plan that landed on this period's start
+            held, pending = pending[1], None
         if not realtime or now >= free_at:
             t0 = time.perf_counter()
             u = np.where(done[:, None], 0.0, np.asarray(policy(k, qpos, qvel)))

@@ -45,6 +45,11 @@ def test_a_plan_slower_than_the_period_holds_the_previous_command_until_it_is_do
     assert plant_w.qpos[6] - j0 > moved + 0.04  # a waiting plant turns from the first step, 50 ms (0.05 rad) sooner
 
 
+def test_a_plan_that_lands_on_a_period_start_takes_effect(cube):
+    r, plant = _run(cube, Slow(0.0185), realtime=True)  # ~19 ms: lands on the next period's first plant step
+    assert plant.qpos[6] - cube.initial_qpos()[6] > 0.1  # each command held until the next lands
+
+
 def test_a_fast_policy_in_realtime_plans_every_period(cube):
     fast = Slow(0.0)
     r, _ = _run(cube, fast, realtime=True)
