@@ -195,7 +195,10 @@ FALLBACK = {
 TUNED = {
     # Table II's cube weights, damping v_o and ω_o
     ("sliding", "cube"): Preset("sliding", Weights(6.0, 2.0, 0.8, 0.05, 1e-3, 9e-3), PlannerPreset(), flips=False),
-    ("sliding", "duck"): Preset("sliding", Weights(12.0, 4.0, 6.0, 1e-4, 3e-3, 1.2e-2), PlannerPreset(), flips=False),
+    # ω_o damped (w5 = 1e-2, was 3e-3) and the joints firmer (w3 = 9, was 6): the duck no longer turns
+    # past its target on a tilting tray and slides off it (tuning seeds 20–99: 100 % against 97.5 %;
+    # seeds 0–19: 100 % both; ``benchmarks/budget.py --preset sliding --weights``)
+    ("sliding", "duck"): Preset("sliding", Weights(12.0, 4.0, 9.0, 1e-4, 1e-2, 1.2e-2), PlannerPreset(), flips=False),
 }
 
 
