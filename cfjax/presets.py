@@ -148,7 +148,7 @@ SLIDING_WEIGHTS = Weights(6.0, 2.0, 4.0, 0.0, 1e-5, 9e-3)
 #: Reorienting: the paper-style weights with a firm joint term (w3 = 5) so the tray comes back level
 #: (at w3 = 2 the cube falls in half the flips) and w1 = 9 (tuning seeds 0–19, the six flips: 99.2 %
 #: against 97.5 % at w1 = 6, where x180 falls; at 12 the −x tips time out; ``benchmarks/budget.py
-#: --weights``). With ``--realtime`` it is no better than w1 = 6 (benchmarks/RESULTS.md, Section 14).
+#: --weights``). In ``--realtime`` it keeps every flip at ≥ 90 % (benchmarks/RESULTS.md, Section 14).
 REORIENT_WEIGHTS = Weights(9.0, 4.0, 5.0, 0.0, 1e-4, 5e-3)
 #: Reorienting's tray-space sampling std: the tray's point under the object (m/s, x y z), its tilt
 #: and yaw rates (rad/s, x y z), then each joint (rad/s).
