@@ -27,17 +27,19 @@ def display():
 
 
 #: One run of the viewer in a child process, so that its X connection ends with it (Xlib exits a
-#: process whose display goes away). The target, a 45° yaw, is a short turn, so that what is drawn
-#: does not depend on how fast this machine plans (a late plan can lose a cube sliding further),
-#: and its ghost's corners stand out of the cube.
-SESSION = """
+#: process whose display goes away). The run is a few steps of a 45° yaw, so that the cube has
+#: barely begun to turn when the screenshot is taken and the ghost's corners stand out of it
+#: however fast this machine runs; in a longer run the cube covers its ghost by an amount that
+#: depends on the machine's speed.
+STEPS, KNOCK = 6, 3
+SESSION = f"""
 import json, sys
 from cfjax import view
 from cfjax.scene import build_scene
-keys = {int(k): v for k, v in json.loads(sys.argv[2]).items()}
-stats = view.view(build_scene("cube"), ["0.9238795,0,0,0.3826834"], preset="sliding", steps=100, screenshot=sys.argv[1], keys=keys)
-print(json.dumps({"steps": stats.steps, "knocks": stats.knocks, "sim_s": stats.sim_s, "rtf": stats.realtime_factor,
-                  "reason": stats.reason}))
+keys = {{int(k): v for k, v in json.loads(sys.argv[2]).items()}}
+stats = view.view(build_scene("cube"), ["0.9238795,0,0,0.3826834"], preset="sliding", steps={STEPS}, screenshot=sys.argv[1], keys=keys)
+print(json.dumps({{"steps": stats.steps, "knocks": stats.knocks, "sim_s": stats.sim_s, "rtf": stats.realtime_factor,
+                  "reason": stats.reason}}))
 """
 
 
@@ -49,14 +51,14 @@ def test_the_viewer_runs_the_loop_draws_the_ghost_and_the_path_and_takes_a_knock
 
     env = os.environ | {"DISPLAY": display, "MUJOCO_GL": "glfw"}
     shots = {}
-    for name, keys in (("drawn", {97: ord("K")}), ("hidden", {0: ord("G"), 1: ord("O"), 97: ord("K")})):
+    for name, keys in (("drawn", {KNOCK: ord("K")}), ("hidden", {0: ord("G"), 1: ord("O"), KNOCK: ord("K")})):
         shots[name] = tmp_path / f"{name}.png"
         out = subprocess.run([sys.executable, "-c", SESSION, str(shots[name]), json.dumps(keys)], env=env,
                              capture_output=True, text=True, timeout=300)
         assert out.returncode == 0, out.stderr[-2000:]
         stats = json.loads(out.stdout.strip().splitlines()[-1])
-        assert (stats["steps"], stats["knocks"], stats["reason"]) == (100, 1, "")  # planning on after the knock
-        assert stats["sim_s"] >= 100 * 0.02 - 1e-9 and stats["rtf"] > 0
+        assert (stats["steps"], stats["knocks"], stats["reason"]) == (STEPS, 1, "")  # planning on after the knock
+        assert stats["sim_s"] >= STEPS * 0.02 - 1e-9 and stats["rtf"] > 0
     drawn, hidden = (np.asarray(Image.open(shots[k]).convert("RGB")).astype(int) for k in ("drawn", "hidden"))
     assert GREEN(drawn).sum() > 20 and MAGENTA(drawn).sum() > 100  # the ghost shows where it stands out of the cube
     assert GREEN(hidden).sum() < 5 and MAGENTA(hidden).sum() < 50  # toggled off: neither is drawn
