@@ -1,5 +1,5 @@
-"""Compile time of the planner and of a small sweep (mjx, and the machine's default backend),
-cold and with the persistent cache.
+"""Compile time of the planner and of a small sweep (mjx for one object and for two compiled at
+once, and the machine's default backend), cold and with the persistent cache.
 
     python benchmarks/compile.py [--json PATH]
 
@@ -26,7 +26,7 @@ t = time.perf_counter(); mpc.plan(ps, x, c, task)[0].block_until_ready(); print(
 SWEEP = """
 import cfjax
 from cfjax import sweep
-out = sweep.run(objects=["cube"], targets=["z+90"], trials=2, steps=25, backend={backend!r}, progress=False)
+out = sweep.run(objects={objects!r}, targets=["z+90"], trials=2, steps=25, backend={backend!r}, progress=False)
 print(out["compile_s"])
 """
 
@@ -47,8 +47,10 @@ def main():
     info = common.header()
     out = {}
     default = sweep.default_backend()
-    for name, code in (("planner (hybrid, first plan call)", PLAN), ("MJX sweep (first chunk)", SWEEP.format(backend="mjx")),
-                       (f"sweep, default backend here ({default}; first steps)", SWEEP.format(backend=None))):
+    for name, code in (("planner (hybrid, first plan call)", PLAN),
+                       ("MJX sweep (first chunk)", SWEEP.format(objects=["cube"], backend="mjx")),
+                       ("MJX sweep, two objects compiled at once", SWEEP.format(objects=["cube", "duck"], backend="mjx")),
+                       (f"sweep, default backend here ({default}; first steps)", SWEEP.format(objects=["cube"], backend=None))):
         with tempfile.TemporaryDirectory() as d:
             out[name] = {"off": measure(code, d, enabled=False), "cold": measure(code, d), "warm": measure(code, d)}
         print(f"{name}: off {out[name]['off']:.1f} s, cold {out[name]['cold']:.1f} s, warm {out[name]['warm']:.1f} s")

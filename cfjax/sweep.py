@@ -46,6 +46,11 @@ RESTING = "resting"
 AUTO = "auto"
 #: The mjx backend's caps on MJX's Newton and line-search iterations (``benchmarks/mjx_solver.py``).
 MJX_SOLVER_CAPS = (10, 10)
+#: Batches compiled at once trace and lower one at a time: JAX lowering from several threads
+#: numbers a module's private functions by what the others lowered meanwhile, so the same program
+#: got another persistent-cache key in each process and the cache missed. XLA's compilation, after
+#: the lowering, still runs in parallel.
+_LOWERING = threading.Lock()
 
 
 def default_backend() -> str:
@@ -171,11 +176,15 @@ def compile_batch(scene: Scene, mpc: MPC, task_batch, seeds, steps: int, chunk: 
 
         return jax.lax.scan(body, carry, t0 + jnp.arange(chunk))[0]
 
-    carry = jax.jit(jax.vmap(init))(jnp.asarray(np.stack([scene.start_qpos(s) for s in seeds])), jnp.asarray(seeds))
+    start = jnp.asarray(np.stack([scene.start_qpos(s) for s in seeds])), jnp.asarray(seeds)
+    with _LOWERING:
+        first = jax.jit(jax.vmap(init)).lower(*start)
+    carry = first.compile()(*start)
     carry, task_batch = _shard(carry, len(idx)), _shard(task_batch, len(idx))
     same = jax.tree.map(lambda a: a.sharding, carry)  # the carry keeps its sharding from chunk to chunk
-    compiled = jax.jit(advance, out_shardings=same).lower(carry, task_batch, np.int32(0), np.int32(steps)).compile()
-    return CompiledBatch(compiled, jax.block_until_ready(carry), task_batch, n, steps, chunk)
+    with _LOWERING:
+        lowered = jax.jit(advance, out_shardings=same).lower(carry, task_batch, np.int32(0), np.int32(steps))
+    return CompiledBatch(lowered.compile(), jax.block_until_ready(carry), task_batch, n, steps, chunk)
 
 
 def step_batch(b: CompiledBatch, progress=None, stop=None):
