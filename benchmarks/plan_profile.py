@@ -1,14 +1,17 @@
-"""Where a reorienting plan's time goes, stage by stage, and what its sampling budget costs.
+"""Where a plan's time goes, stage by stage, and what its sampling budget costs.
 
-    python benchmarks/plan_profile.py [--calls 30] [--budgets 256x2,128x2,128x1,64x2] [--json PATH]
+    python benchmarks/plan_profile.py [--preset reorient] [--calls 30] [--budgets 256x2,128x2,128x1,64x2] [--json PATH]
 
 The default planner (``reorient``: hybrid, H = 20, the tray's face contacts re-queried at every
-predicted state, tray-space sampling) plans the cube's x+90 flip from rest. Each stage is jitted
-and timed alone on the same problem (``MPC.problem``): the face-contact query of one state, one
-rollout's cost, one gradient of the smooth cost, one batch of the sampler's rollouts, the sampler
-(MPPI) and the refiner (gradient steps) alone, and the whole plan. Then the whole plan with other
-sampling budgets (samples × iterations). Medians with [p10, p90] over ``--calls`` calls after
-warm-up, in ms, side by side in one run.
+predicted state, tray-space sampling) plans the cube's x+90 flip from rest; ``--preset sliding``
+its z+90 turn with the sliding planner (H = 6, contacts frozen). Each stage is jitted and timed
+alone on the same problem (``MPC.problem``): the face-contact query of one state (``reorient``),
+one rollout's cost, one gradient of the smooth cost, one batch of the sampler's rollouts, the
+sampler (MPPI) and the refiner (gradient steps) alone, and the whole plan. Then the whole plan
+with other sampling budgets (samples × iterations). Medians with [p10, p90] over ``--calls``
+calls after warm-up, in ms, side by side in one run. On a GPU each stage also gets the kernels it
+launches per call and their summed run time (JAX's profiler, ``common.device_profile``): a plan
+whose kernels run for a fraction of its wall time is bound by launching them.
 """
 
 import argparse
@@ -21,20 +24,26 @@ import optax
 from cfjax import optimizers, presets, report
 from cfjax.scene import build_scene
 
-TARGET = "x+90"
+#: The target each preset plans for.
+TARGETS = {"reorient": "x+90", "sliding": "z+90"}
 
 
 def stages(mpc, planner, task, x, contacts, calls) -> dict:
-    """ms per call of each stage of ``mpc``'s plan (made from ``planner``, a
-    ``cfjax.presets.PlannerPreset``, with the hybrid optimizer) from ``x`` (see the module docstring)."""
+    """Per stage of ``mpc``'s plan (made from ``planner``, a ``cfjax.presets.PlannerPreset``, with
+    the hybrid optimizer) from ``x`` (see the module docstring): ``{"ms": its spread, "gpu":
+    common.device_profile's}``."""
     ps = mpc.init(jax.random.PRNGKey(0))  # the hybrid's: the sampler's state and the refiner's
     problem = lambda: mpc.problem(x, contacts, task)
     pl = planner
     sampler = optimizers.mppi(pl.n_samples, pl.n_iters, pl.noise, pl.temperature, pl.knots)
     refiner = optimizers.gradient(pl.refiner_steps, optax.adam(pl.refiner_rate))
+    if pl.n_starts > 1:  # as the hybrid makes it
+        refiner = optimizers.multistart(refiner, pl.n_starts)
     plans = jnp.zeros((pl.n_samples, mpc.horizon, 7))
     fns = {
         "face contacts of one state": lambda: mpc.requery(x.qpos())(x.qpos()),
+    } if mpc.requery is not None else {}
+    fns |= {
         "one rollout's cost": lambda: problem().cost(ps.plan),
         "one gradient of the smooth cost": lambda: jax.grad(problem().smooth_cost)(ps.plan),
         f"{pl.n_samples} rollouts' costs (one sampling iteration)": lambda: jax.vmap(problem().cost)(plans),
@@ -42,11 +51,16 @@ def stages(mpc, planner, task, x, contacts, calls) -> dict:
         "the refiner (gradient steps) alone": lambda: refiner.update(ps.refiner, problem()),
         "the whole plan": lambda: mpc.plan_fn(ps, x, contacts, task),
     }
-    return {name: common.timed(jax.jit(f), repeat=calls)[1] for name, f in fns.items()}
+    out = {}
+    for name, f in fns.items():
+        f = jax.jit(f)
+        out[name] = {"ms": common.timed(f, repeat=calls)[1], "gpu": common.device_profile(f, calls=calls)}
+    return out
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--preset", default="reorient", choices=tuple(TARGETS))
     ap.add_argument("--calls", type=int, default=30)
     ap.add_argument("--budgets", default="256x2,128x2,128x1,64x2", help="samples x iterations of the sampler")
     ap.add_argument("--json", default=None)
@@ -54,8 +68,8 @@ def main():
     info = common.header()
     scene = build_scene("cube")
     _, x, contacts = common.resting(scene)
-    preset = presets.get("reorient", scene)
-    task = preset.task(scene, TARGET)
+    preset, target = presets.get(args.preset, scene), TARGETS[args.preset]
+    task = preset.task(scene, target)
     mpc = preset.mpc(scene)
     parts = stages(mpc, preset.planner, task, x, contacts, args.calls)
     budgets = {}
@@ -64,13 +78,15 @@ def main():
         m = preset.mpc(scene, n_samples=samples, n_iters=iters)
         ps = m.init(jax.random.PRNGKey(0))
         budgets[b] = common.timed(m.plan, ps, x, contacts, task, repeat=args.calls)[1]
-    out = {"machine": info, "target": TARGET, "planner": vars(preset.planner), "stages_ms": parts, "budgets_ms": budgets}
+    out = {"machine": info, "preset": args.preset, "target": target, "planner": vars(preset.planner), "stages": parts, "budgets_ms": budgets}
     if args.json:
         report.write_json(args.json, out)
 
     fmt = lambda s: f"{s['median']:.2f} [{s['p10']:.2f}, {s['p90']:.2f}]"
-    print(f"reorient planner, cube, {TARGET} from rest: H = {mpc.horizon}")
-    print(report.table(["stage", "ms: median [p10, p90]"], [(k, fmt(v)) for k, v in parts.items()]))
+    gpu = lambda g: ("-", "-") if g is None else (f"{g['kernels']:.0f}", f"{g['busy_ms']:.2f}")
+    print(f"{args.preset} planner, cube, {target} from rest: H = {mpc.horizon}")
+    print(report.table(["stage", "ms: median [p10, p90]", "GPU kernels per call", "their run time ms"],
+                       [(k, fmt(v["ms"]), *gpu(v["gpu"])) for k, v in parts.items()]))
     print(report.table(["samples x iterations", "whole plan ms"], [(k, fmt(v)) for k, v in budgets.items()]))
 
 
