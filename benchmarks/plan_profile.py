@@ -8,7 +8,8 @@ its z+90 turn with the sliding planner (H = 6, contacts frozen). Each stage is j
 alone on the same problem (``MPC.problem``): the face-contact query of one state (``reorient``),
 one rollout's cost, one gradient of the smooth cost, one batch of the sampler's rollouts, the
 sampler (MPPI) and the refiner (gradient steps) alone, and the whole plan. Then the whole plan
-with other sampling budgets (samples × iterations). Medians with [p10, p90] over ``--calls``
+with other budgets (``benchmarks/budget.py``'s ``SxI[+N@R][*M]``: samples × iterations, then the
+refiner's Adam steps at a rate, from M starts). Medians with [p10, p90] over ``--calls``
 calls after warm-up, in ms, side by side in one run. On a GPU each stage also gets the kernels it
 launches per call and their summed run time (JAX's profiler, ``common.device_profile``): a plan
 whose kernels run for a fraction of its wall time is bound by launching them.
@@ -20,6 +21,7 @@ import common
 import jax
 import jax.numpy as jnp
 import optax
+from budget import parse_budget
 
 from cfjax import optimizers, presets, report
 from cfjax.scene import build_scene
@@ -62,7 +64,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--preset", default="reorient", choices=tuple(TARGETS))
     ap.add_argument("--calls", type=int, default=30)
-    ap.add_argument("--budgets", default="256x2,128x2,128x1,64x2", help="samples x iterations of the sampler")
+    ap.add_argument("--budgets", default="256x2,128x2,128x1,64x2", help="SxI[+N@R][*M], as budget.py's")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     info = common.header()
@@ -74,8 +76,7 @@ def main():
     parts = stages(mpc, preset.planner, task, x, contacts, args.calls)
     budgets = {}
     for b in args.budgets.split(","):
-        samples, iters = (int(v) for v in b.split("x"))
-        m = preset.mpc(scene, n_samples=samples, n_iters=iters)
+        m = preset.mpc(scene, **parse_budget(b))
         ps = m.init(jax.random.PRNGKey(0))
         budgets[b] = common.timed(m.plan, ps, x, contacts, task, repeat=args.calls)[1]
     out = {"machine": info, "preset": args.preset, "target": target, "planner": vars(preset.planner), "stages": parts, "budgets_ms": budgets}
@@ -87,7 +88,7 @@ def main():
     print(f"{args.preset} planner, cube, {target} from rest: H = {mpc.horizon}")
     print(report.table(["stage", "ms: median [p10, p90]", "GPU kernels per call", "their run time ms"],
                        [(k, fmt(v["ms"]), *gpu(v["gpu"])) for k, v in parts.items()]))
-    print(report.table(["samples x iterations", "whole plan ms"], [(k, fmt(v)) for k, v in budgets.items()]))
+    print(report.table(["budget", "whole plan ms"], [(k, fmt(v)) for k, v in budgets.items()]))
 
 
 if __name__ == "__main__":

@@ -154,12 +154,13 @@ REORIENT_WEIGHTS = Weights(9.0, 4.0, 5.0, 0.0, 1e-4, 5e-3)
 #: and yaw rates (rad/s, x y z), then each joint (rad/s).
 REORIENT_NOISE = (0.2, 0.2, 0.2, 2.0, 2.0, 0.6) + (0.05,) * 7
 #: Reorienting plans over 20 steps (0.4 s: a flip's launch and landing), re-queries the tray's face
-#: contacts along the horizon and samples smooth (5 knots) tray motions: one iteration of 96
-#: samples, as successful on the cube's flips as 2 × 256 and 4× faster (``benchmarks/budget.py``).
-#: Its launches need the arm's full speed; it refines with 3 Adam steps from one start (each step
-#: costs what 20 face-contact steps cost, forward and back).
+#: contacts along the horizon and samples smooth (5 knots) tray motions: one iteration of 64
+#: samples, then 6 Adam steps from one start (each step costs what ~10 sampled rollouts cost on a
+#: CPU). The refiner lands the flips: against 96 samples and 3 steps, at the same speed and success,
+#: every flip lands nearer its reference (x+90 0.049 -> 0.036 m, x180 0.062 -> 0.046 m; tuning seeds
+#: 0–19, ``benchmarks/budget.py``). Its launches need the arm's full speed.
 REORIENT_PLANNER = PlannerPreset(horizon=20, horizon_contacts="face", sampling="tray", noise=REORIENT_NOISE, knots=5,
-                                 n_samples=96, n_iters=1, refiner_steps=3, refiner_rate=0.05, n_starts=1,
+                                 n_samples=64, n_iters=1, refiner_steps=6, refiner_rate=0.05, n_starts=1,
                                  speed_fraction=1.0)
 
 #: The length (m) the reorienting planner was tuned at: the cube's pendulum length, from the edge
