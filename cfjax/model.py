@@ -256,6 +256,9 @@ def rollout(params: Params, body: Body, state: State, us, contacts: Contacts, up
     Qd = q_diag(params, body)
     K, D = contact_gains(params, contacts.J, Qd, contacts.n_d)
     if requery is not None:
+        # Recomputed in the backward pass rather than stacked: on a GPU the per-step residuals'
+        # kernels cost more than the step (benchmarks/RESULTS.md §14); on a CPU it is a wash.
+        @jax.checkpoint
         def f(s, u):
             c = requery(s.qpos())
             K, D = contact_gains(params, c.J, Qd, c.n_d)
