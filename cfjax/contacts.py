@@ -41,6 +41,10 @@ from cfjax.rotations import quat_to_mat, rodrigues, skew, small_matmul
 MARGIN = 0.03
 #: Detector contacts with a normal this close to the tray's are face contacts (found from vertices).
 FACE_COS = 0.99
+#: The most face contacts a rollout keeps (a mesh's flat base can put 20 vertices on the face).
+MAX_FACE_CONTACTS = 8
+#: Orientations :func:`face_slots` tries (uniform, fixed seed).
+SLOT_ORIENTATIONS = 4096
 
 
 @pytree_dataclass
@@ -146,7 +150,21 @@ def assemble(f: Frames, verts, tray_half, n_contacts, mu, n_d) -> Contacts:
 
 
 
-def face_contacts(verts, tray_half, kin, mu, n_contacts: int = 8, n_d: int = 4):
+def face_slots(verts) -> int:
+    """How many of the hull's vertices ``verts`` (V, 3) (m, body frame) can touch a flat face at
+    once (:func:`reachable`, over :data:`SLOT_ORIENTATIONS` orientations), at most
+    :data:`MAX_FACE_CONTACTS`: a cube's 4. Fewer slots are the same contacts in smaller rows (the
+    model's gains are products over every pair of rows)."""
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.random(SLOT_ORIENTATIONS, random_state=0).as_matrix()  # (N, 3, 3)
+    height = np.asarray(verts, float) @ R[:, 2, :].T  # (V, N): each vertex along each orientation's vertical
+    dist = height - height.min(axis=0)
+    touching = dist <= np.minimum(MARGIN, 0.5 * dist.max(axis=0))
+    return int(min(touching.sum(axis=0).max(), MAX_FACE_CONTACTS))
+
+
+def face_contacts(verts, tray_half, kin, mu, n_contacts: int = MAX_FACE_CONTACTS, n_d: int = 4):
     """Contacts of the tray's top face alone, cheap enough for every step of a planning rollout.
 
     ``verts`` (V, 3) and ``tray_half`` (3,) as in :func:`assemble`; ``kin`` the tray's pure

@@ -17,7 +17,7 @@ import dataclasses
 import numpy as np
 
 from cfjax import checks, identify, model, optimizers, resting, robot, tasks
-from cfjax.contacts import face_contacts
+from cfjax.contacts import face_contacts, face_slots
 from cfjax.mpc import MPC, tray_space_basis
 
 PRESETS = ("reorient", "sliding")
@@ -101,7 +101,8 @@ class PlannerPreset:
         return MPC(model.Params.of(scene), model.Body.of(scene), optimizer=optimizers.by_name(optimizer, **chosen),
                    horizon=self.horizon, limit=tuple(self.speed_fraction * np.asarray(robot.DQ_MAX)),
                    update_phi=self.horizon_contacts == "first_order",
-                   requery=face_contacts(scene.vertices, scene.tray_half, kin, scene.friction) if face else None,
+                   requery=face_contacts(scene.vertices, scene.tray_half, kin, scene.friction, face_slots(scene.vertices))
+                   if face else None,
                    noise_basis=tray_space_basis(kin) if self.sampling == "tray" else None)
 
 

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from cfjax import loop, model, robot
-from cfjax.contacts import face_contacts
+from cfjax.contacts import MAX_FACE_CONTACTS, face_contacts, face_slots
 from cfjax.model import PAD_DIST
 from cfjax.queries import MujocoContacts, mjx_contacts
 from cfjax.rotations import axis_angle, quat_mul
@@ -149,3 +149,31 @@ def test_face_contacts_equal_mujoco_at_the_linearisation_point_and_follow_motion
     phi1, J1 = _sorted_rows(around(jnp.asarray(q))(jnp.asarray(lifted)))
     np.testing.assert_allclose(phi1 - phi0, 0.01, atol=1e-9)
     np.testing.assert_allclose(J1, _sorted_rows(MujocoContacts(cube)(lifted))[1], atol=1e-9)
+
+
+def _prism(n, radius, height):
+    ring = np.c_[radius * np.cos(2 * np.pi * np.arange(n) / n), radius * np.sin(2 * np.pi * np.arange(n) / n)]
+    return np.r_[np.c_[ring, np.full(n, -height / 2)], np.c_[ring, np.full(n, height / 2)]]
+
+
+def test_face_slots_count_what_a_hull_can_put_on_the_face():
+    # a box has at most 4 corners in its lower half; a hexagonal prism 6 on its base; a 12-gon
+    # prism's base has 12, more than a rollout keeps
+    assert face_slots(np.array([[x, y, z] for x in (-0.05, 0.05) for y in (-0.03, 0.03) for z in (-0.02, 0.02)])) == 4
+    assert face_slots(_prism(6, 0.05, 0.06)) == 6
+    assert face_slots(_prism(12, 0.05, 0.04)) == MAX_FACE_CONTACTS
+
+
+def test_the_cubes_four_slots_hold_every_face_contact(cube):
+    kin = robot.tray_kinematics(*cube.mount)
+    slots = face_slots(cube.vertices)
+    few, every = (face_contacts(cube.vertices, cube.tray_half, kin, cube.friction, n) for n in (slots, len(cube.vertices)))
+    assert slots == 4
+    q = _tilted(cube)
+    for angle in np.linspace(0.0, np.pi / 2, 7):  # turned about x from one face down to the next: 2-4 contacts
+        qa = q.copy()
+        qa[10:14] = np.asarray(quat_mul(jnp.asarray(q[10:14]), axis_angle(jnp.array([1.0, 0.0, 0.0]), angle)))
+        a, b = few(jnp.asarray(qa))(jnp.asarray(qa)), every(jnp.asarray(qa))(jnp.asarray(qa))
+        assert 2 <= int(a.n_found) == int(b.n_found) <= slots
+        for got, want in zip(_sorted_rows(a), _sorted_rows(b)):
+            np.testing.assert_allclose(got, want, atol=1e-12)
