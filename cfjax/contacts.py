@@ -158,10 +158,9 @@ def face_slots(verts) -> int:
     from scipy.spatial.transform import Rotation
 
     R = Rotation.random(SLOT_ORIENTATIONS, random_state=0).as_matrix()  # (N, 3, 3)
-    height = np.asarray(verts, float) @ R[:, 2, :].T  # (V, N): each vertex along each orientation's vertical
-    dist = height - height.min(axis=0)
-    touching = dist <= np.minimum(MARGIN, 0.5 * dist.max(axis=0))
-    return int(min(touching.sum(axis=0).max(), MAX_FACE_CONTACTS))
+    height = R[:, 2, :] @ np.asarray(verts, float).T  # (N, V): each vertex along each orientation's vertical
+    touching = jax.vmap(reachable)(jnp.asarray(height - height.min(axis=1, keepdims=True)))
+    return int(min(touching.sum(axis=1).max(), MAX_FACE_CONTACTS))
 
 
 def face_contacts(verts, tray_half, kin, mu, n_contacts: int = MAX_FACE_CONTACTS, n_d: int = 4):
