@@ -32,6 +32,16 @@ def test_each_optimizer_lowers_the_horizon_cost(setup, name):
     assert np.all(np.abs(np.asarray(u)) <= robot.DQ_MAX + 1e-12)
 
 
+def test_a_hybrid_of_no_refiner_steps_is_its_sampler_alone(setup):
+    scene, task, x, contacts = setup
+    key = jax.random.PRNGKey(0)
+    alone = optimizers.by_name("hybrid", refiner_steps=0, n_samples=32, n_iters=2)
+    assert isinstance(alone.init(key, 6), optimizers.MPPIState)
+    plans = [MPC(model.Params.of(scene), model.Body.of(scene), optimizer=o).plan_fn(o.init(key, 6), x, contacts, task)[0]
+             for o in (alone, optimizers.mppi(32, 2))]
+    np.testing.assert_array_equal(*plans)
+
+
 def test_the_default_hybrid_is_no_worse_than_its_parts_and_beats_the_previous_default(setup):
     scene, task, x, contacts = setup
 
@@ -115,6 +125,7 @@ def test_reorienting_planner_flips_the_cube_in_a_short_trial(cube):
     "call, message",
     [
         (lambda s: optimizers.by_name("newton"), "accepted: mppi, gradient, hybrid"),
+        (lambda s: optimizers.by_name("hybrid", refiner_steps=-1), "refiner_steps must be a non-negative integer, got -1"),
         (lambda s: presets.get("juggling", s), "accepted: reorient, sliding"),
         (lambda s: presets.get("sliding", s).mpc(s, horizn=3), "unknown planner setting 'horizn'"),
         (lambda s: presets.PlannerPreset(sampling="grid"), "accepted: joint, tray"),
