@@ -10,7 +10,8 @@ Layout, from the ground up:
 * the MuJoCo side: ``scene`` (the MJCF and the setup's constants), ``queries`` (contacts from
   MuJoCo and MJX), ``plant`` (MuJoCo and MJX as the plant);
 * loops and faces: ``loop`` (the CPU closed loop), ``sweep`` (batched sweeps), ``observer`` and
-  ``controller`` (the MPC in a real loop), ``robustness``, ``render``, ``cli``.
+  ``controller`` (the MPC in a real loop), ``programs`` (sweeps' compiled programs kept across
+  processes), ``robustness``, ``render``, ``cli``.
 """
 
 import os

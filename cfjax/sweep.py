@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cfjax import checks, loop, model, presets, report, resting, tasks
+from cfjax import checks, loop, model, presets, programs, report, resting, tasks
 from cfjax.mpc import MPC
 from cfjax.optimizers import OPTIMIZERS
 from cfjax.plant import mjx_control_step, mjx_plant
@@ -160,9 +160,11 @@ class CompiledBatch:
 
 
 def compile_batch(scene: Scene, mpc: MPC, task_batch, seeds, steps: int, chunk: int = 25,
-                  solver_caps=MJX_SOLVER_CAPS) -> CompiledBatch:
+                  solver_caps=MJX_SOLVER_CAPS, recipe: tuple | None = None) -> CompiledBatch:
     """Transfer the MJX model and compile the chunked scan for ``task_batch`` (one Task per trial)
-    and ``seeds``."""
+    and ``seeds``. ``recipe``: what ``mpc`` was made from (e.g. the preset and the optimizer's
+    name), so that the programs are kept across processes (``cfjax.programs``); None compiles
+    them in this process only."""
     init, step = mjx_trials(scene, mpc, solver_caps)
     n = len(seeds)
     idx = np.r_[np.arange(n), np.full((-n) % len(jax.devices()), n - 1)]  # repeat the last trial to split evenly
@@ -176,15 +178,17 @@ def compile_batch(scene: Scene, mpc: MPC, task_batch, seeds, steps: int, chunk: 
 
         return jax.lax.scan(body, carry, t0 + jnp.arange(chunk))[0]
 
+    def compiled(fn, args, name, **jit_kwargs):
+        parts = None if recipe is None else (name, scene, recipe, chunk, solver_caps)
+        return programs.compile(fn, args, parts, lowering=_LOWERING, **jit_kwargs)
+
     start = jnp.asarray(np.stack([scene.start_qpos(s) for s in seeds])), jnp.asarray(seeds)
-    with _LOWERING:
-        first = jax.jit(jax.vmap(init)).lower(*start)
-    carry = first.compile()(*start)
+    carry = compiled(jax.vmap(init), start, "start")(*start)
     carry, task_batch = _shard(carry, len(idx)), _shard(task_batch, len(idx))
     same = jax.tree.map(lambda a: a.sharding, carry)  # the carry keeps its sharding from chunk to chunk
-    with _LOWERING:
-        lowered = jax.jit(advance, out_shardings=same).lower(carry, task_batch, np.int32(0), np.int32(steps))
-    return CompiledBatch(lowered.compile(), jax.block_until_ready(carry), task_batch, n, steps, chunk)
+    args = carry, task_batch, np.int32(0), np.int32(steps)
+    return CompiledBatch(compiled(advance, args, "advance", out_shardings=same), jax.block_until_ready(carry),
+                         task_batch, n, steps, chunk)
 
 
 def step_batch(b: CompiledBatch, progress=None, stop=None):
@@ -395,7 +399,8 @@ def execute(sweep: Sweep, batches: list[Batch], scenes=None, progress=True, conc
     def build(b):
         t0 = time.perf_counter()
         scene, mpc, task_list, seeds = inputs(b)
-        compiled = compile_batch(scene, mpc, loop.stack(task_list), seeds, st.steps, st.chunk, st.solver_caps)
+        compiled = compile_batch(scene, mpc, loop.stack(task_list), seeds, st.steps, st.chunk, st.solver_caps,
+                                 recipe=(group[b.object_name], st.optimizer))
         return compiled, time.perf_counter() - t0
 
     def on_cpu(b):
