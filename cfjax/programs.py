@@ -15,6 +15,7 @@ pickled tree structures and serialised StableHLO: read them from a cache folder 
 """
 
 import contextlib
+import dataclasses
 import functools
 import hashlib
 import os
@@ -23,6 +24,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import jax
+import mujoco
 import numpy as np
 
 #: The folder of exported programs, inside the persistent cache's.
@@ -39,12 +41,9 @@ def _source_digest() -> str:
 
 
 def digest(*parts) -> str:
-    """sha256 of ``parts``: bytes as they are, arrays by dtype, shape and bytes, MuJoCo models by their binary
-    (``mj_saveModel``), dataclasses field by field, anything else by ``repr``."""
-    import dataclasses
-
-    import mujoco
-
+    """sha256 of ``parts``: bytes as they are, arrays by dtype, shape and bytes, MuJoCo models by
+    their binary (``mj_saveModel``), dataclasses field by field, objects whose repr is their
+    address by their attributes, anything else by ``repr``."""
     h = hashlib.sha256()
 
     def add(x):
@@ -91,7 +90,8 @@ def _folder() -> Path | None:
     return None if cache is None or len(jax.devices()) > 1 else Path(cache) / FOLDER
 
 
-def compile(fn: Callable, args: tuple, parts: tuple | None, lowering=contextlib.nullcontext(), **jit_kwargs) -> Callable:
+def compile(fn: Callable, args: tuple, parts: tuple | None, lowering=contextlib.nullcontext(),
+            **jit_kwargs) -> Callable:
     """``jax.jit(fn, **jit_kwargs)`` compiled for ``args`` (concrete or ``jax.ShapeDtypeStruct``
     pytrees), exported to the cache folder under a digest of ``parts`` and the arguments (see the
     module docstring) or read back from it; ``parts=None``: compiled in this process only.
@@ -104,7 +104,7 @@ def compile(fn: Callable, args: tuple, parts: tuple | None, lowering=contextlib.
         return lowered.compile()
     leaves, in_tree = jax.tree.flatten(args)
     avals = [str(jax.typeof(a)) for a in leaves]  # shape, dtype and weak type
-    versions = (jax.__version__, jax.lib.__version__, _mujoco_version(), jax.devices()[0].device_kind)
+    versions = (jax.__version__, jax.lib.__version__, mujoco.__version__, jax.devices()[0].device_kind)
     path = folder / f"{digest(_source_digest(), versions, _nodes(in_tree), avals, *parts)}.jaxexport"
     with lowering:
         try:
@@ -140,9 +140,3 @@ def _write(path: Path, data: bytes):
     tmp = path.with_suffix(f".{os.getpid()}.tmp")
     tmp.write_bytes(data)
     os.replace(tmp, path)
-
-
-def _mujoco_version() -> str:
-    import mujoco
-
-    return mujoco.__version__
