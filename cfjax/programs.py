@@ -20,6 +20,7 @@ import functools
 import hashlib
 import os
 import pickle
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -98,28 +99,34 @@ def compile(fn: Callable, args: tuple, parts: tuple | None, lowering=contextlib.
     ``lowering`` is held while tracing and lowering (a lock, where threads compile at once);
     XLA's compilation runs outside it. Returns the compiled function of the same arguments."""
     folder = None if parts is None else _folder()
-    if folder is None:
-        with lowering:
-            lowered = jax.jit(fn, **jit_kwargs).lower(*args)
-        return lowered.compile()
-    leaves, in_tree = jax.tree.flatten(args)
-    avals = [str(jax.typeof(a)) for a in leaves]  # shape, dtype and weak type
-    versions = (jax.__version__, jax.lib.__version__, mujoco.__version__, jax.devices()[0].device_kind)
-    path = folder / f"{digest(_source_digest(), versions, _nodes(in_tree), avals, *parts)}.jaxexport"
+    kept = None
     with lowering:
-        try:
-            out_tree, blob = pickle.loads(path.read_bytes())
-            exported = jax.export.deserialize(blob)
-        except Exception:  # none yet, or unreadable: export it (again)
-            exported, out_tree = _export(fn, leaves, in_tree, jit_kwargs)
-            _write(path, pickle.dumps((out_tree, exported.serialize())))
-        lowered = jax.jit(exported.call).lower(*leaves)
+        if folder is not None:
+            leaves, in_tree = jax.tree.flatten(args)
+            avals = [str(jax.typeof(a)) for a in leaves]  # shape, dtype and weak type
+            versions = (jax.__version__, jax.lib.__version__, mujoco.__version__, jax.devices()[0].device_kind)
+            path = folder / f"{digest(_source_digest(), versions, _nodes(in_tree), avals, *parts)}.jaxexport"
+            kept = _read(path) or _export(fn, leaves, in_tree, jit_kwargs, path)
+        lowered = jax.jit(fn, **jit_kwargs).lower(*args) if kept is None else jax.jit(kept[0].call).lower(*leaves)
     compiled = lowered.compile()
-    return lambda *a: jax.tree.unflatten(out_tree, compiled(*jax.tree.leaves(a)))
+    if kept is None:
+        return compiled
+    return lambda *a: jax.tree.unflatten(kept[1], compiled(*jax.tree.leaves(a)))
 
 
-def _export(fn, leaves, in_tree, jit_kwargs):
-    """(the exported flat program, its outputs' tree structure)."""
+def _read(path: Path):
+    """(the exported program, its outputs' tree structure) kept at ``path``; None when there is none
+    or it cannot be read (then it is exported again)."""
+    try:
+        out_tree, blob = pickle.loads(path.read_bytes())
+        return jax.export.deserialize(blob), out_tree
+    except Exception:
+        return None
+
+
+def _export(fn, leaves, in_tree, jit_kwargs, path: Path):
+    """:func:`_read`'s pair for ``fn`` over the flat ``leaves``, written to ``path``; None, with a
+    warning, where jax.export cannot serialise the program (it is then compiled as usual)."""
     out_tree = []
 
     def flat(*xs):
@@ -129,7 +136,13 @@ def _export(fn, leaves, in_tree, jit_kwargs):
 
     if "out_shardings" in jit_kwargs:  # one device (see _folder): every output on it
         jit_kwargs = {k: v for k, v in jit_kwargs.items() if k != "out_shardings"}
-    exported = jax.export.export(jax.jit(flat, **jit_kwargs))(*leaves)
+    try:
+        exported = jax.export.export(jax.jit(flat, **jit_kwargs))(*leaves)
+        _write(path, pickle.dumps((out_tree[0], exported.serialize())))
+    except Exception as e:
+        warnings.warn(f"cfjax: a program could not be kept across processes ({type(e).__name__}: {e}); it is "
+                      "compiled in this process only", stacklevel=3)
+        return None
     return exported, out_tree[0]
 
 

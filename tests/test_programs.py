@@ -7,6 +7,7 @@ import sys
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from cfjax import programs
 
@@ -105,3 +106,17 @@ def test_digest_tells_arrays_models_and_objects_apart_by_content(cube):
     other = cube.plant.__copy__()
     other.geom_friction[:] *= 2
     assert programs.digest(other) != programs.digest(cube.plant)
+
+
+def test_a_program_that_cannot_be_exported_is_compiled_here_with_a_warning(tmp_path, monkeypatch):
+    f, _ = _counting(monkeypatch, tmp_path)
+
+    def refuse(*a, **k):
+        raise NotImplementedError("no serialisation for this")
+
+    monkeypatch.setattr(programs.jax.export, "export", refuse)
+    args = (jnp.arange(3.0), jnp.ones(3))
+    with pytest.warns(UserWarning, match="could not be kept across processes.*no serialisation for this"):
+        compiled = programs.compile(f, args, ("f",))
+    np.testing.assert_allclose(compiled(*args)["sum"], [1.0, 2.0, 3.0])
+    assert not list(tmp_path.iterdir())
