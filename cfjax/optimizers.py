@@ -229,7 +229,7 @@ def by_name(name: str, refiner_steps: int = REFINER_STEPS, refiner_rate: float =
     """The optimizer ``name`` (one of :data:`OPTIMIZERS`): ``gradient`` with its defaults, ``mppi``
     with ``sampling`` (e.g. ``noise``, ``knots``, ``n_samples``), ``hybrid`` with that sampler and
     ``refiner_steps`` Adam steps at rate ``refiner_rate`` from ``n_starts`` starts (none: the
-    sampler alone, which is the budget that suits an accelerator, ``cfjax.presets``)."""
+    sampler alone)."""
     checks.one_of("optimizer", name, OPTIMIZERS)
     if not (isinstance(refiner_steps, int) and refiner_steps >= 0):
         raise checks.InvalidInput(f"refiner_steps must be a non-negative integer, got {refiner_steps!r}")
