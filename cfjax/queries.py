@@ -119,12 +119,16 @@ def mjx_contacts(scene: Scene, n_contacts: int = 8, n_d: int = 4):
     m = mjx.put_model(scene.plant)
     verts, half, mu = scene.vertices, scene.tray_half, scene.friction
 
+    on_object = jnp.asarray(scene.plant.geom_bodyid == scene.object_body)[:, None]
+
     def query(qpos):
         d = mjx.com_pos(m, mjx.kinematics(m, mjx.make_data(m).replace(qpos=qpos)))
         tray_pos, tray_R = d.xpos[scene.tray_body], d.xmat[scene.tray_body]
         jacp, jacr = mjx.jac(m, d, tray_pos, scene.tray_body)
-        shifted = qpos.at[7:10].add(-MARGIN * tray_R[:, 2])
-        c = mjx.collision(m, mjx.kinematics(m, d.replace(qpos=shifted)))._impl.contact
+        # the object moved along the tray's normal, as MujocoContacts shifts its qpos: a
+        # translation moves its geoms alone, so the kinematics need not run again
+        shifted = d.geom_xpos + jnp.where(on_object, -MARGIN * tray_R[:, 2], 0.0)
+        c = mjx.collision(m, d.replace(geom_xpos=shifted))._impl.contact
         # MJX's convex collider repeats a point when it finds fewer than its fixed count
         same = (jnp.abs(c.pos[:, None] - c.pos[None]).max(-1) < 1e-9) & (jnp.abs(c.dist[:, None] - c.dist[None]) < 1e-9)
         repeat = jnp.tril(same, k=-1).any(axis=1)
