@@ -92,12 +92,13 @@ def _folder() -> Path | None:
 
 
 def compile(fn: Callable, args: tuple, parts: tuple | None, lowering=contextlib.nullcontext(),
-            **jit_kwargs) -> Callable:
+            compiler_options: dict | None = None, **jit_kwargs) -> Callable:
     """``jax.jit(fn, **jit_kwargs)`` compiled for ``args`` (concrete or ``jax.ShapeDtypeStruct``
-    pytrees), exported to the cache folder under a digest of ``parts`` and the arguments (see the
-    module docstring) or read back from it; ``parts=None``: compiled in this process only.
-    ``lowering`` is held while tracing and lowering (a lock, where threads compile at once);
-    XLA's compilation runs outside it. Returns the compiled function of the same arguments."""
+    pytrees) with XLA's ``compiler_options``, exported to the cache folder under a digest of
+    ``parts`` and the arguments (see the module docstring) or read back from it; ``parts=None``:
+    compiled in this process only. ``lowering`` is held while tracing and lowering (a lock, where
+    threads compile at once); XLA's compilation runs outside it. Returns the compiled function of
+    the same arguments."""
     folder = None if parts is None else _folder()
     kept = None
     with lowering:
@@ -108,7 +109,7 @@ def compile(fn: Callable, args: tuple, parts: tuple | None, lowering=contextlib.
             path = folder / f"{digest(_source_digest(), versions, _nodes(in_tree), avals, *parts)}.jaxexport"
             kept = _read(path) or _export(fn, leaves, in_tree, jit_kwargs, path)
         lowered = jax.jit(fn, **jit_kwargs).lower(*args) if kept is None else jax.jit(kept[0].call).lower(*leaves)
-    compiled = lowered.compile()
+    compiled = lowered.compile(compiler_options)
     if kept is None:
         return compiled
     return lambda *a: jax.tree.unflatten(kept[1], compiled(*jax.tree.leaves(a)))

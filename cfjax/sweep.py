@@ -46,6 +46,10 @@ RESTING = "resting"
 AUTO = "auto"
 #: The mjx backend's caps on MJX's Newton and line-search iterations (``benchmarks/mjx_solver.py``).
 MJX_SOLVER_CAPS = (10, 10)
+#: XLA's options for a batch's programs: no autotuning of the GPU's kernels, whose matrices are a
+#: few rows each. On an H200 the protocol compiles in 17 % less time with the same stepping time
+#: (benchmarks/RESULTS.md, Section 8); a CPU has nothing to tune.
+COMPILER_OPTIONS = {"xla_gpu_autotune_level": 0}
 #: Batches compiled at once trace and lower one at a time: JAX lowering from several threads
 #: numbers a module's private functions by what the others lowered meanwhile, so the same program
 #: got another persistent-cache key in each process and the cache missed. XLA's compilation, after
@@ -180,7 +184,7 @@ def compile_batch(scene: Scene, mpc: MPC, task_batch, seeds, steps: int, chunk: 
 
     def compiled(fn, args, name, **jit_kwargs):
         parts = None if recipe is None else (name, scene, recipe, chunk, solver_caps)
-        return programs.compile(fn, args, parts, lowering=_LOWERING, **jit_kwargs)
+        return programs.compile(fn, args, parts, lowering=_LOWERING, compiler_options=COMPILER_OPTIONS, **jit_kwargs)
 
     start = jnp.asarray(np.stack([scene.start_qpos(s) for s in seeds])), jnp.asarray(seeds)
     carry = compiled(jax.vmap(init), start, "start")(*start)
