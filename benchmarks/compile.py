@@ -1,7 +1,7 @@
 """Compile time of the planner and of a small sweep (mjx for one object and for two compiled at
 once, and the machine's default backend), cold and with the persistent cache.
 
-    python benchmarks/compile.py [--json PATH]
+    python benchmarks/compile.py [--only WORDS] [--json PATH]
 
 Each measurement is a fresh process: ``cold`` with an empty cache folder, ``warm`` a second process
 reading the cache the first one wrote, ``off`` with ``CFJAX_COMPILATION_CACHE=0``.
@@ -40,6 +40,7 @@ def measure(code, cache_dir, enabled=True):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json", default="benchmarks/out/compile.json")
+    ap.add_argument("--only", default=None, help="measure only what names these words (e.g. 'MJX sweep (first')")
     args = ap.parse_args()
     import common
     from cfjax import report, sweep
@@ -51,6 +52,8 @@ def main():
                        ("MJX sweep (first chunk)", SWEEP.format(objects=["cube"], backend="mjx")),
                        ("MJX sweep, two objects compiled at once", SWEEP.format(objects=["cube", "duck"], backend="mjx")),
                        (f"sweep, default backend here ({default}; first steps)", SWEEP.format(objects=["cube"], backend=None))):
+        if args.only and args.only not in name:
+            continue
         with tempfile.TemporaryDirectory() as d:
             out[name] = {"off": measure(code, d, enabled=False), "cold": measure(code, d), "warm": measure(code, d)}
         print(f"{name}: off {out[name]['off']:.1f} s, cold {out[name]['cold']:.1f} s, warm {out[name]['warm']:.1f} s")
