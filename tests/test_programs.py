@@ -92,6 +92,16 @@ def test_without_parts_nothing_is_kept(tmp_path, monkeypatch):
     assert not list(tmp_path.iterdir())
 
 
+def test_compiler_options_reach_xla(tmp_path, monkeypatch):
+    f, _ = _counting(monkeypatch, tmp_path)
+    args = (jnp.arange(3.0), jnp.ones(3))
+    for parts in (None, ("f",)):  # compiled here, and read back
+        with pytest.raises(Exception, match="no_such_option"):
+            programs.compile(f, args, parts, compiler_options={"no_such_option": 1})
+        compiled = programs.compile(f, args, parts, compiler_options={"xla_gpu_autotune_level": 0})
+        np.testing.assert_allclose(compiled(*args)["sum"], [1.0, 2.0, 3.0])
+
+
 def test_digest_tells_arrays_models_and_objects_apart_by_content(cube):
     class Tag:
         __slots__ = ("values",)
