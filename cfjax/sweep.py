@@ -127,7 +127,9 @@ def mjx_trials(scene: Scene, mpc: MPC, solver_caps=MJX_SOLVER_CAPS):
     plant_step = mjx_control_step(scene, m)
 
     def init(qpos, seed):
-        d = mjx.forward(m, mjx.make_data(m).replace(qpos=qpos))
+        # no mjx.forward: mjx.step recomputes everything from the state (qpos, qvel, the solver's
+        # warm start), so it would only make the start program larger
+        d = mjx.make_data(m).replace(qpos=qpos)
         return d, mpc.init(jax.random.PRNGKey(seed)), Tracker.new()
 
     def step(carry, task, t):

@@ -143,6 +143,24 @@ def test_capped_mjx_solver_follows_the_default_plant():
     np.testing.assert_allclose(finals[1], finals[0], atol=1e-4)
 
 
+def test_the_mjx_start_needs_no_forward_pass(cube):
+    """A trial starts from ``mjx.make_data`` with its qpos set, without ``mjx.forward``: the
+    plant's steps recompute everything from the state, so they go exactly as from a forwarded start."""
+    import jax
+    import jax.numpy as jnp
+    from mujoco import mjx
+
+    from cfjax.plant import mjx_control_step, mjx_plant
+
+    m = mjx_plant(cube, sweep.MJX_SOLVER_CAPS)
+    step = jax.jit(lambda d, u: jax.lax.scan(lambda d, _: (mjx_control_step(cube, m)(d, u), d.qpos), d, None, length=3)[1])
+    bare = mjx.make_data(m).replace(qpos=jnp.asarray(cube.start_qpos(1)))
+    u = jnp.asarray([0.0, 0.4, 0.0, -0.4, 0.0, 0.6, 0.3])
+    moved = np.asarray(step(bare, u))
+    assert np.abs(moved[-1] - moved[0]).max() > 1e-3  # the arm and the cube did move
+    np.testing.assert_array_equal(moved, np.asarray(step(mjx.forward(m, bare), u)))
+
+
 def test_the_resting_word_sweeps_every_resting_pose_at_four_yaws(cube):
     from cfjax import resting, tasks
 
