@@ -35,13 +35,17 @@ print(out["compile_s"])
 """
 
 
-def measure(code, cache_dir, enabled=True, source=None):
+#: The folder holding this checkout's cfjax package.
+HERE = Path(__file__).resolve().parents[1]
+
+
+def measure(code, cache_dir, enabled=True, source=HERE):
     """Seconds the snippet ``code`` prints, run in a fresh process with the cache folder
-    ``cache_dir`` (on or off); ``source``: a folder whose ``cfjax`` it imports instead of this one."""
-    env = os.environ | {"CFJAX_CACHE_DIR": cache_dir, "CFJAX_COMPILATION_CACHE": "1" if enabled else "0"}
-    if source is not None:
-        env["PYTHONPATH"] = os.pathsep.join([str(source), env.get("PYTHONPATH", "")])
-    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    ``cache_dir`` (on or off) and the ``cfjax`` of the folder ``source``."""
+    env = os.environ | {"CFJAX_CACHE_DIR": cache_dir, "CFJAX_COMPILATION_CACHE": "1" if enabled else "0",
+                        "PYTHONPATH": os.pathsep.join([str(source), os.environ.get("PYTHONPATH", "")])}
+    # run in the cache folder: `python -c` looks in its working folder first, which would shadow `source`
+    res = subprocess.run([sys.executable, "-c", code], env=env, cwd=cache_dir, capture_output=True, text=True, check=True)
     return float(res.stdout.strip().splitlines()[-1])
 
 
@@ -60,7 +64,7 @@ def main():
     from cfjax import report, sweep
 
     info = common.header()
-    sources = {"this": None} | ({} if args.against is None else {"against": Path(args.against).resolve()})
+    sources = {"this": HERE} | ({} if args.against is None else {"against": Path(args.against).resolve()})
     out = {}
     default = sweep.default_backend()
     for name, code in (("planner (hybrid, first plan call)", PLAN),
