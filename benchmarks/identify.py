@@ -3,12 +3,12 @@ known to the benchmark and hidden from the fit, prediction error, and the closed
 fitted model against the nominal one.
 
     python benchmarks/identify.py [--object cube] [--seconds 30] [--plants 0,1,2,3,4] [--trials 5]
-                                  [--parameters friction,mass,inertia,com,kappa] [--json PATH]
+                                  [--parameters friction,mass,inertia,com,kappa] [--log-targets z+90,...] [--json PATH]
 
 Each plant (:data:`PLANTS`) is the scene's MuJoCo plant with its friction, mass, inertia and centre
 of mass changed (``cfjax.robustness.mismatched``). Its log: the nominal controller (the default
 planner) behind the simulated 40 Hz camera (1 mm / 1° noise, 25 ms latency) runs trials of
-:data:`TARGETS` (seeds 0, 1, ...) until ``--seconds`` of motion are logged, with the plant's
+:data:`TARGETS` (or ``--log-targets``; seeds 0, 1, ...) until ``--seconds`` of motion are logged, with the plant's
 external joint torques (``cfjax.logs.Recorder``). The fit sees only the log. The prediction
 error is measured on a second log of the same plant (seeds 50, 51, ...), not the one fitted.
 Closed loop: ``--trials`` trials per target on fresh seeds 100, 101, ... with the nominal and the
@@ -27,7 +27,7 @@ from pathlib import Path
 import common
 import numpy as np
 
-from cfjax import identify, logs, report
+from cfjax import checks, identify, logs, presets, report
 from cfjax.controller import Controller
 from cfjax.robustness import Camera, mismatched, run_trial
 from cfjax.scene import build_scene
@@ -70,12 +70,12 @@ def model_recovery(scene, plant, seconds, iterations):
             "inertia": np.asarray(f.fitted.inertia) / np.asarray(p.inertia) - 1, "fit_s": f.fit_s}
 
 
-def record(scene, plant_scene, seconds, first_seed, ctrl):
-    """Logs of trials on ``plant_scene`` until ``seconds`` of motion."""
+def record(scene, plant_scene, seconds, first_seed, ctrl, targets=TARGETS):
+    """Logs of trials of ``targets`` in turn on ``plant_scene`` until ``seconds`` of motion."""
     out, steps, seed = [], 0, first_seed
     while steps * scene.period < seconds:
         rec = logs.Recorder()
-        target = TARGETS[(seed - first_seed) % len(TARGETS)]
+        target = targets[(seed - first_seed) % len(targets)]
         run_trial(scene, ctrl, Camera(**CAMERA, seed=seed), target, seed, 250, plant_scene=plant_scene, recorder=rec)
         out.append(rec.log(f"seed {seed} {target}"))
         steps += len(out[-1].t)
@@ -91,6 +91,7 @@ def main():
     ap.add_argument("--trials", type=int, default=5, help="closed-loop trials per target and model (0 skips it)")
     ap.add_argument("--iterations", type=int, default=300)
     ap.add_argument("--parameters", default=",".join(identify.PARAMETERS), help="which the fit may change")
+    ap.add_argument("--log-targets", default=",".join(TARGETS), help="the trials logged, in turn (e.g. the slides alone)")
     ap.add_argument("--json", default="benchmarks/out/identify.json")
     ap.add_argument("--tables", default=None, metavar="JSON", help="print the tables of a finished run's JSON, run nothing")
     args = ap.parse_args()
@@ -100,6 +101,12 @@ def main():
         return
     info = common.header()
     scene = build_scene(args.object)
+    log_targets = tuple(args.log_targets.split(","))
+    try:
+        for t in log_targets:
+            presets.get(presets.DEFAULT_PRESET, scene).task(scene, t)  # refuses a target the object cannot rest in
+    except checks.InvalidInput as e:
+        ap.error(f"--log-targets: {e}")
     nominal = identify.Physical.nominal(scene)
     results = []
     for i in map(int, args.plants.split(",")):
@@ -108,8 +115,8 @@ def main():
                                  inertia=plant["inertia"], com=plant["com"])
         ctrl = Controller(scene)
         t0 = time.perf_counter()
-        fit_logs = record(scene, plant_scene, args.seconds, 0, ctrl)
-        check_logs = record(scene, plant_scene, args.seconds / 2, 50, ctrl)
+        fit_logs = record(scene, plant_scene, args.seconds, 0, ctrl, log_targets)
+        check_logs = record(scene, plant_scene, args.seconds / 2, 50, ctrl, log_targets)
         log_s = time.perf_counter() - t0
         f = identify.fit(scene, fit_logs, iterations=args.iterations, parameters=tuple(args.parameters.split(",")))
         print(f"plant {i}: {plant}\n{f.table()}", flush=True)
