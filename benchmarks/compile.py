@@ -43,7 +43,7 @@ def measure(code, cache_dir, enabled=True, source=HERE):
     """Seconds the snippet ``code`` prints, run in a fresh process with the cache folder
     ``cache_dir`` (on or off) and the ``cfjax`` of the folder ``source``."""
     env = os.environ | {"CFJAX_CACHE_DIR": cache_dir, "CFJAX_COMPILATION_CACHE": "1" if enabled else "0",
-                        "PYTHONPATH": os.pathsep.join([str(source), os.environ.get("PYTHONPATH", "")])}
+                        "PYTHONPATH": os.pathsep.join(filter(None, [str(source), os.environ.get("PYTHONPATH")]))}
     # run in the cache folder: `python -c` looks in its working folder first, which would shadow `source`
     res = subprocess.run([sys.executable, "-c", code], env=env, cwd=cache_dir, capture_output=True, text=True, check=True)
     return float(res.stdout.strip().splitlines()[-1])
