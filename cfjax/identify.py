@@ -55,6 +55,11 @@ from cfjax.rotations import axis_angle, quat_conj, quat_mul, quat_to_mat
 PARAMETERS = ("friction", "mass", "inertia", "com", "kappa")
 #: Steps predicted per segment (0.2 s at 50 Hz).
 HORIZON = 10
+#: CF model steps per control period in the fit's predictions: one, the planner's model. In
+#: shorter steps the model creeps less below the friction angle and slides at Coulomb's
+#: acceleration just above it (``benchmarks/incline.py --substeps``), but on MuJoCo's plants the
+#: fitted friction is no nearer theirs (``benchmarks/identify.py --substeps``).
+SUBSTEPS = 1
 #: Half-width (s) of the window of poses that gives a segment's start pose and velocity.
 WINDOW = 0.06
 #: Scales of the residuals: pose position (m), orientation (rad), joint torque (N m).
@@ -228,13 +233,15 @@ def segments(scene, logs, horizon: int = HORIZON) -> Segments:
 
 # --- the prediction and its residuals ---------------------------------------------------------------
 
-def _inputs(scene, segs: Segments):
+def _inputs(scene, segs: Segments, substeps: int):
     """(the segments as arrays, the scene's constants): the data of :func:`_segment`."""
     kin = robot.tray_kinematics(*scene.mount)
     data = {f.name: jnp.asarray(getattr(segs, f.name)) for f in dataclasses.fields(segs)
             if isinstance(getattr(segs, f.name), np.ndarray)}
     data["tray"] = jax.jit(jax.vmap(jax.vmap(kin)))(data["q"][:, :-1])  # the arm is prescribed: once, not per iteration
-    consts = {"verts": jnp.asarray(scene.vertices), "half": jnp.asarray(scene.tray_half), "params": model.Params.of(scene),
+    consts = {"verts": jnp.asarray(scene.vertices), "half": jnp.asarray(scene.tray_half),
+              "params": model.Params.of(scene, h=scene.period / substeps), "period": jnp.asarray(scene.period),
+              "substeps": jnp.zeros(substeps),  # its length is the number of model steps per period
               "torque_weight": jnp.asarray(float(segs.has_tau))}
     return data, consts
 
@@ -255,12 +262,13 @@ def _segment(th, dv, d, consts):
                     q_r=d["q"][0], v_r=d["dq"][0])
 
     def f(x, i):
-        qpos = x.qpos()
         tray = jax.tree.map(lambda a: a[i], d["tray"])
-        query = face_contacts(consts["verts"] - c, consts["half"], lambda _: tray, mu)(qpos)
-        u = (d["q"][i + 1] - d["q"][i]) / params.h  # the arm moves as logged
-        x2, tau = model.step_with_torque(params, body, x, u, query(qpos))
-        return x2.replace(q_r=d["q"][i + 1], v_r=d["dq"][i + 1]), (x2.q_o, tau)
+        # the tray placed by the model's arm, to first order about the logged joints at the period's start
+        query = face_contacts(consts["verts"] - c, consts["half"], lambda _: tray, mu)(x.qpos())
+        u = (d["q"][i + 1] - d["q"][i]) / consts["period"]  # the arm moves as logged
+        substep = lambda x, _: model.step_with_torque(params, body, x, u, query(x.qpos()))
+        x2, tau = jax.lax.scan(substep, x, consts["substeps"])
+        return x2.replace(q_r=d["q"][i + 1], v_r=d["dq"][i + 1]), (x2.q_o, tau.mean(0))
 
     _, (q_o, tau) = jax.lax.scan(f, x, jnp.arange(d["q"].shape[0] - 1))
     q_o = jnp.concatenate([x.q_o[None], q_o])  # (H + 1, 7), the centre of mass's pose
@@ -311,10 +319,11 @@ def _minimise(data, consts, th, dv, free, iterations, learning_rate, progress=No
     return z[0], z[1], float(value)
 
 
-def prediction_error(scene, segs: Segments, p: Physical, iterations: int = 100) -> dict:
+def prediction_error(scene, segs: Segments, p: Physical, iterations: int = 100, substeps: int = SUBSTEPS) -> dict:
     """Median position (mm) and orientation (deg) error of the poses the segments predict with
-    ``p`` (each segment's start velocity fitted to its poses), over every pose and at the last step."""
-    data, consts = _inputs(scene, segs)
+    ``p`` in ``substeps`` model steps per period (each segment's start velocity fitted to its
+    poses), over every pose and at the last step."""
+    data, consts = _inputs(scene, segs, substeps)
     th = _to_free(p)
     _, dv, _ = _minimise(data, consts, th, jnp.zeros((len(segs), 6)), (), iterations, 0.02)
     r = np.asarray(_residuals(th, dv, data, consts))
@@ -422,8 +431,9 @@ class Fit:
 
 
 def fit(scene, logs, horizon: int = HORIZON, iterations: int = 300, learning_rate: float = 0.02,
-        parameters=PARAMETERS, progress=None) -> Fit:
-    """Fit ``parameters`` (a subset of :data:`PARAMETERS`) of the CF model for ``scene`` to ``logs``.
+        parameters=PARAMETERS, substeps: int = SUBSTEPS, progress=None) -> Fit:
+    """Fit ``parameters`` (a subset of :data:`PARAMETERS`) of the CF model for ``scene`` to ``logs``,
+    its predictions made in ``substeps`` model steps per control period (:data:`SUBSTEPS`).
 
     ``progress(i, loss)`` is called every 25 iterations. Returns a :class:`Fit`; parameters the
     data cannot tell are kept at their nominal values and say why in ``Fit.identifiable``.
@@ -434,6 +444,8 @@ def fit(scene, logs, horizon: int = HORIZON, iterations: int = 300, learning_rat
         raise checks.InvalidInput(f"horizon must be at least 2 steps, got {horizon}")
     if int(iterations) < 1:
         raise checks.InvalidInput(f"iterations must be at least 1, got {iterations}")
+    if int(substeps) < 1:
+        raise checks.InvalidInput(f"substeps must be at least 1, got {substeps}")
     logs = list(logs)
     if not logs:
         raise checks.InvalidInput("no logs given")
@@ -443,7 +455,7 @@ def fit(scene, logs, horizon: int = HORIZON, iterations: int = 300, learning_rat
     if "mass" in parameters and not segs.has_tau:
         why["mass"] = ("the object's motion alone does not tell its mass (only with its inertia); it needs the "
                        "external joint torques (tau_ext in the log)")
-    data, consts = _inputs(scene, segs)
+    data, consts = _inputs(scene, segs, int(substeps))
     th0, dv0 = _to_free(nominal), jnp.zeros((len(segs), 6))
     while True:
         free = tuple(p for p in parameters if p not in why)
@@ -462,25 +474,28 @@ def fit(scene, logs, horizon: int = HORIZON, iterations: int = 300, learning_rat
         why |= {p: f"its standard deviation is {v:.0%} of {'1 cm' if p == 'com' else 'its value'}" for p, v in vague.items()}
     fitted = _physical(th)
     return Fit(nominal, fitted, std, {p: why.get(p, True) for p in PARAMETERS},
-               prediction_error(scene, segs, nominal), prediction_error(scene, segs, fitted),
+               prediction_error(scene, segs, nominal, substeps=substeps), prediction_error(scene, segs, fitted, substeps=substeps),
                len(segs), segs.seconds, time.perf_counter() - t_start, loss)
 
 
-def model_log(scene, p: Physical, commands, noise: float = 0.0, seed: int = 0, name: str = "model") -> Log:
+def model_log(scene, p: Physical, commands, noise: float = 0.0, seed: int = 0, name: str = "model",
+              substeps: int = SUBSTEPS) -> Log:
     """The log the CF model itself would give with parameters ``p`` under ``commands`` (N, 7)
-    (rad/s, one per period, from the scene's start at rest), its poses every period with
+    (rad/s, one per period, from the scene's start at rest; ``substeps`` model steps each, as the
+    fit predicts), its poses every period with
     Gaussian ``noise`` (m) on their positions, and its torques: what a fit of such motion can
     recover, before logging it on a robot. The centre of mass stays at the mesh's."""
     commands = checks.finite("commands", commands)
     if commands.ndim != 2 or commands.shape[1] != 7:
         raise checks.InvalidInput(f"commands must have shape (N, 7), got {commands.shape}")
     around = face_contacts(scene.vertices, scene.tray_half, robot.tray_kinematics(*scene.mount), p.friction)
-    params = model.Params.of(scene, kappa=p.kappa)
+    params = model.Params.of(scene, kappa=p.kappa, h=scene.period / substeps)
     body = model.Body(jnp.asarray(p.mass), jnp.asarray(p.inertia), jnp.asarray(model.GRAVITY))
 
     def step(x, u):
-        x2, tau = model.step_with_torque(params, body, x, u, around(x.qpos())(x.qpos()))
-        return x2, (x, tau)
+        substep = lambda x, _: model.step_with_torque(params, body, x, u, around(x.qpos())(x.qpos()))
+        x2, tau = jax.lax.scan(substep, x, None, length=substeps)
+        return x2, (x, tau.mean(0))
 
     x0 = model.State.from_mujoco(jnp.asarray(scene.initial_qpos()), jnp.zeros(13))
     _, (xs, tau) = jax.jit(lambda x, us: jax.lax.scan(step, x, us))(x0, jnp.asarray(commands))

@@ -18,13 +18,13 @@ from cfjax.queries import MujocoContacts
 TRUTH = dict(friction=0.4, mass=0.15, inertia_scale=(1.5, 1.65, 1.35), kappa=2.0)
 
 
-def cf_log(scene, truth: identify.Physical, seconds=2.0, noise=0.0, motion=1.0):
+def cf_log(scene, truth: identify.Physical, seconds=2.0, noise=0.0, motion=1.0, substeps=identify.SUBSTEPS):
     """A log of the CF model as the plant with ``truth``'s parameters: the arm swings about its base
     (the cube slides back and forth on the tray) and yaws the tray."""
     t = scene.period * np.arange(round(seconds / scene.period))
     u = np.zeros((len(t), 7))
     u[:, 0], u[:, 6] = motion * 1.3 * np.sin(2 * np.pi * 1.5 * t), motion * 0.5 * np.sin(2 * np.pi * 2 * t)
-    return identify.model_log(scene, truth, u, noise)
+    return identify.model_log(scene, truth, u, noise, substeps=substeps)
 
 
 @pytest.fixture(scope="module")
@@ -52,6 +52,17 @@ def test_fit_recovers_the_models_own_parameters(fit, truth, cube):
     assert fit.error_after["final_position_mm"] < 0.25 * fit.error_before["final_position_mm"]
     assert 0 < fit.std["friction"] < 0.05 and np.isnan(fit.std["kappa"])
     assert "friction" in fit.table() and "prediction error" in fit.table()
+
+
+def test_predictions_in_substeps_follow_a_log_made_in_them(cube, truth):
+    """The fit's predictions in two model steps per period follow the model's own motion in two
+    (noise-free), and one step per period does not."""
+    fine = cf_log(cube, truth, seconds=1.2, substeps=2)
+    segs = identify.segments(cube, [fine], horizon=5)
+    err = {n: identify.prediction_error(cube, segs, truth, substeps=n)["final_position_mm"] for n in (1, 2)}
+    assert err[2] < 0.2 * err[1], err
+    with pytest.raises(InvalidInput, match="substeps must be at least 1, got 0"):
+        identify.fit(cube, [fine], substeps=0)
 
 
 def test_without_torques_the_mass_is_reported_unidentifiable(cube, log):
