@@ -1,12 +1,13 @@
 """Friction on an incline and rest, the CF model next to MuJoCo.
 
-    python benchmarks/incline.py [--json PATH]
+    python benchmarks/incline.py [--substeps N] [--json PATH]
 
 The cube rests on the level tray (1.6 m long, so it can slide) and gravity is tilted about the
 tray's y axis by θ, which is the same as tilting the tray; the arm holds q_ref. Reported per θ:
 the speed after 0.6 s (creep, below atan μ = 31°) or the sliding acceleration over 0.3–0.6 s
 (above), for the CF model (contacts re-queried every step) and for MuJoCo (which sticks below
-atan μ), with Coulomb's g (sin θ − μ cos θ). Then: each object at rest on the level tray for 2 s,
+atan μ), with Coulomb's g (sin θ − μ cos θ). ``--substeps N``: the CF model in steps of a
+period / N (as ``cfjax.identify`` predicts). Then: each object at rest on the level tray for 2 s,
 its drift in the tray's frame.
 """
 
@@ -45,8 +46,10 @@ def _fit(x, h):
 
 
 def cf_incline(scene, params, tilt):
+    """(speed at the end, acceleration) of the CF model in steps of ``params.h`` over
+    ``STEPS`` control periods."""
     body = model.Body.of(scene, gravity=_gravity(tilt))
-    traj = simulate_model(scene, params, body, _state(scene), hold_arm(scene), STEPS)
+    traj = simulate_model(scene, params, body, _state(scene), hold_arm(scene), round(STEPS * scene.period / params.h))
     return _fit(np.asarray(traj.q_o[:, 0]), params.h)
 
 
@@ -80,21 +83,25 @@ def drift(scene, qpos_traj, qpos0):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--substeps", type=int, default=1, help="CF model steps per control period")
     ap.add_argument("--json", default="benchmarks/out/incline.json")
     args = ap.parse_args()
+    if args.substeps < 1:
+        ap.error(f"--substeps must be at least 1, got {args.substeps}")
     jax.config.update("jax_enable_x64", True)
     info = common.header()
     scene = build_scene("cube", tray_size=(1.6, 0.3))
-    params, mu = model.Params.of(scene), scene.friction
+    params, mu = model.Params.of(scene, h=scene.period / args.substeps), scene.friction
     print(f"model: {params}")
     rows, js = [], []
     for tilt in tqdm(TILTS, desc="incline"):
-        (v_cf, a_cf), (v_mj, a_mj) = cf_incline(scene, params, tilt), mujoco_incline(scene, tilt, params.h)
+        (v_cf, a_cf), (v_mj, a_mj) = cf_incline(scene, params, tilt), mujoco_incline(scene, tilt, scene.period)
         th = np.deg2rad(tilt)
         coulomb = max(9.81 * (np.sin(th) - mu * np.cos(th)), 0.0)
         rows.append((tilt, f"{v_cf:.3f}", f"{v_mj:.3f}", f"{a_cf:.2f}", f"{a_mj:.2f}", f"{coulomb:.2f}"))
         js.append({"tilt_deg": tilt, "cf_speed": v_cf, "mujoco_speed": v_mj, "cf_accel": a_cf, "mujoco_accel": a_mj, "coulomb_accel": coulomb})
-    print(f"\ncube on a tilted tray, μ = {mu} (atan μ = {np.rad2deg(np.arctan(mu)):.1f}°), after {STEPS} steps of {params.h} s")
+    print(f"\ncube on a tilted tray, μ = {mu} (atan μ = {np.rad2deg(np.arctan(mu)):.1f}°), after {STEPS} periods of "
+          f"{scene.period} s (the CF model in steps of {params.h:.4g} s)")
     print(report.table(["tilt °", "CF speed m/s", "MuJoCo speed m/s", "CF accel", "MuJoCo accel", "Coulomb accel"], rows))
 
     rest_rows, rest = [], {}

@@ -141,14 +141,21 @@ def _in_tray_frame(scene, qpos):
     return Rt.T @ (d.xpos[scene.object_body] - d.xpos[scene.tray_body]), Rt.T @ Ro
 
 
-def _incline_run(scene, tilt_deg, steps):
+def _incline_run(scene, tilt_deg, steps, substeps=1):
     """The cube at rest on the level tray with gravity tilted about the tray's y axis by
-    ``tilt_deg`` (the same as tilting the tray); returns its x position at each step."""
+    ``tilt_deg`` (the same as tilting the tray), the model in steps of a period / ``substeps``;
+    returns its x position at each step."""
     t = np.deg2rad(tilt_deg)
     body = model.Body.of(scene, gravity=9.81 * np.array([np.sin(t), 0.0, -np.cos(t)]))
     s = _state(scene)
-    traj = simulate_model(scene, model.Params.of(scene), body, s, _hold(scene), steps)
+    traj = simulate_model(scene, model.Params.of(scene, h=scene.period / substeps), body, s, _hold(scene), steps)
     return np.asarray(traj.q_o[:, 0])
+
+
+def _slide_acceleration(x, h):
+    """Acceleration (m/s²) over the second half of positions ``x`` at steps of ``h`` s."""
+    t = h * np.arange(1, len(x) + 1)
+    return 2 * np.polyfit(t[len(x) // 2:], x[len(x) // 2:], 2)[0]
 
 
 @pytest.mark.parametrize("tilt", [40.0, 50.0])
@@ -157,13 +164,22 @@ def test_slides_with_coulomb_acceleration_above_friction_angle(long_tray, tilt):
     between vertices it is μ cos(π / n_d). The slope runs along tray x. Measured over the second
     half of 0.6 s: at low speed the model's friction is viscous (see the creep benchmark), and
     a sliding object hovers h μ |v_t| above the surface, within the contact margin up to ~2.5 m/s."""
-    x = _incline_run(long_tray, tilt, steps=30)
-    h = long_tray.period
-    t = h * np.arange(1, len(x) + 1)
-    acc = 2 * np.polyfit(t[15:], x[15:], 2)[0]
+    acc = _slide_acceleration(_incline_run(long_tray, tilt, steps=30), long_tray.period)
     th = np.deg2rad(tilt)
     expected = 9.81 * (np.sin(th) - 0.6 * np.cos(th))
     assert abs(acc - expected) < 0.1 * expected, (acc, expected)
+
+
+def test_in_shorter_steps_slides_with_coulomb_acceleration_near_friction_angle(long_tray):
+    """At 35°, 4° over the friction angle, the model in 20 ms steps slides at almost twice Coulomb's
+    acceleration (its friction viscous at low speed); in steps of 5 ms it is Coulomb's."""
+    th = np.deg2rad(35.0)
+    expected = 9.81 * (np.sin(th) - 0.6 * np.cos(th))
+    h = long_tray.period
+    coarse = _slide_acceleration(_incline_run(long_tray, 35.0, steps=30), h)
+    fine = _slide_acceleration(_incline_run(long_tray, 35.0, steps=120, substeps=4), h / 4)
+    assert coarse > 1.5 * expected, (coarse, expected)
+    assert abs(fine - expected) < 0.05 * expected, (fine, expected)
 
 
 def _tray_jacobian(scene, q_r):
