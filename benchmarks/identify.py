@@ -3,7 +3,8 @@ known to the benchmark and hidden from the fit, prediction error, and the closed
 fitted model against the nominal one.
 
     python benchmarks/identify.py [--object cube] [--seconds 30] [--plants 0,1,2,3,4] [--trials 5]
-                                  [--parameters friction,mass,inertia,com,kappa] [--log-targets z+90,...] [--json PATH]
+                                  [--parameters friction,mass,inertia,com,kappa] [--log-targets z+90,...]
+                                  [--substeps N] [--json PATH]
 
 Each plant (:data:`PLANTS`) is the scene's MuJoCo plant with its friction, mass, inertia and centre
 of mass changed (``cfjax.robustness.mismatched``). Its log: the nominal controller (the default
@@ -12,7 +13,8 @@ planner) behind the simulated 40 Hz camera (1 mm / 1° noise, 25 ms latency) run
 external joint torques (``cfjax.logs.Recorder``). The fit sees only the log. The prediction
 error is measured on a second log of the same plant (seeds 50, 51, ...), not the one fitted.
 Closed loop: ``--trials`` trials per target on fresh seeds 100, 101, ... with the nominal and the
-fitted model, on the same plant.
+fitted model, on the same plant. ``--substeps N``: the fit predicts in N CF model steps per period
+(``cfjax.identify.SUBSTEPS``), the held-out errors too.
 
 Beside each, the same fit of the CF model's own motion with the plant's friction, mass and
 inertia (``cfjax.identify.model_log``: the arm swinging the tray for ``--seconds``, 1 mm of pose
@@ -60,12 +62,15 @@ def swing(scene, seconds):
     return u
 
 
-def model_recovery(scene, plant, seconds, iterations):
+def model_recovery(scene, plant, seconds, iterations, substeps):
     """The fit of the CF model's own log with ``plant``'s friction, mass and inertia: relative errors."""
     p = truth(scene, plant)
     p = identify.Physical(p.friction, p.mass, p.inertia, (0.0, 0.0, 0.0), float(scene.kappa))
-    f = identify.fit(scene, [identify.model_log(scene, p, swing(scene, seconds), noise=0.001)], iterations=iterations,
-                     parameters=("friction", "mass", "inertia"))
+    log = identify.model_log(scene, p, swing(scene, seconds), noise=0.001, substeps=substeps)
+    try:
+        f = identify.fit(scene, [log], iterations=iterations, parameters=("friction", "mass", "inertia"), substeps=substeps)
+    except checks.InvalidInput as e:  # kept as the row's result: the plant's own fit above stands
+        return {"failed": str(e)}
     return {"friction": f.fitted.friction / p.friction - 1, "mass": f.fitted.mass / p.mass - 1,
             "inertia": np.asarray(f.fitted.inertia) / np.asarray(p.inertia) - 1, "fit_s": f.fit_s}
 
@@ -92,6 +97,7 @@ def main():
     ap.add_argument("--iterations", type=int, default=300)
     ap.add_argument("--parameters", default=",".join(identify.PARAMETERS), help="which the fit may change")
     ap.add_argument("--log-targets", default=",".join(TARGETS), help="the trials logged, in turn (e.g. the slides alone)")
+    ap.add_argument("--substeps", type=int, default=identify.SUBSTEPS, help="CF model steps per period in the fit")
     ap.add_argument("--json", default="benchmarks/out/identify.json")
     ap.add_argument("--tables", default=None, metavar="JSON", help="print the tables of a finished run's JSON, run nothing")
     args = ap.parse_args()
@@ -99,6 +105,8 @@ def main():
         results = json.loads(Path(args.tables).read_text())["results"]
         print(recovery_table(results), loop_table(results), sep="\n\n")
         return
+    if args.substeps < 1:
+        ap.error(f"--substeps must be at least 1, got {args.substeps}")
     info = common.header()
     scene = build_scene(args.object)
     log_targets = tuple(args.log_targets.split(","))
@@ -118,15 +126,15 @@ def main():
         fit_logs = record(scene, plant_scene, args.seconds, 0, ctrl, log_targets)
         check_logs = record(scene, plant_scene, args.seconds / 2, 50, ctrl, log_targets)
         log_s = time.perf_counter() - t0
-        f = identify.fit(scene, fit_logs, iterations=args.iterations, parameters=tuple(args.parameters.split(",")))
+        f = identify.fit(scene, fit_logs, iterations=args.iterations, parameters=tuple(args.parameters.split(",")),
+                         substeps=args.substeps)
         print(f"plant {i}: {plant}\n{f.table()}", flush=True)
         segs = identify.segments(scene, check_logs)
-        err = {"nominal": identify.prediction_error(scene, segs, nominal), "fitted": identify.prediction_error(scene, segs, f.fitted)}
+        err = {m: identify.prediction_error(scene, segs, p, substeps=args.substeps) for m, p in (("nominal", nominal), ("fitted", f.fitted))}
         print(f"  held-out log: 10-step position error {err['nominal']['final_position_mm']:.2f} -> "
               f"{err['fitted']['final_position_mm']:.2f} mm", flush=True)
-        own = model_recovery(scene, plant, args.seconds, args.iterations)
-        print(f"  the CF model's own motion: friction {100 * own['friction']:+.1f} %, mass {100 * own['mass']:+.1f} %, "
-              f"inertia {np.round(100 * own['inertia'], 1).tolist()} %", flush=True)
+        own = model_recovery(scene, plant, args.seconds, args.iterations, args.substeps)
+        print(f"  the CF model's own motion: {_own(own)}", flush=True)
         row = {"plant": plant, "truth": truth(scene, plant).as_dict(), "fitted": f.fitted.as_dict(), "std": f.std,
                "identifiable": f.identifiable, "fit_s": f.fit_s, "log_s": log_s, "segments": f.segments,
                "seconds": f.seconds, "held_out": err, "loop": {},
@@ -168,8 +176,11 @@ def recovery_table(results) -> str:
 
 
 def _own(m) -> str:
+    """The fit of the CF model's own motion: friction, mass and the worst inertia moment's errors."""
     if m is None:
         return "-"
+    if "failed" in m:
+        return f"failed: {m['failed']}"
     return f"{100 * m['friction']:+.1f} %, {100 * m['mass']:+.1f} %, {100 * np.max(np.abs(m['inertia'])):.0f} %"
 
 
