@@ -233,6 +233,13 @@ def segments(scene, logs, horizon: int = HORIZON) -> Segments:
 
 # --- the prediction and its residuals ---------------------------------------------------------------
 
+def _substeps(n) -> int:
+    """``n`` model steps per period, refused unless a positive whole number."""
+    if int(n) != n or n < 1:
+        raise checks.InvalidInput(f"substeps must be at least 1, got {n}")
+    return int(n)
+
+
 def _inputs(scene, segs: Segments, substeps: int):
     """(the segments as arrays, the scene's constants): the data of :func:`_segment`."""
     kin = robot.tray_kinematics(*scene.mount)
@@ -323,7 +330,7 @@ def prediction_error(scene, segs: Segments, p: Physical, iterations: int = 100, 
     """Median position (mm) and orientation (deg) error of the poses the segments predict with
     ``p`` in ``substeps`` model steps per period (each segment's start velocity fitted to its
     poses), over every pose and at the last step."""
-    data, consts = _inputs(scene, segs, substeps)
+    data, consts = _inputs(scene, segs, _substeps(substeps))
     th = _to_free(p)
     _, dv, _ = _minimise(data, consts, th, jnp.zeros((len(segs), 6)), (), iterations, 0.02)
     r = np.asarray(_residuals(th, dv, data, consts))
@@ -444,8 +451,7 @@ def fit(scene, logs, horizon: int = HORIZON, iterations: int = 300, learning_rat
         raise checks.InvalidInput(f"horizon must be at least 2 steps, got {horizon}")
     if int(iterations) < 1:
         raise checks.InvalidInput(f"iterations must be at least 1, got {iterations}")
-    if int(substeps) < 1:
-        raise checks.InvalidInput(f"substeps must be at least 1, got {substeps}")
+    substeps = _substeps(substeps)
     logs = list(logs)
     if not logs:
         raise checks.InvalidInput("no logs given")
@@ -455,7 +461,7 @@ def fit(scene, logs, horizon: int = HORIZON, iterations: int = 300, learning_rat
     if "mass" in parameters and not segs.has_tau:
         why["mass"] = ("the object's motion alone does not tell its mass (only with its inertia); it needs the "
                        "external joint torques (tau_ext in the log)")
-    data, consts = _inputs(scene, segs, int(substeps))
+    data, consts = _inputs(scene, segs, substeps)
     th0, dv0 = _to_free(nominal), jnp.zeros((len(segs), 6))
     while True:
         free = tuple(p for p in parameters if p not in why)
@@ -485,7 +491,7 @@ def model_log(scene, p: Physical, commands, noise: float = 0.0, seed: int = 0, n
     fit predicts), its poses every period with
     Gaussian ``noise`` (m) on their positions, and its torques: what a fit of such motion can
     recover, before logging it on a robot. The centre of mass stays at the mesh's."""
-    commands = checks.finite("commands", commands)
+    commands, substeps = checks.finite("commands", commands), _substeps(substeps)
     if commands.ndim != 2 or commands.shape[1] != 7:
         raise checks.InvalidInput(f"commands must have shape (N, 7), got {commands.shape}")
     around = face_contacts(scene.vertices, scene.tray_half, robot.tray_kinematics(*scene.mount), p.friction)

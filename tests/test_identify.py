@@ -63,6 +63,8 @@ def test_predictions_in_substeps_follow_a_log_made_in_them(cube, truth):
     assert err[2] < 0.2 * err[1], err
     with pytest.raises(InvalidInput, match="substeps must be at least 1, got 0"):
         identify.fit(cube, [fine], substeps=0)
+    with pytest.raises(InvalidInput, match="substeps must be at least 1, got 1.5"):
+        identify.model_log(cube, truth, np.zeros((3, 7)), substeps=1.5)
 
 
 def test_without_torques_the_mass_is_reported_unidentifiable(cube, log):
