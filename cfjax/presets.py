@@ -188,19 +188,28 @@ def scaled(planner: PlannerPreset, scene) -> PlannerPreset:
     return dataclasses.replace(planner, horizon=horizon, noise=noise)
 
 
+#: Sliding plans over 6 steps, the contacts' distances followed to first order: one iteration of
+#: 256 samples at a low temperature, then 3 Adam steps at rate 0.2 from one start. Against the
+#: hybrid's default (16 samples, then 30 steps from 4 starts) it slides as often (tuning seeds 0–19
+#: and fresh seeds 100–119, the nine slides: 180 / 180 each, strict too), resting the objects
+#: 0.9–1.5 cm from the reference against 0.6–1.0 cm, and plans in 1.2 against 2.6 ms on a 2-core CPU;
+#: on a GPU, where a plan costs its kernels one after another, its steps are 3 in a row, not 30
+#: (``benchmarks/budget.py``, ``benchmarks/plan_profile.py``; benchmarks/RESULTS.md, Section 14).
+SLIDING_PLANNER = PlannerPreset(n_samples=256, temperature=0.05, refiner_steps=3, refiner_rate=0.2, n_starts=1)
+
 #: Per preset, for objects nobody tuned.
 FALLBACK = {
     "reorient": Preset("reorient", REORIENT_WEIGHTS, REORIENT_PLANNER),
-    "sliding": Preset("sliding", SLIDING_WEIGHTS, PlannerPreset(), flips=False),
+    "sliding": Preset("sliding", SLIDING_WEIGHTS, SLIDING_PLANNER, flips=False),
 }
 #: The presets that beat the fallback in the protocol (benchmarks/RESULTS.md).
 TUNED = {
     # Table II's cube weights, damping v_o and ω_o
-    ("sliding", "cube"): Preset("sliding", Weights(6.0, 2.0, 0.8, 0.05, 1e-3, 9e-3), PlannerPreset(), flips=False),
+    ("sliding", "cube"): Preset("sliding", Weights(6.0, 2.0, 0.8, 0.05, 1e-3, 9e-3), SLIDING_PLANNER, flips=False),
     # ω_o damped (w5 = 1e-2, was 3e-3) and the joints firmer (w3 = 9, was 6): the duck no longer turns
     # past its target on a tilting tray and slides off it (tuning seeds 20–99: 100 % against 97.5 %;
     # seeds 0–19: 100 % both; ``benchmarks/budget.py --preset sliding --weights``)
-    ("sliding", "duck"): Preset("sliding", Weights(12.0, 4.0, 9.0, 1e-4, 1e-2, 1.2e-2), PlannerPreset(), flips=False),
+    ("sliding", "duck"): Preset("sliding", Weights(12.0, 4.0, 9.0, 1e-4, 1e-2, 1.2e-2), SLIDING_PLANNER, flips=False),
 }
 
 

@@ -41,12 +41,12 @@ def _outcomes(out):
 def test_batches_stepped_at_once_give_the_outcomes_of_batches_one_at_a_time():
     """A group split by batch_size into two batches, both compiled and then stepped at once from two
     threads, gives each trial the outcome it gets with the batches one after another."""
-    kw = dict(SMALL, targets=["z+90", "z180"], steps=40, batch_size=2, backend="mjx")
+    kw = dict(SMALL, targets=["z+90", "z180"], steps=50, batch_size=2, backend="mjx")
     runs = [sweep.run(concurrent=c, **kw) for c in (True, False)]
     assert [r["concurrent"] for r in runs] == [True, False]
-    assert [(b["trials"], b["steps"]) for b in runs[0]["batches"]] == [(2, 40), (2, 40)]
+    assert [(b["trials"], b["steps"]) for b in runs[0]["batches"]] == [(2, 50), (2, 50)]
     assert _outcomes(runs[0]) == _outcomes(runs[1])
-    assert {o["success"] for o in _outcomes(runs[0])} == {True, False}  # z+90 succeeds, z180 needs more than 40 steps
+    assert {o["success"] for o in _outcomes(runs[0])} == {True, False}  # z+90 succeeds, z180 needs more than 50 steps
 
 
 _SHARDED = """
