@@ -1,7 +1,7 @@
 """A preset's planner with other optimization budgets, side by side on the same trials.
 
     python benchmarks/budget.py [--preset reorient] [--budgets 256x2,128x1] [--weights "W;W"]
-        [--targets x+90,x-90,x180,y+90,y-90,y180] [--objects cube] [--trials 10] [--seed 0] [--json PATH]
+        [--targets x+90,x-90,x180,y+90,y-90,y180] [--objects cube] [--trials 10] [--seed 0] [--realtime] [--json PATH]
 
 A budget is ``SxI`` (the sampler's samples × iterations), then optionally ``~T`` (its
 temperature), ``+N@R`` (the hybrid's N Adam steps at rate R after sampling; ``+0``: the sampler
@@ -9,7 +9,8 @@ alone), ``*M`` (from M starts) and ``/F`` (the plan's command bound, F times the
 joint-velocity limits); what a budget leaves out is the preset's. The sampler is nearly all of a
 reorienting plan's time (``benchmarks/plan_profile.py``), so its budget sets the plan's speed;
 the refiner's sets how far a plan descends the model's cost (``benchmarks/ipopt.py``). Each budget
-runs the same trials (MuJoCo plant, the CPU loop, the plant waiting for each plan) with everything
+runs the same trials (MuJoCo plant, the CPU loop, the plant waiting for each plan; with
+``--realtime`` not waiting, each trial planning alone, as ``cfjax sweep --realtime``) with everything
 else the preset's. ``--weights`` runs each budget with other cost weights too (sets of six,
 w1..w6 of eq. 11; default: the preset's). Tune on seeds 0–19; report on 100 and above.
 """
@@ -64,6 +65,7 @@ def main():
     ap.add_argument("--trials", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0, help="seed of each row's first trial (tune on 0-19, report on 100+)")
     ap.add_argument("--steps", type=int, default=500)
+    ap.add_argument("--realtime", action="store_true", help="the plant does not wait for the plans")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     weight_sets = [None] if args.weights is None else [parse_weights(w) for w in args.weights.split(";")]
@@ -77,7 +79,8 @@ def main():
             task_list = [preset.task(scene, t, w) for t in targets for _ in range(args.trials)]
             label = ",".join(f"{v:g}" for v in (preset.weights.as_tuple() if w is None else w))
             for budget in args.budgets.split(","):
-                r = loop.run_trials(scene, preset.mpc(scene, **parse_budget(budget)), task_list, seeds, args.steps)
+                r = loop.run_trials(scene, preset.mpc(scene, **parse_budget(budget)), task_list, seeds, args.steps,
+                                   realtime=args.realtime)
                 for k, t in enumerate(targets):
                     outcomes = r.outcomes[k * args.trials:(k + 1) * args.trials]
                     row = summarize(outcomes) | {"object": scene.obj.name, "target": t, "budget": budget, "weights": label}
@@ -85,7 +88,8 @@ def main():
                     rows.append(table_row((scene.obj.name, t, budget, label), row))
                 print(f"{scene.obj.name} {budget} w={label}: {r.run_s:.0f} s", flush=True)
     if args.json:
-        report.write_json(args.json, {"rows": out, "machine": info, "seed": args.seed, "trials": args.trials})
+        report.write_json(args.json, {"rows": out, "machine": info, "seed": args.seed, "trials": args.trials,
+                                      "realtime": args.realtime})
     print(report.table(["object", "target", "budget", "weights", *TABLE_HEADERS], rows))
     for key in dict.fromkeys((r["budget"], r["weights"]) for r in out):
         mine = [o for r in out if (r["budget"], r["weights"]) == key for o in r["outcomes"]]
