@@ -189,13 +189,12 @@ def scaled(planner: PlannerPreset, scene) -> PlannerPreset:
 
 
 #: Sliding plans over 6 steps, the contacts' distances followed to first order: one iteration of
-#: 256 samples at a low temperature, then 3 Adam steps at rate 0.2 from one start. Against the
-#: hybrid's default (16 samples, then 30 steps from 4 starts) it slides as often (tuning seeds 0–19
-#: and fresh seeds 100–119, the nine slides: 180 / 180 each, strict too), resting the objects
-#: 0.9–1.5 cm from the reference against 0.6–1.0 cm, and plans in 1.2 against 2.6 ms on a 2-core CPU;
-#: on a GPU, where a plan costs its kernels one after another, its steps are 3 in a row, not 30
-#: (``benchmarks/budget.py``, ``benchmarks/plan_profile.py``; benchmarks/RESULTS.md, Section 14).
-SLIDING_PLANNER = PlannerPreset(n_samples=256, temperature=0.05, refiner_steps=3, refiner_rate=0.2, n_starts=1)
+#: 256 samples at a low temperature, then 10 Adam steps at rate 0.2 from one start. On the tuning
+#: seeds it slides as often as the hybrid's default (16 samples, then 30 steps from 4 starts), with
+#: the plant waiting, in realtime and on objects nobody tuned for, in a third of the sequential
+#: steps, which a GPU runs one after another; with 3 steps it lost the thin irregular hull
+#: (``benchmarks/budget.py``, ``benchmarks/untuned.py``; benchmarks/RESULTS.md, Section 14).
+SLIDING_PLANNER = PlannerPreset(n_samples=256, temperature=0.05, refiner_steps=10, refiner_rate=0.2, n_starts=1)
 
 #: Per preset, for objects nobody tuned.
 FALLBACK = {
