@@ -8,8 +8,9 @@ between calls, so a plan is a pure function of its inputs and jit-compiles once.
 
 * :func:`mppi`: sampling (model predictive path integral), rollouts in parallel with ``vmap``;
 * :func:`gradient`: gradient descent through the smooth model with an optax optimizer;
+* :func:`newton`: damped Newton steps through the smooth model, their dampings tried side by side;
 * :func:`multistart`: any of them from several starts at once, the best kept;
-* :func:`hybrid`: sampling, then gradient descent from several starts around the sampled plan.
+* :func:`hybrid`: sampling, then a refiner (gradient or Newton) from starts around the sampled plan.
 """
 
 from collections.abc import Callable
@@ -24,6 +25,8 @@ from cfjax import checks
 from cfjax._pytree import pytree_dataclass
 
 OPTIMIZERS = ("mppi", "gradient", "hybrid")
+#: The hybrid's refiners: Adam steps on the smooth cost, or damped Newton steps.
+REFINERS = ("adam", "newton")
 #: The hybrid by default: one iteration of 16 samples, then 30 Adam steps at rate 0.1 from 4
 #: starts (the sampled plan and 3 copies perturbed by 0.6 rad/s), the best kept. One descent stops
 #: in the basin it starts in, and the warm start's basin is often not the best: from 4 starts the
@@ -178,6 +181,57 @@ def gradient(n_steps: int = 10, optimizer: optax.GradientTransformation | None =
     return Optimizer(init, update)
 
 
+#: Newton's dampings, in units of the Hessian's mean absolute diagonal: one step tries them all
+#: at once and keeps the best by the exact cost, a line search run in parallel.
+DAMPINGS = (1e-3, 1e-2, 0.1, 0.3, 1.0, 3.0, 10.0, 100.0)
+
+
+@pytree_dataclass
+class NewtonState:
+    """plan: (H, 7) commands (rad/s)."""
+
+    plan: jax.Array
+
+    def with_plan(self, plan) -> "NewtonState":
+        return self.replace(plan=plan)
+
+
+def newton(n_steps: int = 1, dampings=DAMPINGS) -> Optimizer:
+    """Damped Newton steps on ``problem.smooth_cost``: each solves (∇²c + λ I) δ = −∇c for every
+    damping λ of ``dampings`` (times the Hessian's mean |diagonal|) side by side, clips the
+    candidates to the limits and keeps the one of least exact cost, or the plan where none is
+    lower. A step's sequential work is one gradient's: its Hessian is computed forward-over-reverse
+    along the plan's H·7 directions at once. On a GPU, which runs sequential steps one kernel after
+    another, one Newton step does what several gradient steps do."""
+    lam = jnp.asarray(dampings)
+
+    def init(key, horizon, n_u=7):
+        return NewtonState(plan=jnp.zeros((horizon, n_u)))
+
+    def update(state: NewtonState, problem: Problem):
+        def step(plan):
+            n = plan.size
+            g, hvp = jax.linearize(jax.grad(problem.smooth_cost), plan)
+            H = jax.vmap(hvp)(jnp.eye(n).reshape(n, *plan.shape)).reshape(n, n)
+            g = g.ravel()
+            ok = jnp.all(jnp.isfinite(g)) & jnp.all(jnp.isfinite(H))
+            g, H = jnp.where(ok, g, 0.0), jnp.where(ok, H, 0.0)
+            scale = jnp.mean(jnp.abs(jnp.diagonal(H))) + 1e-12
+            deltas = jax.vmap(lambda l: jnp.linalg.solve(H + l * scale * jnp.eye(n), -g))(lam)
+            cands = jnp.clip(plan + deltas.reshape(-1, *plan.shape), -problem.limit, problem.limit)
+            cands = jnp.concatenate([plan[None], cands])  # the plan itself first: kept unless beaten
+            costs = jax.vmap(problem.cost)(cands)
+            best = jnp.argmin(jnp.where(jnp.isfinite(costs), costs, jnp.inf))
+            return cands[best], costs[best]
+
+        plan = state.plan
+        for _ in range(n_steps):  # few: unrolled, so that a GPU fuses across them
+            plan, c = step(plan)
+        return NewtonState(plan=plan), c
+
+    return Optimizer(init, update)
+
+
 def multistart(inner: Optimizer, n_starts: int = 8, spread: float = START_SPREAD) -> Optimizer:
     """``inner`` run in parallel (vmap) from the warm start and from ``n_starts − 1`` copies of it
     perturbed by N(0, spread²) rad/s (clipped to the limits); keeps the plan of least exact cost.
@@ -224,12 +278,19 @@ def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None, n
     return Optimizer(init, update)
 
 
+def refiner_by_name(kind: str = "adam", steps: int = REFINER_STEPS, rate: float = REFINER_RATE) -> Optimizer:
+    """The hybrid's refiner ``kind`` (one of :data:`REFINERS`): ``steps`` Adam steps at ``rate``, or
+    ``steps`` damped :func:`newton` steps (``rate`` unused)."""
+    checks.one_of("refiner", kind, REFINERS)
+    return gradient(steps, optax.adam(rate)) if kind == "adam" else newton(steps)
+
+
 def by_name(name: str, refiner_steps: int = REFINER_STEPS, refiner_rate: float = REFINER_RATE,
-            n_starts: int = HYBRID_STARTS, **sampling) -> Optimizer:
+            n_starts: int = HYBRID_STARTS, refiner: str = "adam", **sampling) -> Optimizer:
     """The optimizer ``name`` (one of :data:`OPTIMIZERS`): ``gradient`` with its defaults, ``mppi``
     with ``sampling`` (e.g. ``noise``, ``knots``, ``n_samples``), ``hybrid`` with that sampler and
-    ``refiner_steps`` Adam steps at rate ``refiner_rate`` from ``n_starts`` starts (none: the
-    sampler alone)."""
+    ``refiner_steps`` steps of the ``refiner`` (:func:`refiner_by_name`, Adam's at ``refiner_rate``) from
+    ``n_starts`` starts (none: the sampler alone)."""
     checks.one_of("optimizer", name, OPTIMIZERS)
     if not (isinstance(refiner_steps, int) and refiner_steps >= 0):
         raise checks.InvalidInput(f"refiner_steps must be a non-negative integer, got {refiner_steps!r}")
@@ -237,4 +298,4 @@ def by_name(name: str, refiner_steps: int = REFINER_STEPS, refiner_rate: float =
         return gradient()
     if name == "mppi" or refiner_steps == 0:
         return mppi(**sampling)
-    return hybrid(mppi(**sampling), gradient(refiner_steps, optax.adam(refiner_rate)), n_starts)
+    return hybrid(mppi(**sampling), refiner_by_name(refiner, refiner_steps, refiner_rate), n_starts)

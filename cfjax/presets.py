@@ -66,8 +66,9 @@ class PlannerPreset:
       noise: the sampler's std along its basis (rad/s, or m/s and rad/s for the tray's twist).
       knots: sampled perturbations interpolated between this many knots (None: white).
       n_samples, n_iters, temperature: the sampler's (``cfjax.optimizers.mppi``).
-      refiner_steps, refiner_rate, n_starts: the hybrid's Adam steps after sampling, their rate and
-        how many starts they descend from (``cfjax.optimizers.hybrid``).
+      refiner, refiner_steps, refiner_rate, n_starts: the hybrid's refiner after sampling (one of
+        ``cfjax.optimizers.REFINERS``: Adam or damped Newton steps), its steps, Adam's rate and how
+        many starts they descend from (``cfjax.optimizers.hybrid``).
       speed_fraction: the plan's command bound, this fraction of the FR3's joint-velocity limits.
     """
 
@@ -79,6 +80,7 @@ class PlannerPreset:
     n_samples: int = optimizers.HYBRID_SAMPLES
     n_iters: int = 1
     temperature: float = 0.3
+    refiner: str = "adam"
     refiner_steps: int = optimizers.REFINER_STEPS
     refiner_rate: float = optimizers.REFINER_RATE
     n_starts: int = optimizers.HYBRID_STARTS
@@ -87,6 +89,7 @@ class PlannerPreset:
     def __post_init__(self):
         checks.one_of("horizon_contacts", self.horizon_contacts, HORIZON_CONTACTS)
         checks.one_of("sampling", self.sampling, SAMPLING)
+        checks.one_of("refiner", self.refiner, optimizers.REFINERS)
         if not 0.0 < self.speed_fraction <= 1.0:
             raise checks.InvalidInput(f"speed_fraction must be in (0, 1], got {self.speed_fraction!r}")
         if not (isinstance(self.n_starts, int) and self.n_starts >= 1):
@@ -94,7 +97,8 @@ class PlannerPreset:
 
     def make(self, scene, optimizer: str = "hybrid") -> MPC:
         """The MPC for ``scene`` with ``optimizer`` (one of ``cfjax.optimizers.OPTIMIZERS``)."""
-        settings = ("noise", "knots", "n_samples", "n_iters", "temperature", "refiner_steps", "refiner_rate", "n_starts")
+        settings = ("noise", "knots", "n_samples", "n_iters", "temperature", "refiner", "refiner_steps", "refiner_rate",
+                    "n_starts")
         chosen = {k: getattr(self, k) for k in settings}
         kin = robot.tray_kinematics(*scene.mount)
         face = self.horizon_contacts == "face"

@@ -125,6 +125,7 @@ def test_reorienting_planner_flips_the_cube_in_a_short_trial(cube):
     "call, message",
     [
         (lambda s: optimizers.by_name("newton"), "accepted: mppi, gradient, hybrid"),
+        (lambda s: presets.PlannerPreset(refiner="lbfgs"), "accepted: adam, newton"),
         (lambda s: optimizers.by_name("hybrid", refiner_steps=-1), "refiner_steps must be a non-negative integer, got -1"),
         (lambda s: presets.get("juggling", s), "accepted: reorient, sliding"),
         (lambda s: presets.get("sliding", s).mpc(s, horizn=3), "unknown planner setting 'horizn'"),
@@ -232,6 +233,24 @@ def test_multistart_escapes_the_local_minimum_a_single_descent_stops_in():
     assert float(c_multi) < float(c_single) - 0.5
     np.testing.assert_allclose(float(well(state.plan)), float(c_multi), rtol=1e-5)
     assert np.all(np.abs(np.asarray(state.plan)) <= 3.0)
+
+
+def test_a_newton_step_lands_on_a_quadratic_minimum_and_never_returns_a_worse_plan():
+    # a quadratic bowl with its minimum inside the limits: one step with the least damping lands on it
+    target = jnp.linspace(-0.5, 0.5, 14).reshape(2, 7)
+    bowl = lambda p: jnp.sum(jnp.arange(1.0, 15.0).reshape(2, 7) * (p - target) ** 2)
+    newton = optimizers.newton(1)
+    start = newton.init(None, 2)
+    state, c = newton.update(start, optimizers.Problem(bowl, bowl, jnp.full(7, 3.0)))
+    np.testing.assert_allclose(np.asarray(state.plan), np.asarray(target), atol=1e-2 * 0.5)
+    np.testing.assert_allclose(float(c), float(bowl(state.plan)), rtol=1e-6)
+    # a smooth cost whose minimum is the mirror image: every candidate is worse by the exact cost, so the plan stays
+    state, c = newton.update(start, optimizers.Problem(bowl, lambda p: bowl(-p), jnp.full(7, 3.0)))
+    np.testing.assert_array_equal(np.asarray(state.plan), np.zeros((2, 7)))
+    assert float(c) == float(bowl(jnp.zeros((2, 7))))
+    # a non-finite gradient leaves the plan as it was
+    state, _ = newton.update(start, optimizers.Problem(bowl, lambda p: jnp.sum(jnp.sqrt(p - 1.0)), jnp.full(7, 3.0)))
+    np.testing.assert_array_equal(np.asarray(state.plan), np.zeros((2, 7)))
 
 
 def test_one_preset_for_every_target_and_the_sliding_one_refuses_a_flip(cube):
