@@ -7,12 +7,14 @@ predicted state, tray-space sampling) plans the cube's x+90 flip from rest; ``--
 its z+90 turn with the sliding planner (H = 6, contacts frozen). Each stage is jitted and timed
 alone on the same problem (``MPC.problem``): the face-contact query of one state (``reorient``),
 one rollout's cost, one gradient of the smooth cost, one batch of the sampler's rollouts, the
-sampler (MPPI) and the refiner (gradient steps) alone, and the whole plan. Then the whole plan
-with other budgets (``benchmarks/budget.py``'s ``SxI[~T][+N[@R]][*M]``: samples × iterations, then the
-refiner's Adam steps at a rate, from M starts). Medians with [p10, p90] over ``--calls``
-calls after warm-up, in ms, side by side in one run. On a GPU each stage also gets the kernels it
-launches per call and their summed run time (JAX's profiler, ``common.device_profile``): a plan
-whose kernels run for a fraction of its wall time is bound by launching them.
+sampler (MPPI) and the refiner (Adam or Newton steps) alone, and the whole plan. Then the whole
+plan with other budgets (``benchmarks/budget.py``'s ``SxI[~T][+N[@R]|+Nn][*M]``: samples ×
+iterations, then the refiner's N Adam steps at a rate or N Newton steps, from M starts), beside a
+call of the same arguments and outputs that does no work (what calling a jitted plan costs by
+itself). Medians with [p10, p90] over ``--calls`` calls after warm-up, in ms, side by side in one
+run. On a GPU each stage also gets the kernels it launches per call and their summed run time
+(JAX's profiler, ``common.device_profile``): a plan whose kernels run for a fraction of its wall
+time is bound by launching them.
 """
 
 import argparse
@@ -20,12 +22,13 @@ import argparse
 import common
 import jax
 import jax.numpy as jnp
-import optax
 from budget import parse_budget
 
 from cfjax import optimizers, presets, report
 from cfjax.scene import build_scene
 
+#: The row of the budgets' table that times a call doing no work: what calling a plan costs alone.
+CALL_ALONE = "the call alone (no work)"
 #: The target each preset plans for.
 TARGETS = {"reorient": "x+90", "sliding": "z+90"}
 
@@ -38,7 +41,7 @@ def stages(mpc, planner, task, x, contacts, calls) -> dict:
     problem = lambda: mpc.problem(x, contacts, task)
     pl = planner
     sampler = optimizers.mppi(pl.n_samples, pl.n_iters, pl.noise, pl.temperature, pl.knots)
-    refiner = optimizers.gradient(pl.refiner_steps, optax.adam(pl.refiner_rate))
+    refiner = optimizers.refiner_by_name(pl.refiner, pl.refiner_steps, pl.refiner_rate)
     if pl.n_starts > 1:  # as the hybrid makes it
         refiner = optimizers.multistart(refiner, pl.n_starts)
     plans = jnp.zeros((pl.n_samples, mpc.horizon, 7))
@@ -50,7 +53,7 @@ def stages(mpc, planner, task, x, contacts, calls) -> dict:
         "one gradient of the smooth cost": lambda: jax.grad(problem().smooth_cost)(ps.plan),
         f"{pl.n_samples} rollouts' costs (one sampling iteration)": lambda: jax.vmap(problem().cost)(plans),
         "the sampler (MPPI) alone": lambda: sampler.update(ps.sampler, problem()),
-        "the refiner (gradient steps) alone": lambda: refiner.update(ps.refiner, problem()),
+        "the refiner alone": lambda: refiner.update(ps.refiner, problem()),
         "the whole plan": lambda: mpc.plan_fn(ps, x, contacts, task),
     }
     out = {}
@@ -64,7 +67,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--preset", default="reorient", choices=tuple(TARGETS))
     ap.add_argument("--calls", type=int, default=30)
-    ap.add_argument("--budgets", default="256x2,128x2,128x1,64x2", help="SxI[~T][+N[@R]][*M], as budget.py's")
+    ap.add_argument("--budgets", default="256x2,128x2,128x1,64x2", help="SxI[~T][+N[@R]|+Nn][*M], as budget.py's")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     info = common.header()
@@ -74,12 +77,15 @@ def main():
     task = preset.task(scene, target)
     mpc = preset.mpc(scene)
     parts = stages(mpc, preset.planner, task, x, contacts, args.calls)
+    # the call alone: the plan's arguments in and outputs of its shapes out, no work between
+    calls = {CALL_ALONE: (jax.jit(lambda ps, x, c, t: (ps.plan[0], ps, {"cost": x.q_o[0], "ok": True})), mpc)}
+    calls |= {b: (m.plan, m) for b in args.budgets.split(",") for m in [preset.mpc(scene, **parse_budget(b))]}
     budgets = {}
-    for b in args.budgets.split(","):
-        m = preset.mpc(scene, **parse_budget(b))
+    for b, (plan, m) in calls.items():
         ps = m.init(jax.random.PRNGKey(0))
-        budgets[b] = common.timed(m.plan, ps, x, contacts, task, repeat=args.calls)[1]
-    out = {"machine": info, "preset": args.preset, "target": target, "planner": vars(preset.planner), "stages": parts, "budgets_ms": budgets}
+        budgets[b] = {"ms": common.timed(plan, ps, x, contacts, task, repeat=args.calls)[1],
+                      "gpu": common.device_profile(plan, ps, x, contacts, task, calls=args.calls)}
+    out = {"machine": info, "preset": args.preset, "target": target, "planner": vars(preset.planner), "stages": parts, "budgets": budgets}
     if args.json:
         report.write_json(args.json, out)
 
@@ -88,7 +94,8 @@ def main():
     print(f"{args.preset} planner, cube, {target} from rest: H = {mpc.horizon}")
     print(report.table(["stage", "ms: median [p10, p90]", "GPU kernels per call", "their run time ms"],
                        [(k, fmt(v["ms"]), *gpu(v["gpu"])) for k, v in parts.items()]))
-    print(report.table(["budget", "whole plan ms"], [(k, fmt(v)) for k, v in budgets.items()]))
+    print(report.table(["budget", "whole plan ms", "GPU kernels per call", "their run time ms"],
+                       [(k, fmt(v["ms"]), *gpu(v["gpu"])) for k, v in budgets.items()]))
 
 
 if __name__ == "__main__":
