@@ -255,11 +255,11 @@ def multistart(inner: Optimizer, n_starts: int = 8, spread: float = START_SPREAD
 
 def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None, n_starts: int = HYBRID_STARTS,
            spread: float = START_SPREAD) -> Optimizer:
-    """Sampling, then gradient refinement from ``n_starts`` starts (the sampled plan and copies of
-    it perturbed by N(0, spread²) rad/s, refined in parallel by :func:`multistart`; one start: the
-    refiner alone); keeps the best refined plan only where it lowers the exact cost. By default
-    one iteration of :data:`HYBRID_SAMPLES` samples, then :data:`REFINER_STEPS` Adam steps from
-    :data:`HYBRID_STARTS` starts."""
+    """Sampling, then ``refiner`` (gradient or :func:`newton` steps) from ``n_starts`` starts (the
+    sampled plan and copies of it perturbed by N(0, spread²) rad/s, refined in parallel by
+    :func:`multistart`; one start: the refiner alone); keeps the best refined plan only where it
+    lowers the exact cost. By default one iteration of :data:`HYBRID_SAMPLES` samples, then
+    :data:`REFINER_STEPS` Adam steps from :data:`HYBRID_STARTS` starts."""
     sampler = sampler or mppi(HYBRID_SAMPLES, n_iters=1)
     refiner = refiner or gradient(REFINER_STEPS, optax.adam(REFINER_RATE))
     if n_starts > 1:
