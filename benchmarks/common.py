@@ -43,10 +43,28 @@ def timed(fn, *args, repeat=10):
     return first, report.spread(ts)
 
 
+#: How many of a profile's kinds of kernel (:func:`device_profile`) it lists, the longest-running first.
+TOP_KINDS = 12
+
+
+def kernel_kind(name: str) -> str:
+    """A kernel's kind from its name: XLA's fusions by the op they are named after (``loop_add``,
+    ``input_reduce``), other kernels (``gemm_fusion_dot``, ``getrf``) by their name without its
+    template arguments and numbering."""
+    base = name.replace("void ", "").replace("(anonymous namespace)", "").split("<")[0].split("(")[0].split("::")[-1]
+    words = base.split("_")
+    if words[0] in ("loop", "input", "wrapped"):
+        return "_".join(words[:2])
+    while len(words) > 1 and words[-1].isdigit():
+        words.pop()
+    return "_".join(words)
+
+
 def device_profile(fn, *args, calls=10):
     """The GPU's work per call of ``fn`` (after a warm-up call), from JAX's profiler over ``calls``
-    calls: ``{"kernels": kernels launched, "busy_ms": their summed run time}``, each per call; None
-    without a GPU (the profile then has no device streams)."""
+    calls: ``{"kernels": kernels launched, "busy_ms": their summed run time, "kinds": {kind:
+    [kernels, ms]}}`` (the :data:`TOP_KINDS` kinds of most run time, :func:`kernel_kind`), each per
+    call; None without a GPU (the profile then has no device streams)."""
     jax.block_until_ready(fn(*args))
     with tempfile.TemporaryDirectory() as folder:
         with jax.profiler.trace(folder):
@@ -57,4 +75,10 @@ def device_profile(fn, *args, calls=10):
                if line.name.startswith("Stream") for e in line.events if not e.name.startswith(("Memcpy", "Memset"))]
     if not kernels:
         return None
-    return {"kernels": len(kernels) / calls, "busy_ms": sum(e.duration_ns for e in kernels) / calls / 1e6}
+    kinds = {}
+    for e in kernels:
+        n, ns = kinds.get(kernel_kind(e.name), (0, 0))
+        kinds[kernel_kind(e.name)] = (n + 1, ns + e.duration_ns)
+    top = sorted(kinds.items(), key=lambda kv: -kv[1][1])[:TOP_KINDS]
+    return {"kernels": len(kernels) / calls, "busy_ms": sum(e.duration_ns for e in kernels) / calls / 1e6,
+            "kinds": {k: [n / calls, ns / calls / 1e6] for k, (n, ns) in top}}

@@ -14,7 +14,7 @@ call of the same arguments and outputs that does no work (what calling a jitted 
 itself). Medians with [p10, p90] over ``--calls`` calls after warm-up, in ms, side by side in one
 run. On a GPU each stage also gets the kernels it launches per call and their summed run time
 (JAX's profiler, ``common.device_profile``): a plan whose kernels run for a fraction of its wall
-time is bound by launching them.
+time is bound by launching them. Each budget's kinds of kernel that run longest follow.
 """
 
 import argparse
@@ -96,6 +96,11 @@ def main():
                        [(k, fmt(v["ms"]), *gpu(v["gpu"])) for k, v in parts.items()]))
     print(report.table(["budget", "whole plan ms", "GPU kernels per call", "their run time ms"],
                        [(k, fmt(v["ms"]), *gpu(v["gpu"])) for k, v in budgets.items()]))
+    for k, v in budgets.items():
+        if v["gpu"] is not None and k != CALL_ALONE:
+            print(f"\n{k}: the kinds of kernel of most run time")
+            print(report.table(["kind", "kernels per call", "their run time ms"],
+                               [(kind, f"{n:.0f}", f"{ms:.3f}") for kind, (n, ms) in v["gpu"]["kinds"].items()]))
 
 
 if __name__ == "__main__":
