@@ -4,11 +4,12 @@
         [--targets x+90,x-90,x180,y+90,y-90,y180] [--objects cube] [--trials 10] [--seed 0] [--realtime] [--json PATH]
 
 A budget is ``SxI`` (the sampler's samples × iterations), then optionally ``~T`` (its
-temperature), ``+N@R`` (the hybrid's N Adam steps at rate R after sampling; ``+Nn``: N damped Newton steps;
-``+0``: the sampler alone), ``*M`` (from M starts) and ``/F`` (the plan's command bound, F times the arm's
-joint-velocity limits); what a budget leaves out is the preset's. The sampler is nearly all of a
-reorienting plan's time (``benchmarks/plan_profile.py``), so its budget sets the plan's speed;
-the refiner's sets how far a plan descends the model's cost (``benchmarks/ipopt.py``). Each budget
+temperature), ``+N@R`` (the hybrid's N Adam steps at rate R after sampling; ``+Nn``: N damped
+Newton steps; ``+0``: the sampler alone), ``*M`` (from M starts) and ``/F`` (the plan's command
+bound, F times the arm's joint-velocity limits); what a budget leaves out is the preset's. The
+sampler is nearly all of a reorienting plan's time (``benchmarks/plan_profile.py``), so its
+budget sets the plan's speed; the refiner's sets how far a plan descends the model's cost
+(``benchmarks/ipopt.py``). Each budget
 runs the same trials (MuJoCo plant, the CPU loop, the plant waiting for each plan; with
 ``--realtime`` not waiting, each trial planning alone, as ``cfjax sweep --realtime``) with everything
 else the preset's. ``--weights`` runs each budget with other cost weights too (sets of six,

@@ -77,8 +77,9 @@ def device_profile(fn, *args, calls=10):
         return None
     kinds = {}
     for e in kernels:
-        n, ns = kinds.get(kernel_kind(e.name), (0, 0))
-        kinds[kernel_kind(e.name)] = (n + 1, ns + e.duration_ns)
+        kind = kernel_kind(e.name)
+        n, ns = kinds.get(kind, (0, 0))
+        kinds[kind] = (n + 1, ns + e.duration_ns)
     top = sorted(kinds.items(), key=lambda kv: -kv[1][1])[:TOP_KINDS]
     return {"kernels": len(kernels) / calls, "busy_ms": sum(e.duration_ns for e in kernels) / calls / 1e6,
             "kinds": {k: [n / calls, ns / calls / 1e6] for k, (n, ns) in top}}

@@ -203,6 +203,8 @@ def newton(n_steps: int = 1, dampings=DAMPINGS) -> Optimizer:
     lower. A step's sequential work is one gradient's: its Hessian is computed forward-over-reverse
     along the plan's H·7 directions at once. On a GPU, which runs sequential steps one kernel after
     another, one Newton step does what several gradient steps do."""
+    if not (isinstance(n_steps, int) and n_steps >= 1):
+        raise checks.InvalidInput(f"a Newton refiner takes at least one step, got n_steps={n_steps!r}")
     lam = jnp.asarray(dampings)
 
     def init(key, horizon, n_u=7):
@@ -261,7 +263,7 @@ def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None, n
     lowers the exact cost. By default one iteration of :data:`HYBRID_SAMPLES` samples, then
     :data:`REFINER_STEPS` Adam steps from :data:`HYBRID_STARTS` starts."""
     sampler = sampler or mppi(HYBRID_SAMPLES, n_iters=1)
-    refiner = refiner or gradient(REFINER_STEPS, optax.adam(REFINER_RATE))
+    refiner = refiner or refiner_by_name()
     if n_starts > 1:
         refiner = multistart(refiner, n_starts, spread)
 

@@ -126,6 +126,7 @@ def test_reorienting_planner_flips_the_cube_in_a_short_trial(cube):
     [
         (lambda s: optimizers.by_name("newton"), "accepted: mppi, gradient, hybrid"),
         (lambda s: presets.PlannerPreset(refiner="lbfgs"), "accepted: adam, newton"),
+        (lambda s: optimizers.newton(0), "at least one step, got n_steps=0"),
         (lambda s: optimizers.by_name("hybrid", refiner_steps=-1), "refiner_steps must be a non-negative integer, got -1"),
         (lambda s: presets.get("juggling", s), "accepted: reorient, sliding"),
         (lambda s: presets.get("sliding", s).mpc(s, horizn=3), "unknown planner setting 'horizn'"),
