@@ -5,7 +5,7 @@
 
 A budget is ``SxI`` (the sampler's samples × iterations), then optionally ``~T`` (its
 temperature), ``+N@R`` (the hybrid's N Adam steps at rate R after sampling; ``+Nn``: N damped
-Newton steps; ``+0``: the sampler alone), ``*M`` (from M starts) and ``/F`` (the plan's command
+Newton steps; ``+Ng``: N damped Gauss–Newton steps; ``+0``: the sampler alone), ``*M`` (from M starts) and ``/F`` (the plan's command
 bound, F times the arm's joint-velocity limits); what a budget leaves out is the preset's. The
 sampler is nearly all of a reorienting plan's time (``benchmarks/plan_profile.py``), so its
 budget sets the plan's speed; the refiner's sets how far a plan descends the model's cost
@@ -26,8 +26,12 @@ from cfjax.scene import build_scene
 from cfjax.success import TABLE_HEADERS, summarize, table_row
 
 
+#: A refiner's step count ends in one of these for Newton's steps (``cfjax.optimizers``).
+NEWTON_SUFFIXES = {"n": "newton", "g": "gauss_newton"}
+
+
 def parse_budget(budget: str) -> dict:
-    """``"SxI[~T][+N[@R]|+Nn][*M][/F]"`` as planner settings (``cfjax.presets.PlannerPreset``)."""
+    """``"SxI[~T][+N[@R]|+Nn|+Ng][*M][/F]"`` as planner settings (``cfjax.presets.PlannerPreset``)."""
     budget, _, fraction = budget.partition("/")
     budget, _, starts = budget.partition("*")
     sampling, _, refining = budget.partition("+")
@@ -38,8 +42,8 @@ def parse_budget(budget: str) -> dict:
         settings["temperature"] = float(temperature)
     if refining:
         steps, _, rate = refining.partition("@")
-        if steps.endswith("n"):  # Newton steps
-            steps, settings["refiner"] = steps[:-1], "newton"
+        if steps[-1:] in NEWTON_SUFFIXES:  # Newton or Gauss-Newton steps
+            steps, settings["refiner"] = steps[:-1], NEWTON_SUFFIXES[steps[-1]]
         settings["refiner_steps"] = int(steps)
         if rate:
             settings["refiner_rate"] = float(rate)
@@ -61,7 +65,7 @@ def parse_weights(text: str) -> tuple:
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--preset", default="reorient", help=" | ".join(presets.PRESETS))
-    ap.add_argument("--budgets", default="256x2,128x1", help="SxI[~T][+N[@R]|+Nn][*M][/F], comma-separated (see above)")
+    ap.add_argument("--budgets", default="256x2,128x1", help="SxI[~T][+N[@R]|+Nn|+Ng][*M][/F], comma-separated (see above)")
     ap.add_argument("--weights", default=None, help="w1,..,w6 sets, semicolon-separated (default: the preset's)")
     ap.add_argument("--targets", default=",".join(presets.PROTOCOL_TARGETS["flipping"]))
     ap.add_argument("--objects", default="cube")

@@ -7,9 +7,9 @@ predicted state, tray-space sampling) plans the cube's x+90 flip from rest; ``--
 its z+90 turn with the sliding planner (H = 6, contacts frozen). Each stage is jitted and timed
 alone on the same problem (``MPC.problem``): the face-contact query of one state (``reorient``),
 one rollout's cost, one gradient of the smooth cost, one batch of the sampler's rollouts, the
-sampler (MPPI) and the refiner (Adam or Newton steps) alone, and the whole plan. Then the whole
-plan with other budgets (``benchmarks/budget.py``'s ``SxI[~T][+N[@R]|+Nn][*M]``: samples ×
-iterations, then the refiner's N Adam steps at a rate or N Newton steps, from M starts), beside a
+sampler (MPPI) and the refiner (Adam, Newton or Gauss–Newton steps) alone, and the whole plan. Then the whole
+plan with other budgets (``benchmarks/budget.py``'s ``SxI[~T][+N[@R]|+Nn|+Ng][*M]``: samples ×
+iterations, then the refiner's N Adam steps at a rate or N Newton or Gauss–Newton steps, from M starts), beside a
 call of the same arguments and outputs that does no work (what calling a jitted plan costs by
 itself). Medians with [p10, p90] over ``--calls`` calls after warm-up, in ms, side by side in one
 run. On a GPU each stage also gets the kernels it launches per call and their summed run time
@@ -67,7 +67,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--preset", default="reorient", choices=tuple(TARGETS))
     ap.add_argument("--calls", type=int, default=30)
-    ap.add_argument("--budgets", default="256x2,128x2,128x1,64x2", help="SxI[~T][+N[@R]|+Nn][*M], as budget.py's")
+    ap.add_argument("--budgets", default="256x2,128x2,128x1,64x2", help="SxI[~T][+N[@R]|+Nn|+Ng][*M], as budget.py's")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     info = common.header()

@@ -97,9 +97,11 @@ class MPC:
         opts = {"update_phi": self.update_phi, "requery": requery}
         smooth = self.params.replace(smoothing=GRADIENT_SMOOTHING)
         cost = functools.partial(horizon_cost, self.params, self.body, task, state, contacts, **opts)
-        smooth_cost = functools.partial(horizon_cost, smooth, self.body, task, state, contacts, **opts)
+        smooth_rollout = lambda plan: model.rollout(smooth, self.body, state, plan, contacts, **opts)
+        traj_cost = functools.partial(trajectory_cost, task, state)
+        smooth_cost = lambda plan: traj_cost(smooth_rollout(plan), plan)
         basis = None if self.noise_basis is None else self.noise_basis(state)
-        return Problem(cost, smooth_cost, limit, basis)
+        return Problem(cost, smooth_cost, limit, basis, smooth_rollout, traj_cost)
 
     @functools.cached_property
     def plan_fn(self):

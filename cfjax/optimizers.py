@@ -9,6 +9,7 @@ between calls, so a plan is a pure function of its inputs and jit-compiles once.
 * :func:`mppi`: sampling (model predictive path integral), rollouts in parallel with ``vmap``;
 * :func:`gradient`: gradient descent through the smooth model with an optax optimizer;
 * :func:`newton`: damped Newton steps through the smooth model, their dampings tried side by side;
+* :func:`gauss_newton`: the same with the cost's curvature alone, the rollout linearised;
 * :func:`multistart`: any of them from several starts at once, the best kept;
 * :func:`hybrid`: sampling, then a refiner (gradient or Newton) from starts around the sampled plan.
 """
@@ -20,13 +21,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+from jax.flatten_util import ravel_pytree
 
 from cfjax import checks
 from cfjax._pytree import pytree_dataclass
 
 OPTIMIZERS = ("mppi", "gradient", "hybrid")
-#: The hybrid's refiners: Adam steps on the smooth cost, or damped Newton steps.
-REFINERS = ("adam", "newton")
+#: The hybrid's refiners: Adam steps on the smooth cost, damped Newton or Gauss–Newton steps.
+REFINERS = ("adam", "newton", "gauss_newton")
 #: The hybrid by default: one iteration of 16 samples, then 30 Adam steps at rate 0.1 from 4
 #: starts (the sampled plan and 3 copies perturbed by 0.6 rad/s), the best kept. One descent stops
 #: in the basin it starts in, and the warm start's basin is often not the best: from 4 starts the
@@ -48,12 +50,16 @@ class Problem(NamedTuple):
     """cost(plan) -> scalar (exact model); smooth_cost: the same with the smooth model, for
     gradients; limit: (7,) |u| bound (rad/s); basis: (7, k) directions of the sampled
     perturbations (basis @ (σ ξ) with ξ ~ N(0, I_k), σ the sampler's ``noise`` (k,)), or None for
-    the joints themselves (k = 7)."""
+    the joints themselves (k = 7). ``smooth_cost`` in two halves, for :func:`gauss_newton`:
+    smooth_rollout(plan) -> trajectory (a pytree) and trajectory_cost(trajectory, plan) -> scalar,
+    ``smooth_cost(p) = trajectory_cost(smooth_rollout(p), p)``; None where the problem has none."""
 
     cost: Callable
     smooth_cost: Callable
     limit: jax.Array
     basis: jax.Array | None = None
+    smooth_rollout: Callable | None = None
+    trajectory_cost: Callable | None = None
 
 
 class Optimizer(NamedTuple):
@@ -196,6 +202,44 @@ class NewtonState:
         return self.replace(plan=plan)
 
 
+def _checked_steps(n_steps) -> int:
+    if not (isinstance(n_steps, int) and n_steps >= 1):
+        raise checks.InvalidInput(f"a Newton refiner takes at least one step, got n_steps={n_steps!r}")
+    return n_steps
+
+
+def _damped_step(plan, g, H, lam, problem: Problem):
+    """The best of ``plan`` (H, 7) and its damped steps (H + λ s I) δ = −g for every λ of
+    ``lam`` (s: H's mean |diagonal|), clipped to the limits, by the exact cost: (plan, its cost).
+    ``g`` (n,) and ``H`` (n, n) are over the flattened plan; non-finite ones leave it as it is."""
+    n = plan.size
+    ok = jnp.all(jnp.isfinite(g)) & jnp.all(jnp.isfinite(H))
+    g, H = jnp.where(ok, g, 0.0), jnp.where(ok, H, 0.0)
+    scale = jnp.mean(jnp.abs(jnp.diagonal(H))) + 1e-12
+    deltas = jax.vmap(lambda l: jnp.linalg.solve(H + l * scale * jnp.eye(n), -g))(lam)
+    cands = jnp.clip(plan + deltas.reshape(-1, *plan.shape), -problem.limit, problem.limit)
+    cands = jnp.concatenate([plan[None], cands])  # the plan itself first: kept unless beaten
+    costs = jax.vmap(problem.cost)(cands)
+    best = jnp.argmin(jnp.where(jnp.isfinite(costs), costs, jnp.inf))
+    return cands[best], costs[best]
+
+
+def _stepper(step, n_steps: int) -> Optimizer:
+    """An optimizer of ``n_steps`` steps ``step(plan, problem) -> (plan, cost)``, unrolled (few:
+    so that a GPU fuses across them)."""
+
+    def init(key, horizon, n_u=7):
+        return NewtonState(plan=jnp.zeros((horizon, n_u)))
+
+    def update(state: NewtonState, problem: Problem):
+        plan = state.plan
+        for _ in range(n_steps):
+            plan, c = step(plan, problem)
+        return NewtonState(plan=plan), c
+
+    return Optimizer(init, update)
+
+
 def newton(n_steps: int = 1, dampings=DAMPINGS) -> Optimizer:
     """Damped Newton steps on ``problem.smooth_cost``: each solves (∇²c + λ I) δ = −∇c for every
     damping λ of ``dampings`` (times the Hessian's mean |diagonal|) side by side, clips the
@@ -203,35 +247,43 @@ def newton(n_steps: int = 1, dampings=DAMPINGS) -> Optimizer:
     lower. A step's sequential work is one gradient's: its Hessian is computed forward-over-reverse
     along the plan's H·7 directions at once. On a GPU, which runs sequential steps one kernel after
     another, one Newton step does what several gradient steps do."""
-    if not (isinstance(n_steps, int) and n_steps >= 1):
-        raise checks.InvalidInput(f"a Newton refiner takes at least one step, got n_steps={n_steps!r}")
     lam = jnp.asarray(dampings)
 
-    def init(key, horizon, n_u=7):
-        return NewtonState(plan=jnp.zeros((horizon, n_u)))
+    def step(plan, problem: Problem):
+        n = plan.size
+        g, hvp = jax.linearize(jax.grad(problem.smooth_cost), plan)
+        H = jax.vmap(hvp)(jnp.eye(n).reshape(n, *plan.shape)).reshape(n, n)
+        return _damped_step(plan, g.ravel(), H, lam, problem)
 
-    def update(state: NewtonState, problem: Problem):
-        def step(plan):
-            n = plan.size
-            g, hvp = jax.linearize(jax.grad(problem.smooth_cost), plan)
-            H = jax.vmap(hvp)(jnp.eye(n).reshape(n, *plan.shape)).reshape(n, n)
-            g = g.ravel()
-            ok = jnp.all(jnp.isfinite(g)) & jnp.all(jnp.isfinite(H))
-            g, H = jnp.where(ok, g, 0.0), jnp.where(ok, H, 0.0)
-            scale = jnp.mean(jnp.abs(jnp.diagonal(H))) + 1e-12
-            deltas = jax.vmap(lambda l: jnp.linalg.solve(H + l * scale * jnp.eye(n), -g))(lam)
-            cands = jnp.clip(plan + deltas.reshape(-1, *plan.shape), -problem.limit, problem.limit)
-            cands = jnp.concatenate([plan[None], cands])  # the plan itself first: kept unless beaten
-            costs = jax.vmap(problem.cost)(cands)
-            best = jnp.argmin(jnp.where(jnp.isfinite(costs), costs, jnp.inf))
-            return cands[best], costs[best]
+    return _stepper(step, _checked_steps(n_steps))
 
-        plan = state.plan
-        for _ in range(n_steps):  # few: unrolled, so that a GPU fuses across them
-            plan, c = step(plan)
-        return NewtonState(plan=plan), c
 
-    return Optimizer(init, update)
+def gauss_newton(n_steps: int = 1, dampings=DAMPINGS) -> Optimizer:
+    """Damped Gauss–Newton steps: :func:`newton`'s, with the Hessian Jᵀ ∇²ℓ J of the trajectory's
+    cost ℓ (over the states and the plan) through the smooth rollout's Jacobian J, the rollout's
+    own second derivatives left out: the exact Hessian of ℓ along the linearised trajectory. J
+    comes from one forward pass along the plan's H·7 directions at once, where Newton's Hessian
+    needs a pass forward and back and its tangents, so a GPU runs fewer kernels one after another
+    (benchmarks/RESULTS.md, Section 14). Needs ``problem.smooth_rollout`` and
+    ``problem.trajectory_cost``."""
+    lam = jnp.asarray(dampings)
+
+    def step(plan, problem: Problem):
+        if problem.smooth_rollout is None or problem.trajectory_cost is None:
+            raise checks.InvalidInput("a Gauss-Newton refiner needs a problem with smooth_rollout and trajectory_cost")
+        n = plan.size
+        directions = jnp.eye(n).reshape(n, *plan.shape)
+        jvp = lambda t: jax.jvp(problem.smooth_rollout, (plan,), (t,))
+        traj, tangents = jax.vmap(jvp, out_axes=(None, 0))(directions)
+        x, unravel = ravel_pytree(traj)
+        J = jnp.concatenate([jax.vmap(lambda t: ravel_pytree(t)[0])(tangents), jnp.eye(n)], axis=1)  # (n, nx + n)
+        cost = lambda z: problem.trajectory_cost(unravel(z[:x.size]), z[x.size:].reshape(plan.shape))
+        z = jnp.concatenate([x, plan.ravel()])
+        along = lambda d: cost(z + d @ J)  # the cost on the linearised trajectory, δ (n,) from the plan
+        g, hvp = jax.linearize(jax.grad(along), jnp.zeros(n))
+        return _damped_step(plan, g, jax.vmap(hvp)(jnp.eye(n)), lam, problem)
+
+    return _stepper(step, _checked_steps(n_steps))
 
 
 def multistart(inner: Optimizer, n_starts: int = 8, spread: float = START_SPREAD) -> Optimizer:
@@ -282,9 +334,11 @@ def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None, n
 
 def refiner_by_name(kind: str = "adam", steps: int = REFINER_STEPS, rate: float = REFINER_RATE) -> Optimizer:
     """The hybrid's refiner ``kind`` (one of :data:`REFINERS`): ``steps`` Adam steps at ``rate``, or
-    ``steps`` damped :func:`newton` steps (``rate`` unused)."""
+    ``steps`` damped :func:`newton` or :func:`gauss_newton` steps (``rate`` unused)."""
     checks.one_of("refiner", kind, REFINERS)
-    return gradient(steps, optax.adam(rate)) if kind == "adam" else newton(steps)
+    if kind == "adam":
+        return gradient(steps, optax.adam(rate))
+    return newton(steps) if kind == "newton" else gauss_newton(steps)
 
 
 def by_name(name: str, refiner_steps: int = REFINER_STEPS, refiner_rate: float = REFINER_RATE,

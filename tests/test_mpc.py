@@ -127,6 +127,7 @@ def test_reorienting_planner_flips_the_cube_in_a_short_trial(cube):
         (lambda s: optimizers.by_name("newton"), "accepted: mppi, gradient, hybrid"),
         (lambda s: presets.PlannerPreset(refiner="lbfgs"), "accepted: adam, newton"),
         (lambda s: optimizers.newton(0), "at least one step, got n_steps=0"),
+        (lambda s: optimizers.gauss_newton(0), "at least one step, got n_steps=0"),
         (lambda s: optimizers.by_name("hybrid", refiner_steps=-1), "refiner_steps must be a non-negative integer, got -1"),
         (lambda s: presets.get("juggling", s), "accepted: reorient, sliding"),
         (lambda s: presets.get("sliding", s).mpc(s, horizn=3), "unknown planner setting 'horizn'"),
@@ -252,6 +253,24 @@ def test_a_newton_step_lands_on_a_quadratic_minimum_and_never_returns_a_worse_pl
     # a non-finite gradient leaves the plan as it was
     state, _ = newton.update(start, optimizers.Problem(bowl, lambda p: jnp.sum(jnp.sqrt(p - 1.0)), jnp.full(7, 3.0)))
     np.testing.assert_array_equal(np.asarray(state.plan), np.zeros((2, 7)))
+
+
+def test_a_gauss_newton_step_is_exact_for_a_linear_rollout_and_needs_the_rollout():
+    # a linear "rollout" (states = A plan) under a quadratic cost: its Gauss-Newton Hessian is the exact one
+    A = jnp.asarray(np.eye(14, 20) + 0.2 * np.random.default_rng(0).normal(size=(14, 20)))  # well conditioned
+    goal = jnp.linspace(-0.3, 0.3, 20)
+    rollout = lambda p: {"x": p.ravel() @ A}
+    traj_cost = lambda traj, p: jnp.sum((traj["x"] - goal) ** 2) + 0.1 * jnp.sum(p**2)
+    cost = lambda p: traj_cost(rollout(p), p)
+    problem = optimizers.Problem(cost, cost, jnp.full(7, 3.0), None, rollout, traj_cost)
+    gn = optimizers.gauss_newton(1)
+    state, c = gn.update(gn.init(None, 2), problem)
+    H, g = jax.hessian(cost)(jnp.zeros((2, 7))).reshape(14, 14), jax.grad(cost)(jnp.zeros((2, 7))).ravel()
+    exact = -jnp.linalg.solve(H, g).reshape(2, 7)  # the least damping (1e-3) lands within 1 %
+    np.testing.assert_allclose(np.asarray(state.plan), np.asarray(exact), atol=1e-2 * float(jnp.abs(exact).max()))
+    assert float(c) < float(cost(jnp.zeros((2, 7))))
+    with pytest.raises(InvalidInput, match="needs a problem with smooth_rollout"):
+        gn.update(gn.init(None, 2), optimizers.Problem(cost, cost, jnp.full(7, 3.0)))
 
 
 def test_one_preset_for_every_target_and_the_sliding_one_refuses_a_flip(cube):
