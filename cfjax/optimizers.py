@@ -63,8 +63,13 @@ class Problem(NamedTuple):
 
 
 class Optimizer(NamedTuple):
+    """init(key, horizon) -> state; update(state, problem) -> (state, exact cost of its plan).
+    ``never_worse``: update never returns a plan of higher exact cost than the one it starts
+    from (it compares them itself), so a caller need not evaluate the start again."""
+
     init: Callable
     update: Callable
+    never_worse: bool = False
 
 
 @pytree_dataclass
@@ -237,7 +242,7 @@ def _stepper(step, n_steps: int) -> Optimizer:
             plan, c = step(plan, problem)
         return NewtonState(plan=plan), c
 
-    return Optimizer(init, update)
+    return Optimizer(init, update, never_worse=True)  # each step keeps its start unless beaten
 
 
 def newton(n_steps: int = 1, dampings=DAMPINGS) -> Optimizer:
@@ -304,7 +309,7 @@ def multistart(inner: Optimizer, n_starts: int = 8, spread: float = START_SPREAD
         best = jnp.argmin(jnp.where(jnp.isfinite(costs), costs, jnp.inf))
         return MultistartState(jax.tree.map(lambda a: a[best], runs), key), costs[best]
 
-    return Optimizer(init, update)
+    return Optimizer(init, update, never_worse=inner.never_worse)  # the first start is the warm start
 
 
 def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None, n_starts: int = HYBRID_STARTS,
@@ -325,6 +330,8 @@ def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None, n
     def update(state: HybridState, problem: Problem):
         sampled, c_sampled = sampler.update(state.sampler, problem)
         refined, c_refined = refiner.update(state.refiner.with_plan(sampled.plan), problem)
+        if refiner.never_worse:  # no second rollout of the sampled plan: its cost goes unused
+            return HybridState(sampled.with_plan(refined.plan), refined), c_refined
         better = c_refined < c_sampled
         plan = jnp.where(better, refined.plan, sampled.plan)
         return HybridState(sampled.with_plan(plan), refined.with_plan(plan)), jnp.minimum(c_refined, c_sampled)

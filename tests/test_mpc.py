@@ -56,6 +56,22 @@ def test_the_default_hybrid_is_no_worse_than_its_parts_and_beats_the_previous_de
     assert hybrid <= sampler and hybrid <= one_descent * (1 + 1e-6) and hybrid < previous, (hybrid, sampler, one_descent, previous)
 
 
+@pytest.mark.parametrize("refiner", ["newton", "gauss_newton", "newton from 3 starts"])
+def test_a_hybrid_refined_by_newton_steps_is_no_worse_than_its_sampler_and_reports_its_plans_cost(setup, refiner):
+    """Newton's steps keep their start unless beaten, so the hybrid takes their plan as it is."""
+    scene, task, x, contacts = setup
+    inner = optimizers.refiner_by_name(refiner.split()[0], 1)
+    starts = 3 if "starts" in refiner else 1
+    assert inner.never_worse and optimizers.multistart(inner, starts).never_worse and not optimizers.gradient().never_worse
+    plans = {}
+    for name, o in {"hybrid": optimizers.hybrid(optimizers.mppi(16, 1), inner, starts), "sampler": optimizers.mppi(16, 1)}.items():
+        mpc = MPC(model.Params.of(scene), model.Body.of(scene), optimizer=o)
+        _, ps, info = mpc.plan(mpc.init(jax.random.PRNGKey(0)), x, contacts, task)
+        plans[name] = (float(info["cost"]), float(mpc.problem(x, contacts, task).cost(ps.plan)))
+    np.testing.assert_allclose(*plans["hybrid"], rtol=1e-5)
+    assert plans["hybrid"][1] <= plans["sampler"][1] * (1 + 1e-6), plans
+
+
 def test_a_preset_plans_within_its_speed_fraction_and_refuses_one_out_of_range(cube):
     task, mpc = presets.build(cube, "z+90", preset="sliding")
     limit = presets.SPEED_FRACTION * robot.DQ_MAX
