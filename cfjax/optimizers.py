@@ -11,7 +11,8 @@ between calls, so a plan is a pure function of its inputs and jit-compiles once.
 * :func:`newton`: damped Newton steps through the smooth model, their dampings tried side by side;
 * :func:`gauss_newton`: the same with the cost's curvature alone, the rollout linearised;
 * :func:`multistart`: any of them from several starts at once, the best kept;
-* :func:`hybrid`: sampling, then a refiner (gradient or Newton) from starts around the sampled plan.
+* :func:`hybrid`: sampling, then a refiner (gradient, Newton or Gauss–Newton) from starts around
+  the sampled plan.
 """
 
 from collections.abc import Callable
@@ -314,11 +315,12 @@ def multistart(inner: Optimizer, n_starts: int = 8, spread: float = START_SPREAD
 
 def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None, n_starts: int = HYBRID_STARTS,
            spread: float = START_SPREAD) -> Optimizer:
-    """Sampling, then ``refiner`` (gradient or :func:`newton` steps) from ``n_starts`` starts (the
-    sampled plan and copies of it perturbed by N(0, spread²) rad/s, refined in parallel by
-    :func:`multistart`; one start: the refiner alone); keeps the best refined plan only where it
-    lowers the exact cost. By default one iteration of :data:`HYBRID_SAMPLES` samples, then
-    :data:`REFINER_STEPS` Adam steps from :data:`HYBRID_STARTS` starts."""
+    """Sampling, then ``refiner`` (gradient, :func:`newton` or :func:`gauss_newton` steps) from
+    ``n_starts`` starts (the sampled plan and copies of it perturbed by N(0, spread²) rad/s,
+    refined in parallel by :func:`multistart`; one start: the refiner alone); keeps the best
+    refined plan only where it lowers the exact cost. By default one iteration of
+    :data:`HYBRID_SAMPLES` samples, then :data:`REFINER_STEPS` Adam steps from
+    :data:`HYBRID_STARTS` starts."""
     sampler = sampler or mppi(HYBRID_SAMPLES, n_iters=1)
     refiner = refiner or refiner_by_name()
     if n_starts > 1:

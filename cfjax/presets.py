@@ -67,8 +67,8 @@ class PlannerPreset:
       knots: sampled perturbations interpolated between this many knots (None: white).
       n_samples, n_iters, temperature: the sampler's (``cfjax.optimizers.mppi``).
       refiner, refiner_steps, refiner_rate, n_starts: the hybrid's refiner after sampling (one of
-        ``cfjax.optimizers.REFINERS``: Adam or damped Newton steps), its steps, Adam's rate and how
-        many starts they descend from (``cfjax.optimizers.hybrid``).
+        ``cfjax.optimizers.REFINERS``: Adam, damped Newton or Gauss–Newton steps), its steps,
+        Adam's rate and how many starts they descend from (``cfjax.optimizers.hybrid``).
       speed_fraction: the plan's command bound, this fraction of the FR3's joint-velocity limits.
     """
 
