@@ -12,6 +12,10 @@ Driving a robot with it::
 Poses may come slower than the controller plans (a 40 Hz camera) and late (latency): give each its
 capture time. The :class:`cfjax.observer.Observer` keeps an estimate of the object's state between
 poses; a pose older than ``pose_timeout`` stops the robot (zero command) until a fresh one comes.
+Poses must be captured on the joint clock: one whose time goes back by more than ``pose_timeout``
+(a restarted or foreign camera clock) restarts the estimate, and the reason of each stale pose
+says which clock is behind; commands resume once the poses are on the joint clock again. Calls
+from several threads take turns (one lock), so a second thread never corrupts MuJoCo's data.
 
 The controller never raises on an observation and never sends a command outside the FR3's
 joint-velocity limits. Bad input never reaches the planner: the command is zero, ``cmd.ok`` is
@@ -26,6 +30,7 @@ the controller runs is compiled in its constructor.
 """
 
 import dataclasses
+import threading
 import time
 
 import jax
@@ -117,15 +122,17 @@ class Controller:
                                  velocity_gain, tuple(jump))
         self.limit = np.asarray(self.mpc.limit)
         self.renormalised = 0
+        self._lock = threading.RLock()  # one call at a time: MuJoCo's data is not for two threads
         self._warm_up(target, seed)
 
     def reset(self, target=None, seed: int = 0):
         """Start over (a new target, a fresh warm start); forgets the poses and the clock."""
-        self.task = self.preset.task(self.scene, target)
-        self._plan_state = self.mpc.init(jax.random.PRNGKey(seed))
-        self._t = -np.inf
-        self._lost = None  # why the object is lost, until a pose near the tray comes back
-        self.observer.reset()
+        with self._lock:
+            self.task = self.preset.task(self.scene, target)
+            self._plan_state = self.mpc.init(jax.random.PRNGKey(seed))
+            self._t = -np.inf
+            self._lost = None  # why the object is lost, until a pose near the tray comes back
+            self.observer.reset()
 
     @property
     def plan(self) -> np.ndarray:
@@ -135,10 +142,11 @@ class Controller:
     def prediction(self) -> model.State | None:
         """The planning model's states (stacked, H) along :attr:`plan` from :attr:`estimate`:
         what the last plan expected; None before the first plan."""
-        x = self.estimate
-        if x is None:
-            return None
-        return self.mpc.predict(x, self._query(np.concatenate([x.q_r, x.q_o])), self._plan_state.plan)
+        with self._lock:
+            x = self.estimate
+            if x is None:
+                return None
+            return self.mpc.predict(x, self._query(np.concatenate([x.q_r, x.q_o])), self._plan_state.plan)
 
     @property
     def estimate(self) -> model.State | None:
@@ -161,8 +169,10 @@ class Controller:
         self.renormalised = 0
 
     def __call__(self, obs: Observation) -> Command:
+        """The command for ``obs``; calls from several threads take turns."""
         try:
-            return self._command(obs)
+            with self._lock:
+                return self._command(obs)
         except Exception as e:  # never raise on an observation: refuse it
             return Command(np.zeros(7), False, f"observation refused: {type(e).__name__}: {e}")
 
@@ -179,12 +189,22 @@ class Controller:
                 self.observer.forget()
         if self._lost:
             return Command(np.zeros(7), False, f"object lost: {self._lost}; waiting for a pose near the tray")
-        pose_t = self.observer.pose_t
+        pose_t = pose_t_was = self.observer.pose_t
+        restarted = pose is not None and pose_t is not None and pose[0] < pose_t - self.pose_timeout
+        if restarted:  # a pose clock that went back: start afresh from the poses on it
+            self.observer.reset()
+            pose_t = None
         latest = max([tp for tp in (pose_t, None if pose is None else pose[0]) if tp is not None], default=None)
         age = np.nan if latest is None else t - latest
         if age > self.pose_timeout:
             self.observer.forget()  # start again from the next pose
-            return Command(np.zeros(7), False, f"object pose is {age:.3f} s old (pose_timeout {self.pose_timeout} s)", pose_age=age)
+            why = f"object pose is {age:.3f} s old (pose_timeout {self.pose_timeout} s)"
+            if restarted:
+                why += (f"; the pose clock went back from {pose_t_was:.3f} s to {pose[0]:.3f} s: a restarted or foreign "
+                        f"clock (poses must be captured on the joint clock)")
+            elif pose is not None:
+                why += "; a new pose, so the pose clock runs behind the joint clock: a restarted or foreign clock?"
+            return Command(np.zeros(7), False, why, pose_age=age)
         x = self.observer(t, q, dq, pose)
         if x is None:
             return Command(np.zeros(7), False, "no object pose yet")

@@ -258,3 +258,46 @@ def test_an_unstable_plant_warns_instead_of_writing_a_log_file(cube, tmp_path, m
     with pytest.warns(UnstableSimulation, match="unstable"):
         plant.step(np.zeros(7))
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_two_threads_sharing_a_controller_take_turns_for_1000_calls(cube, ctrl):
+    import threading
+
+    ctrl.reset("z+90")
+    qpos, h = cube.initial_qpos(), ctrl.period
+    clock, commands, errors = iter(range(10**6)), [], []
+    take = threading.Lock()
+
+    def drive():
+        for _ in range(500):
+            try:
+                with take:  # each call with the next time, so both threads move one clock on
+                    k = next(clock)
+                cmd = ctrl(Observation(t=k * h, q=qpos[:7], dq=np.zeros(7), pose=(k * h, qpos[7:10], qpos[10:14])))
+                commands.append(cmd)
+            except BaseException as e:  # pragma: no cover - the failure this test looks for
+                errors.append(e)
+
+    threads = [threading.Thread(target=drive) for _ in range(2)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert not errors and len(commands) == 1000
+    assert all(np.all(np.isfinite(c.u)) and np.all(np.abs(c.u) <= robot.DQ_MAX) for c in commands)
+    # a call whose time is behind the other thread's is refused by the clock, never a crash
+    assert sum(c.ok for c in commands) >= 900
+    assert all(c.ok or "backwards" in c.reason for c in commands)
+
+
+def test_a_restarted_pose_clock_is_named_and_the_controller_recovers(cube, ctrl):
+    ctrl.reset("z+90")
+    qpos, h = cube.initial_qpos(), ctrl.period
+    obs = lambda k, tp: Observation(t=k * h, q=qpos[:7], dq=np.zeros(7), pose=(tp, qpos[7:10], qpos[10:14]))
+    assert all(ctrl(obs(k, k * h)).ok for k in range(100))  # poses on the joint clock, t up to 2 s
+    restarted = [ctrl(obs(100 + k, k * h)) for k in range(40)]  # the camera's clock starts again at 0
+    assert not any(c.ok for c in restarted[15:])
+    assert all("clock" in c.reason for c in restarted[15:])
+    assert any("went back" in c.reason for c in restarted)
+    again = [ctrl(obs(k, k * h)) for k in range(140, 160)]  # poses on the joint clock again
+    assert all(c.ok for c in again[1:]), [c.reason for c in again]
