@@ -52,18 +52,42 @@ def spread(x) -> dict:
     }
 
 
+def jsonable(obj):
+    """``obj`` with arrays as lists and every NaN or infinity as None: JSON that standard parsers
+    read (they reject ``NaN``)."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if hasattr(obj, "tolist"):  # NumPy and JAX arrays and scalars
+        return jsonable(obj.tolist())
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    if obj is None or isinstance(obj, (str, int, float, bool)):
+        return obj
+    return str(obj)
+
+
 def write_json(path, obj) -> None:
-    """Write ``obj`` as JSON atomically: an interrupted run leaves no half-written file."""
+    """Write ``obj`` as JSON (:func:`jsonable`) atomically: an interrupted run leaves no
+    half-written file. The file gets the usual mode for new files (the umask's)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, indent=2, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+            json.dump(jsonable(obj), f, indent=2, allow_nan=False)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def table(headers, rows) -> str:
