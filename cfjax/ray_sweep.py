@@ -19,6 +19,7 @@ node needs the same cfjax source installed (a shard run by other source is refus
 under ``CFJAX_ASSETS`` (passed on to the workers) and any mesh path the sweep names.
 """
 
+import dataclasses
 import functools
 import hashlib
 import json
@@ -84,26 +85,30 @@ def source_digest() -> str:
 def fingerprint(sw: engine.Sweep, shard_size: int) -> dict:
     """What decides a sweep's shards and their outcomes, as JSON data (JAX's precision here too:
     the workers take it from the driver)."""
-    fp = {"rows": sw.rows, "trials": sw.trials, "seed": sw.seed, "settings": vars(sw.settings),
+    fp = {"rows": sw.rows, "trials": sw.trials, "seed": sw.seed, "settings": dataclasses.asdict(sw.settings),
           "shard_size": shard_size, "x64": bool(jax.config.jax_enable_x64), "cfjax_source": source_digest()}
     return json.loads(json.dumps(fp))
 
 
 class ShardDir:
-    """The folder of one sweep's shards: its fingerprint in :data:`MANIFEST`, a file per shard."""
+    """The folder of one sweep's shards: its fingerprint in :data:`MANIFEST`, a file per shard.
+
+    Each shard file carries the sweep's digest (of its fingerprint), its index and its jobs (move,
+    target, seed), and is checked against them when read: a file from another sweep, edited or
+    damaged, is refused with its name, never merged."""
 
     def __init__(self, path, fp: dict, resume: bool):
-        """Open ``path`` for the sweep ``fp``, refusing a folder that holds another sweep, or one
-        that holds this one without ``resume`` (which would be run twice)."""
+        """Open ``path`` for the sweep ``fp``, refusing a folder that holds another sweep, one
+        that holds this one without ``resume`` (which would be run twice), shard files without a
+        manifest, or a folder that cannot be written, before any work."""
         self.path = Path(path)
+        self.digest = hashlib.sha256(json.dumps(fp, sort_keys=True).encode()).hexdigest()[:16]
         manifest = self.path / MANIFEST
+        checks.writable("--shard-dir", self.file(0), (".json",))  # resumed or not: before any shard runs
         if resume and not manifest.exists():
             raise checks.InvalidInput(f"--resume: {str(self.path)!r} holds no sweep (no {MANIFEST}); leave --resume out to start one")
         if manifest.exists():
-            try:
-                held = json.loads(manifest.read_text())
-            except (OSError, ValueError) as e:
-                raise checks.InvalidInput(f"{manifest} is not a sweep's manifest ({e})") from None
+            held = self._read(manifest, "a sweep's manifest")
             if not resume:
                 raise checks.InvalidInput(f"{str(self.path)!r} holds a sweep's shards already: pass --resume to go on "
                                           f"with it, or give another --shard-dir")
@@ -113,19 +118,63 @@ class ShardDir:
                 raise checks.InvalidInput(f"--resume: {str(self.path)!r} holds another sweep (not the same "
                                           f"{k.replace('_', ' ')}: {_short(held.get(k))} there, {_short(fp[k])} here)")
         else:
-            checks.writable("--shard-dir", str(manifest), (".json",))
+            strays = sorted(p.name for p in self.path.glob("shard-*.json"))
+            if strays:
+                raise checks.InvalidInput(f"{str(self.path)!r} holds shard files ({strays[0]}, ...) but no {MANIFEST}: they "
+                                          f"may be another sweep's; give an empty --shard-dir or remove them")
             report.write_json(manifest, fp)
 
     def file(self, i: int) -> Path:
         return self.path / f"shard-{i:05d}.json"
 
-    def written(self, n: int) -> dict[int, dict]:
-        """The shards of ``0..n-1`` written with results, by index (a failed shard runs again)."""
-        found = {i: json.loads(self.file(i).read_text()) for i in range(n) if self.file(i).exists()}
+    def written(self, batches: list) -> dict[int, dict]:
+        """The shards of ``batches`` written with results, by index (a failed shard runs again),
+        each checked against its batch."""
+        found = {i: self._checked(i, b) for i, b in enumerate(batches) if self.file(i).exists()}
         return {i: r for i, r in found.items() if "error" not in r}
 
-    def write(self, i: int, record: dict):
-        report.write_json(self.file(i), record)
+    def write(self, i: int, batch, record: dict):
+        report.write_json(self.file(i), record | self._identity(i, batch))
+
+    def _identity(self, i: int, batch) -> dict:
+        """What ties a shard's file to its sweep and batch."""
+        return {"sweep": self.digest, "shard": i, "object": batch.object_name, "jobs": [list(j) for j in batch.jobs]}
+
+    def _checked(self, i: int, batch) -> dict:
+        """Shard ``i``'s record, refused with the file's name unless it is this sweep's, of this
+        batch, and whole."""
+        path = self.file(i)
+        rec = self._read(path, "a shard's record")
+        want = self._identity(i, batch)
+        differ = [k for k in want if rec.get(k) != want[k]]
+        if differ:
+            raise checks.InvalidInput(f"{path} is not this sweep's shard {i} (its {differ[0]} is {_short(rec.get(differ[0]))}, "
+                                      f"this sweep's {_short(want[differ[0]])}): remove it to run that shard again")
+        if "error" in rec:
+            return rec
+        outcomes, timing = rec.get("outcomes"), rec.get("timing")
+        if not isinstance(outcomes, list) or len(outcomes) != len(batch.jobs):
+            n = len(outcomes) if isinstance(outcomes, list) else "no list of"
+            raise checks.InvalidInput(f"{path} holds {n} outcomes for the shard's {len(batch.jobs)} trials: remove it to "
+                                      f"run that shard again")
+        fields = {"timing": dict, "wall_s": (int, float), "host": str, "device": str}
+        bad = [k for k, kind in fields.items() if not isinstance(rec.get(k), kind)]
+        bad += [f"timing.{k}" for k in ("compile_s", "run_s") if not bad and not isinstance(timing.get(k), (int, float))]
+        bad += [f"outcomes[{j}]" for j, o in enumerate(outcomes) if not isinstance(o, dict) or "success" not in o]
+        if bad:
+            raise checks.InvalidInput(f"{path} is damaged ({bad[0]} is missing or of the wrong type): remove it to run "
+                                      f"that shard again")
+        return rec
+
+    @staticmethod
+    def _read(path: Path, what: str) -> dict:
+        try:
+            doc = json.loads(path.read_text())
+        except (OSError, UnicodeDecodeError, ValueError) as e:
+            raise checks.InvalidInput(f"{path} is not {what} ({type(e).__name__}: {e})") from None
+        if not isinstance(doc, dict):
+            raise checks.InvalidInput(f"{path} is not {what} (it holds a JSON {type(doc).__name__}, not an object)")
+        return doc
 
 
 def _short(v, n: int = 60) -> str:
@@ -182,7 +231,7 @@ def run(sw: engine.Sweep, shard_size: int = SHARD_SIZE, shard_dir="sweep.shards"
     check(shard_size, address)
     batches = sw.batches(shard_size)
     store = ShardDir(shard_dir, fingerprint(sw, shard_size), resume)
-    records = store.written(len(batches))
+    records = store.written(batches)
     say = (lambda text: print(f"ray: {text}", file=sys.stderr, flush=True)) if progress else (lambda text: None)
     todo = [i for i in range(len(batches)) if i not in records]
     t0 = time.perf_counter()
@@ -218,7 +267,7 @@ def _dispatch(sw, batches, todo, store, records, address, num_cpus, say):
             if "error" not in rec and rec["cfjax_source"] != source_digest():
                 rec = {"error": f"the worker on {rec['host']} runs other cfjax source ({rec['cfjax_source']}, "
                                 f"here {source_digest()}): install the same cfjax on every node"}
-            store.write(i, rec)
+            store.write(i, b, rec)
             records[i] = rec
             trials_done += len(b.jobs)
             what = (f"failed: {rec['error']}" if "error" in rec else

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from cfjax import cli, ray_sweep, sweep
+from cfjax import checks, cli, ray_sweep, sweep
 from cfjax.checks import InvalidInput
 
 SMALL = dict(task="sliding", objects=["cube"], targets=["z+90"], trials=4, steps=40, backend="mujoco", preset="sliding")
@@ -97,14 +97,18 @@ def test_a_shard_that_fails_on_its_worker_is_reported_beside_the_others_results(
     assert [r["object"] for r in out["rows"]] == ["cube"]
 
 
+def _record(n=SHARD) -> dict:
+    """A shard's record of ``n`` trials, as a worker returns it."""
+    return {"outcomes": [{"success": True, "success_strict": False, "steps": 10, "steps_strict": None, "pos_err": 0.01,
+                          "pos_err_std": 0.0, "quat_err": 0.01, "quat_err_std": 0.0, "final_pos_err": 0.01,
+                          "final_quat_err": 0.01, "reason": "success (paper criterion only)"}] * n,
+            "timing": {"compile_s": 1.0, "run_s": 2.0, "steps": 40}, "wall_s": 3.0, "host": "a", "pid": 1, "device": "cpu"}
+
+
 def test_a_failed_shard_is_reported_and_the_others_are_kept():
     sw, _ = sweep.prepare(**SMALL)
     batches = sw.batches(SHARD)
-    ok = {"outcomes": [{"success": True, "success_strict": False, "steps": 10, "steps_strict": None, "pos_err": 0.01,
-                        "pos_err_std": 0.0, "quat_err": 0.01, "quat_err_std": 0.0, "final_pos_err": 0.01,
-                        "final_quat_err": 0.01, "reason": "success (paper criterion only)"}] * SHARD,
-          "timing": {"compile_s": 1.0, "run_s": 2.0, "steps": 40}, "wall_s": 3.0, "host": "a", "pid": 1, "device": "cpu"}
-    out = ray_sweep.merge(sw, batches, {0: ok, 1: {"error": "RuntimeError: boom"}}, wall_s=4.0)
+    out = ray_sweep.merge(sw, batches, {0: _record(), 1: {"error": "RuntimeError: boom"}}, wall_s=4.0)
     assert out["failed_shards"] == [{"shard": 1, "object": "cube", "trials": SHARD, "error": "RuntimeError: boom"}]
     assert [r["trials"] for r in out["rows"]] == [SHARD]
     assert [o["seed"] for o in out["rows"][0]["outcomes"]] == [0, 1]
@@ -138,7 +142,7 @@ def test_resume_refuses_a_folder_without_a_sweep_or_of_other_source(tmp_path, mo
     ray_sweep.ShardDir(tmp_path, fp, resume=False)
     with pytest.raises(InvalidInput, match="not the same cfjax source"):
         ray_sweep.ShardDir(tmp_path, fp | {"cfjax_source": "0123456789abcdef"}, resume=True)
-    assert ray_sweep.ShardDir(tmp_path, fp, resume=True).written(2) == {}
+    assert ray_sweep.ShardDir(tmp_path, fp, resume=True).written(sw.batches(SHARD)) == {}
 
 
 def test_a_sweep_interrupted_on_the_command_line_resumes_with_what_it_wrote(tmp_path):
@@ -164,3 +168,71 @@ def test_a_sweep_interrupted_on_the_command_line_resumes_with_what_it_wrote(tmp_
     assert result["resumed"] == len(written) and len(result["shards"]) == 6
     assert sorted(o["seed"] for o in result["rows"][0]["outcomes"]) == list(range(6))
     assert "shards resumed" in done.stdout
+
+
+def _written_sweep(folder, **changes):
+    """A sweep of SMALL (with ``changes``) whose two shards are written in ``folder``: (sweep, batches)."""
+    sw, _ = sweep.prepare(**(SMALL | changes))
+    batches = sw.batches(SHARD)
+    store = ray_sweep.ShardDir(folder, ray_sweep.fingerprint(sw, SHARD), resume=False)
+    for i, b in enumerate(batches):
+        store.write(i, b, _record(len(b.jobs)))
+    return sw, batches
+
+
+def test_shard_files_without_their_manifest_are_refused_not_taken_as_written(tmp_path):
+    _written_sweep(tmp_path, targets=["z180"])
+    (tmp_path / ray_sweep.MANIFEST).unlink()  # another sweep's shards, its manifest gone
+    sw, _ = sweep.prepare(**SMALL)
+    with pytest.raises(InvalidInput, match="holds shard files .* but no sweep.json"):
+        ray_sweep.run(sw, SHARD, tmp_path)
+    assert not (tmp_path / ray_sweep.MANIFEST).exists()  # nothing written over them
+
+
+def test_a_shard_copied_from_another_sweep_is_refused_naming_the_file(tmp_path):
+    _written_sweep(tmp_path / "other", targets=["z180"])
+    sw, batches = _written_sweep(tmp_path / "this")
+    (tmp_path / "this" / "shard-00001.json").write_bytes((tmp_path / "other" / "shard-00001.json").read_bytes())
+    store = ray_sweep.ShardDir(tmp_path / "this", ray_sweep.fingerprint(sw, SHARD), resume=True)
+    with pytest.raises(InvalidInput, match="shard-00001.json is not this sweep's shard 1 \\(its sweep is"):
+        store.written(batches)
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda r: r | {"outcomes": []}, "holds 0 outcomes for the shard's 2 trials"),
+    (lambda r: {k: v for k, v in r.items() if k != "timing"}, "timing is missing"),
+    (lambda r: r | {"timing": {"compile_s": "1"}}, "timing.compile_s is missing"),
+    (lambda r: [r], "holds a JSON list, not an object"),
+    (lambda r: r | {"jobs": r["jobs"][:1]}, "its jobs is"),
+    ("{\"outcomes\": [", "not a shard's record \\(JSONDecodeError"),
+    ("", "not a shard's record \\(JSONDecodeError"),
+])
+def test_a_damaged_or_edited_shard_is_refused_naming_the_file(tmp_path, damage, message):
+    sw, batches = _written_sweep(tmp_path)
+    path = tmp_path / "shard-00000.json"
+    path.write_text(damage if isinstance(damage, str) else json.dumps(damage(json.loads(path.read_text()))))
+    store = ray_sweep.ShardDir(tmp_path, ray_sweep.fingerprint(sw, SHARD), resume=True)
+    with pytest.raises(InvalidInput, match=f"shard-00000.json.*{message}"):
+        store.written(batches)
+
+
+def test_a_manifest_that_is_not_an_object_is_refused(tmp_path):
+    sw, _ = _written_sweep(tmp_path)
+    (tmp_path / ray_sweep.MANIFEST).write_text("[]")
+    with pytest.raises(InvalidInput, match="sweep.json is not a sweep's manifest \\(it holds a JSON list"):
+        ray_sweep.ShardDir(tmp_path, ray_sweep.fingerprint(sw, SHARD), resume=True)
+
+
+def test_resume_into_a_folder_that_cannot_be_written_is_refused_before_any_shard(tmp_path, monkeypatch):
+    sw, _ = _written_sweep(tmp_path)
+    (tmp_path / "shard-00001.json").unlink()  # one shard to run
+
+    def refuse(*args, dir=None, **kw):  # as a read-only folder is for a user who is not root
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(checks.tempfile, "mkstemp", refuse)
+    started = []
+    monkeypatch.setattr(ray_sweep, "start", lambda *a, **k: started.append(1))
+    with pytest.raises(InvalidInput, match="--shard-dir .*cannot write in .*Permission denied"):
+        ray_sweep.run(sw, SHARD, tmp_path, resume=True)
+    assert not started
