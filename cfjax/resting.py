@@ -15,6 +15,7 @@ import numpy as np
 
 from cfjax.checks import InvalidInput
 from cfjax.rotations import axis_angle, quat_conj, quat_mul, quat_to_mat
+from cfjax.tasks import TARGETS
 
 #: The least distance (m) from the projected centre of mass to the face's edges.
 MIN_MARGIN = 0.002
@@ -138,8 +139,18 @@ def targets(poses: list[RestingPose], q_up, yaws_deg=(0.0, 90.0, 180.0, 270.0)) 
         tip = np.asarray(q_up) if p is up else quat_mul(_face_down(R @ p.normal), q_up)  # upright is q_up itself
         for yaw in yaws_deg:
             q = np.asarray(quat_mul(axis_angle((0.0, 0.0, 1.0), np.radians(yaw)), tip), float)
-            out.append(",".join(f"{c:.7g}" for c in q / np.linalg.norm(q)))
+            out.append(target_name(q / np.linalg.norm(q), q_up))
     return out
+
+
+def target_name(q, q_up) -> str:
+    """The target word for orientation ``q`` (4,): the name in ``cfjax.tasks.TARGETS`` that turns
+    ``q_up`` there, where one does; else ``"w,x,y,z"`` rounded to 7 decimals (no ``-0``, no
+    ``-4.4e-08``)."""
+    for name, (axis, deg) in TARGETS.items():
+        if abs(float(np.dot(np.asarray(quat_mul(axis_angle(axis, np.radians(deg)), q_up)), q))) > 1 - 1e-6:  # float32 rounding
+            return name
+    return ",".join(f"{round(float(c), 7) + 0.0:.7g}" for c in q)
 
 
 def route(poses: list[RestingPose], q_from, q_to) -> list[np.ndarray]:

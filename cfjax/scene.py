@@ -11,6 +11,8 @@ arm's gains and mount, the control period): the planner and the contact queries 
 
 import dataclasses
 import os
+import re
+import warnings
 from pathlib import Path
 
 import mujoco
@@ -59,12 +61,15 @@ def asset_dir(path: str | os.PathLike | None = None) -> Path:
 
 @dataclasses.dataclass(frozen=True)
 class ObjectSpec:
-    """An object to manipulate: a box (``half_size``, m) or a mesh file, and its mass (kg)."""
+    """An object to manipulate: a box (``half_size``, m) or a mesh file, and its mass (kg).
+    ``hull_inertia``: its mass spread over its convex hull's volume, not its surface's (for a
+    mesh that is not watertight, whose own volume is not a solid's)."""
 
     name: str
     mass: float
     half_size: tuple | None = None
     mesh: Path | None = None
+    hull_inertia: bool = False
 
     def geom_xml(self) -> str:
         if self.mesh is None:
@@ -74,7 +79,37 @@ class ObjectSpec:
     def asset_xml(self) -> str:
         if self.mesh is None:
             return ""
-        return f'<mesh name="object" file="{self.mesh}" maxhullvert="{MAX_HULL_VERT}"/>'
+        inertia = ' inertia="convex"' if self.hull_inertia else ""
+        return f'<mesh name="object" file="{self._asset_name}" maxhullvert="{MAX_HULL_VERT}"{inertia}/>'
+
+    @property
+    def _asset_name(self) -> str:
+        return f"object{self.mesh.suffix.lower()}"
+
+    def assets(self) -> dict[str, bytes]:
+        """The mesh file's bytes under the name the MJCF gives it (an ASCII STL as binary STL,
+        the kind MuJoCo reads)."""
+        if self.mesh is None:
+            return {}
+        data = self.mesh.read_bytes()
+        return {self._asset_name: _binary_stl(data, self.mesh) if self.mesh.suffix.lower() == ".stl" else data}
+
+
+def _binary_stl(data: bytes, path) -> bytes:
+    """An STL file's ``data`` as binary STL: itself, or its ASCII form's triangles written so."""
+    if len(data) >= 84 and len(data) == 84 + 50 * int.from_bytes(data[80:84], "little"):
+        return data
+    if not data.lstrip().lower().startswith(b"solid"):
+        raise InvalidInput(f"mesh file {str(path)!r} is not an STL file (neither binary STL nor ASCII STL)")
+    try:
+        corners = np.array(re.findall(rb"vertex\s+(\S+)\s+(\S+)\s+(\S+)", data), dtype=float)
+    except ValueError as e:
+        raise InvalidInput(f"mesh file {str(path)!r}: an ASCII STL vertex is not three numbers ({e})") from None
+    if len(corners) == 0 or len(corners) % 3:
+        raise InvalidInput(f"mesh file {str(path)!r}: an ASCII STL of {len(corners)} vertices, not whole triangles")
+    tris = np.zeros(len(corners) // 3, dtype=[("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
+    tris["v"] = corners.reshape(-1, 3, 3)
+    return b"\0" * 80 + np.uint32(len(tris)).tobytes() + tris.tobytes()
 
 
 def get_object(name: str, mass: float | None = None, assets: str | os.PathLike | None = None) -> ObjectSpec:
@@ -99,7 +134,7 @@ def get_object(name: str, mass: float | None = None, assets: str | os.PathLike |
             raise InvalidInput(f"mesh file {str(path)!r} does not exist")
         if mass is None:
             raise InvalidInput(f"a mesh object ({path}) needs a mass in kg (cfjax run --mass KG; cfjax sweep --objects PATH:KG)")
-        return ObjectSpec(path.stem, mass, mesh=path.resolve())
+        return ObjectSpec(path.name, mass, mesh=path.resolve())  # "duck.stl": not the built-in duck, nor its preset
     raise InvalidInput(f"unknown object {name!r}; accepted: {', '.join(OBJECTS)}, or a mesh PATH.stl|.obj|.msh with --mass")
 
 
@@ -222,9 +257,10 @@ def hull_vertices(model: mujoco.MjModel, mesh: int = 0) -> np.ndarray:
     return model.mesh_vert[model.mesh_vertadr[mesh] + ids]
 
 
-def _compile(xml: str, what: str) -> mujoco.MjModel:
+def _compile(xml: str, obj: ObjectSpec) -> mujoco.MjModel:
+    what = obj.name
     try:
-        return mujoco.MjModel.from_xml_string(xml)
+        return mujoco.MjModel.from_xml_string(xml, obj.assets())
     except ValueError as e:
         raise InvalidInput(f"MuJoCo could not build the scene for {what}: {e}") from e
 
@@ -237,7 +273,14 @@ def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, as
         obj = get_object(obj, mass=mass, assets=assets)
     # Pass 1: where MuJoCo puts the object's inertial frame in its body; pass 2 moves the
     # geom by the inverse so the body frame is the inertial frame.
-    m0 = _compile(_xml(obj), obj.name)
+    m0 = _compile(_xml(obj), obj)
+    # a user's mesh; the built-in ones stay as their presets were tuned (ContactDB's teapot is open)
+    open_edges = _open_edges(m0) if obj.mesh is not None and obj.name not in BUILTIN_MESHES else 0
+    if open_edges and not obj.hull_inertia:
+        warnings.warn(f"mesh {obj.name!r} is not watertight ({open_edges} edges bound one face only): its mass is spread "
+                      f"over its convex hull's volume, which is also what it collides with", stacklevel=2)
+        obj = dataclasses.replace(obj, hull_inertia=True)
+        m0 = _compile(_xml(obj), obj)
     b = m0.body("object").id
     ipos, iquat = m0.body_ipos[b].copy(), m0.body_iquat[b].copy()
     inv_quat = iquat * np.array([1, -1, -1, -1])
@@ -266,10 +309,18 @@ def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, as
     tray_top = P_REF[2] - CUBE_SIDE / 2
     p_ref = np.array([P_REF[0], P_REF[1], tray_top + rest])
 
-    plant = _compile(_xml(obj, geom_pose, tray_top, tray_size), obj.name)
+    plant = _compile(_xml(obj, geom_pose, tray_top, tray_size), obj)
     tray_half = plant.geom_size[plant.geom("tray").id].copy()
     return Scene(obj, plant, mass, inertia, q_up, p_ref, robot.Q_REF.copy(), float(tray_top),
                  _object_vertices(plant), tray_half, _mount(plant, np.concatenate([robot.Q_REF, p_ref, q_up])))
+
+
+def _open_edges(model: mujoco.MjModel, mesh: int = 0) -> int:
+    """How many edges of ``mesh``'s faces bound one face only (0: watertight)."""
+    faces = model.mesh_face[model.mesh_faceadr[mesh]: model.mesh_faceadr[mesh] + model.mesh_facenum[mesh]]
+    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    _, count = np.unique(edges, axis=0, return_counts=True)
+    return int((count == 1).sum())
 
 
 def _object_vertices(plant: mujoco.MjModel) -> np.ndarray:

@@ -92,5 +92,47 @@ def test_mesh_needs_a_mass(tmp_path):
 def test_unreadable_mesh_is_refused(tmp_path):
     f = tmp_path / "broken.stl"
     f.write_bytes(b"\x00garbage")
-    with pytest.raises(InvalidInput, match="could not build"):
+    with pytest.raises(InvalidInput, match="is not an STL file"):
         build_scene(str(f), mass=0.1)
+    g = tmp_path / "broken.obj"
+    g.write_bytes(b"\x00garbage")
+    with pytest.raises(InvalidInput, match="could not build"):
+        build_scene(str(g), mass=0.1)
+
+
+def _triangles(stl: bytes):
+    return np.frombuffer(stl[84:], dtype=[("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
+
+
+def test_an_open_mesh_warns_and_takes_its_hull_for_the_mass(tmp_path, box_stl):
+    from cfjax import resting
+
+    tris = _triangles(box_stl(tmp_path / "box.stl", (0.06, 0.06, 0.06)).read_bytes())
+    open_top = tris[~np.all(tris["v"][:, :, 2] > 0, axis=1)]  # the two triangles of the top face gone
+    path = tmp_path / "cup.stl"
+    path.write_bytes(b"\0" * 80 + np.uint32(len(open_top)).tobytes() + open_top.tobytes())
+    with pytest.warns(UserWarning, match="'cup.stl' is not watertight .* convex hull"):
+        scene = build_scene(str(path), mass=0.1)
+    assert [round(p.tip_deg, 1) for p in resting.resting_poses(scene.vertices)] == [45.0] * 6
+    np.testing.assert_allclose(scene.inertia, 0.1 * 0.06**2 / 6, rtol=1e-4)
+
+
+def test_an_ascii_stl_is_read_as_its_binary_twin(tmp_path, box_stl):
+    binary = box_stl(tmp_path / "brick.stl", (0.08, 0.05, 0.03))
+    lines = ["solid brick"]
+    for t in _triangles(binary.read_bytes())["v"]:
+        lines += ["  facet normal 0 0 0", "    outer loop", *(f"      vertex {x:.6e} {y:.6e} {z:.6e}" for x, y, z in t),
+                  "    endloop", "  endfacet"]
+    ascii_stl = tmp_path / "brick_ascii.stl"
+    ascii_stl.write_text("\n".join(lines + ["endsolid brick"]) + "\n")
+    a, b = build_scene(str(binary), mass=0.1), build_scene(str(ascii_stl), mass=0.1)
+    np.testing.assert_allclose(a.inertia, b.inertia, rtol=1e-6)
+    np.testing.assert_allclose(a.vertices, b.vertices, atol=1e-7)
+
+
+def test_a_user_mesh_named_like_a_built_in_object_is_not_taken_for_it(tmp_path, box_stl):
+    from cfjax import presets
+
+    scene = build_scene(str(box_stl(tmp_path / "duck.stl", (0.077, 0.077, 0.077))), mass=0.1)
+    assert scene.obj.name == "duck.stl"
+    assert presets.get("sliding", scene) is presets.FALLBACK["sliding"]
