@@ -15,6 +15,7 @@ it. Results are written first; a plot or video that fails afterwards exits with 
 import argparse
 import sys
 import time
+import warnings
 
 import numpy as np
 
@@ -44,7 +45,11 @@ EXAMPLES_REPLAY = """examples:
 
 
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """``--help`` with each option's default, and the examples as written."""
+    """``--help`` with each option's default (once: not where its help says it), and the examples
+    as written."""
+
+    def _get_help_string(self, action):
+        return action.help if "(default" in (action.help or "") else super()._get_help_string(action)
 
 
 def _parser():
@@ -72,6 +77,7 @@ def _parser():
     run.add_argument("--video", default=None, help="render the first trial offscreen (.gif)")
     run.add_argument("--realtime", action="store_true", help="the plant does not wait for the plan: the previous command "
                                                            "holds until it is done (its measured time)")
+    _fitted_option(run)
 
     sw = sub.add_parser("sweep", help="the paper's protocol, many trials at once (MJX or MuJoCo plant)", epilog=EXAMPLES_SWEEP,
                         formatter_class=_HelpFormatter)
@@ -103,6 +109,7 @@ def _parser():
     sw.add_argument("--shard-dir", default=None, help="ray: the folder of the shards' files (default: the --json path "
                                                      "with .shards, or sweep.shards)")
     sw.add_argument("--resume", action="store_true", help="ray: skip the shards --shard-dir holds already")
+    _fitted_option(sw)
     sw.add_argument("--json", default=None, help="write the results here")
     sw.add_argument("--plot", default=None, help="save success rates per row and the final errors (.png, .pdf, .svg, .jpg)")
 
@@ -121,6 +128,7 @@ def _parser():
     vw.add_argument("--preset", default=presets.DEFAULT_PRESET, help=" | ".join(presets.PRESETS))
     vw.add_argument("--steps", type=int, default=None, help="close after this many control steps (default: when the window closes)")
     vw.add_argument("--screenshot", default=None, help="save the window as a PNG when it closes")
+    _fitted_option(vw)
 
     idf = sub.add_parser("identify", help="fit the model's friction, mass, inertia, centre of mass and kappa to logged motion",
                          epilog=EXAMPLES_IDENTIFY, formatter_class=_HelpFormatter)
@@ -143,19 +151,33 @@ def _parser():
     return ap
 
 
+def _fitted_option(parser):
+    parser.add_argument("--fitted", default=None, metavar="FILE.json",
+                        help="the model's parameters, fitted by cfjax identify --out to this object (the plant keeps its own)")
+
+
 def _check_outputs(args, video=False):
     """Refuse, before any work, an output path that cannot be written or has the wrong suffix."""
     from cfjax import checks, render
 
     if args.json:
-        checks.writable("--json", args.json, (".json",))
+        _output("--json", args.json, (".json",))
     if args.plot:
-        checks.writable("--plot", args.plot, PLOT_SUFFIXES)
+        _output("--plot", args.plot, PLOT_SUFFIXES)
     if video and args.video:
-        checks.writable("--video", args.video, (".gif",))
+        _output("--video", args.video, (".gif",))
         problem = render.problem()
         if problem:
             raise checks.InvalidInput(f"--video: {problem}")
+
+
+def _output(flag, path, suffixes):
+    """Refuse an output ``path`` that cannot be written (``cfjax.checks.writable``); say on stderr
+    when it will replace a file."""
+    from cfjax import checks
+
+    if checks.writable(flag, path, suffixes).exists():
+        print(f"cfjax: {flag} {path} exists; it will be overwritten", file=sys.stderr)
 
 
 def _check_executor(args):
@@ -202,10 +224,11 @@ def _save(out, json_path, later=()):
     return ok
 
 
-def run(args) -> dict:
+def run(args, extra=None, after=None) -> dict:
+    """``cfjax run``; ``extra`` joins the results, and ``after(results)`` runs after the table."""
     from tqdm import tqdm
 
-    from cfjax import checks, optimizers, presets, render, report
+    from cfjax import checks, identify, optimizers, presets, render, report
     from cfjax.loop import run_trial
     from cfjax.scene import build_scene
 
@@ -217,7 +240,9 @@ def run(args) -> dict:
     _check_outputs(args, video=True)
     scene = build_scene(args.object, mass=args.mass)
     target = args.target
-    task, mpc = presets.build(scene, target, args.preset, args.optimizer)
+    fitted = (None if args.fitted is None else identify.check(args.fitted, "the sweep's fitted values")
+              if isinstance(args.fitted, dict) else identify.load(args.fitted, scene))
+    task, mpc = presets.build(scene, target, args.preset, args.optimizer, fitted=fitted)
     name = f"{presets.move(scene, target)} {scene.obj.name} {target}"
     info = report.machine()
     print(report.describe(info))
@@ -245,7 +270,7 @@ def run(args) -> dict:
         "quat_err_mean": float(np.mean([r.quat_err for r in ok])) if ok else None,
         "first_plan_s": compile_ms / 1000, "mpc_ms": spread, "mpc_ms_median": spread["median"], "realtime": args.realtime,
         "late_plans": sum(r.late for r in results),
-        "wall_s": time.time() - t0, "machine": info,
+        "wall_s": time.time() - t0, "fitted": None if fitted is None else fitted.as_dict(), "machine": info, **(extra or {}),
     }
     trial_ms = lambda i, r: r.plan_ms[1:] if i == 0 else r.plan_ms
     print(report.table(
@@ -261,6 +286,8 @@ def run(args) -> dict:
     if args.realtime:
         print(f"realtime: the plant ran on while each plan was computed; {out['late_plans']} of {len(plan_ms)} plans "
               f"took longer than the {1000 * scene.period:.0f} ms period")
+    if after is not None:
+        after(out)
     later = []
     if args.plot:
         later.append(("--plot", args.plot, lambda p: _plot(results, p, name, scene.period)))
@@ -298,10 +325,10 @@ def sweep(args) -> dict:
     _check_executor(args)
     info = report.machine()
     print(report.describe(info) + f" | {len(__import__('jax').devices())} device(s)")
-    targets = None if args.targets is None else [t for t in args.targets.split(";" if ";" in args.targets else ",") if t]
+    targets = _targets(args.targets)
     selected = dict(task=args.task, objects=_objects(split(args.objects)), targets=targets, trials=args.trials,
                     steps=args.steps, backend=args.backend, optimizer=args.optimizer, solver_caps=_caps(args.mjx_solver),
-                    seed=args.seed, preset=args.preset, realtime=args.realtime)
+                    seed=args.seed, preset=args.preset, realtime=args.realtime, fitted=args.fitted)
     if args.executor == "ray":
         from cfjax import ray_sweep
 
@@ -335,7 +362,7 @@ def sweep(args) -> dict:
 
 def poses(args) -> dict:
     """Print the object's resting poses (``cfjax.resting``), each with the target that puts it down."""
-    from cfjax import checks, render, report, resting
+    from cfjax import checks, render, report, resting, tasks
     from cfjax.scene import build_scene
 
     if args.image:
@@ -346,30 +373,25 @@ def poses(args) -> dict:
     found = resting.resting_poses(scene.vertices)
     up = resting.match(found, scene.q_up)
     targets = resting.targets(found, scene.q_up, yaws_deg=(0.0,))
-    tips = [len(resting.route(found, scene.q_up, [float(c) for c in t.split(",")])) - 1 for t in targets]
+    quats = [tasks.target_quaternion(scene, t) for t in targets]
+    tips = [len(resting.route(found, scene.q_up, q)) - 1 for q in quats]
     print(f"{scene.obj.name}: {len(found)} resting poses on a flat tray, the most stable first (yaw free)")
     print(report.table(
         ["face", "down (body frame)", "tips at", "margin mm", "height mm", "area cm²", "moves from upright", "--target (w,x,y,z)"],
         [(f"{i}{' (upright)' if p is up else ''}", ", ".join(f"{c:+.2f}" for c in p.normal), f"{p.tip_deg:.1f}°",
           f"{1000 * p.margin:.1f}", f"{1000 * p.height:.1f}", f"{1e4 * p.area:.1f}", 0 if p is up else n, t)
          for i, (p, t, n) in enumerate(zip(found, targets, tips))]))
-    draw = lambda path: render.pose_sheet(scene, found, [[float(c) for c in t.split(",")] for t in targets], path)
+    draw = lambda path: render.pose_sheet(scene, found, quats, path)
     return {"poses": found, "written": _save({}, None, [("--image", args.image, draw)] if args.image else [])}
 
 
 def replay(args) -> dict:
-    """One trial of a sweep's JSON again, through :func:`run` (``cfjax run``'s outputs)."""
-    import json
-
+    """One trial of a sweep's JSON again, through :func:`run` (``cfjax run``'s outputs), alone on
+    the CPU loop: exact only where the sweep ran it so (see :func:`_replay_note`)."""
     from cfjax import checks, presets
 
-    try:
-        with open(args.sweep_json) as f:
-            sw = json.load(f)
-        rows, steps, optimizer, masses = sw["rows"], sw["steps"], sw.get("optimizer", "hybrid"), sw.get("masses", {})
-        preset = sw.get("preset", "sliding" if all(r["task"] == "sliding" for r in rows) else presets.DEFAULT_PRESET)
-    except (OSError, ValueError, KeyError, TypeError) as e:
-        raise checks.InvalidInput(f"{args.sweep_json!r} is not a sweep's JSON ({type(e).__name__}: {e})") from None
+    sw = _sweep_record(args.sweep_json)
+    rows = sw["rows"]
     names = [f"{r['task']}/{r['object']}/{r['target']}" for r in rows]
     if args.row is not None:
         checks.one_of("--row", args.row, names)
@@ -381,11 +403,71 @@ def replay(args) -> dict:
         raise checks.InvalidInput(f"no {what} in {where}; give --row and --seed")
     name, recorded = chosen[0]
     _, obj, target = name.split("/", 2)
-    print(f"replaying {name}, seed {recorded['seed']}: the sweep ({sw.get('backend')}) recorded {recorded['reason']!r}")
-    ns = argparse.Namespace(preset=preset, object=obj, mass=masses.get(obj), target=target, trials=1, seed=recorded["seed"],
-                            steps=steps, optimizer=optimizer, json=args.json, plot=args.plot, video=args.video,
-                            realtime=sw.get("realtime", False))  # realtime: as the sweep ran, though its timing differs
-    return run(ns)
+    exact, note = _replay_note(sw, obj)
+    print(f"replaying {name}, seed {recorded['seed']}: the sweep ({sw.get('backend')}) recorded "
+          f"{recorded.get('reason', 'no reason')!r}. {note}")
+    preset = sw.get("preset", "sliding" if all(r["task"] == "sliding" for r in rows) else presets.DEFAULT_PRESET)
+    ns = argparse.Namespace(preset=preset, object=obj, mass=sw.get("masses", {}).get(obj), target=target, trials=1,
+                            seed=recorded["seed"], steps=sw["steps"], optimizer=sw.get("optimizer", "hybrid"), json=args.json,
+                            plot=args.plot, video=args.video, realtime=sw.get("realtime", False), fitted=sw.get("fitted"))
+    errors = lambda o: f"{o.get('final_pos_err', float('nan')):.4f} m / {o.get('final_quat_err', float('nan')):.4f}"
+    out = run(ns, extra={"replay": {"sweep": args.sweep_json, "row": name, "exact": exact, "recorded": recorded}},
+              after=lambda out: print(f"final errors: recorded {errors(recorded)}, replayed {errors(out['trials'][0])}"
+                                      + ("" if exact else " (not an exact replay: see above)")))
+    return out
+
+
+def _replay_note(sw: dict, obj: str) -> tuple[bool, str]:
+    """Whether replaying one of ``obj``'s trials alone on the CPU loop repeats the sweep's, and
+    what to expect where not: a trial's plans depend on the batch they were vmapped in (their
+    floating-point rounding), and the MJX plant is not MuJoCo's, so the paths part and a trial
+    near the success bar can turn."""
+    batch = max((b["trials"] for b in sw.get("batches", []) if b.get("object") == obj), default=None)
+    if sw.get("backend") == "mjx":
+        return False, ("The sweep ran it on the MJX plant; this replay runs MuJoCo's, alone: the motion is alike, not "
+                       "the same, and its final errors can differ by centimetres.")
+    if sw.get("realtime"):
+        return False, "It ran in realtime, where the plans' own timing decides: this replay is like it, not exact."
+    if batch != 1:
+        size = "an unknown number of" if batch is None else f"{batch}"
+        return False, (f"The sweep planned it in a batch of {size} trials; alone, its plans round differently, so the "
+                       f"replay is like it, not exact: its final errors can differ by millimetres to centimetres "
+                       f"(cfjax sweep --batch-size 1 records trials that replay exactly).")
+    return True, "The sweep planned it alone, as this replay does: the same trial."
+
+
+def _sweep_record(path) -> dict:
+    """A sweep's JSON, every field that :func:`replay` reads checked; refused naming the file and
+    the field."""
+    import json
+
+    from cfjax import checks
+
+    try:
+        with open(path) as f:
+            sw = json.load(f)
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise checks.InvalidInput(f"{path!r} is not a sweep's JSON ({type(e).__name__}: {e})") from None
+
+    def need(ok, where, what):
+        if not ok:
+            raise checks.InvalidInput(f"{path!r} is not a sweep's JSON (cfjax sweep --json): {where} {what}")
+
+    whole = lambda v: isinstance(v, int) and not isinstance(v, bool)
+    need(isinstance(sw, dict), "it", "holds no JSON object")
+    need(isinstance(sw.get("rows"), list) and sw["rows"], "'rows'", "is missing or empty")
+    need(whole(sw.get("steps")) and sw["steps"] > 0, "'steps'", f"must be a whole number > 0, not {sw.get('steps')!r}")
+    for i, r in enumerate(sw["rows"]):
+        need(isinstance(r, dict), f"rows[{i}]", "is not an object")
+        for k in ("task", "object", "target"):
+            need(isinstance(r.get(k), str), f"rows[{i}].{k}", f"must be a string, not {r.get(k)!r}")
+        need(isinstance(r.get("outcomes"), list), f"rows[{i}].outcomes", "is missing")
+        for j, o in enumerate(r["outcomes"]):
+            where = f"rows[{i}].outcomes[{j}]"
+            need(isinstance(o, dict), where, "is not an object")
+            need(whole(o.get("seed")), f"{where}.seed", f"must be a whole number, not {o.get('seed')!r}")
+            need(isinstance(o.get("success"), bool), f"{where}.success", f"must be true or false, not {o.get('success')!r}")
+    return sw
 
 
 def view(args) -> dict:
@@ -399,8 +481,40 @@ def view(args) -> dict:
         raise checks.InvalidInput(live.display_problem())
     scene = build_scene(args.object, mass=args.mass)
     targets = None if args.target is None else [t for t in args.target.split(";") if t]
-    stats = live.view(scene, targets, args.preset, args.steps, args.screenshot)
+    stats = live.view(scene, targets, args.preset, args.steps, args.screenshot, fitted=args.fitted)
     return {"stats": stats, "written": True}
+
+
+def _targets(text):
+    """``--targets``: ';'-separated, or comma-separated names and quaternions (each quaternion
+    four numbers in a row: ``z+90,0.7071068,0,0,0.7071068`` is two targets); None stays None."""
+    from cfjax import checks
+
+    if text is None:
+        return None
+    if ";" in text:
+        return [t for t in text.split(";") if t]
+    out, numbers = [], []
+    for token in [t for t in text.split(",") if t] + [None]:
+        if token is not None and _is_number(token):
+            numbers.append(token)
+            continue
+        if len(numbers) % 4:
+            raise checks.InvalidInput(f"--targets: {len(numbers)} numbers in a row ({','.join(numbers)}) are not "
+                                      f"quaternions (w,x,y,z: four numbers each)")
+        out += [",".join(numbers[i:i + 4]) for i in range(0, len(numbers), 4)]
+        numbers = []
+        if token is not None:
+            out.append(token)
+    return out
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _objects(names):
@@ -442,14 +556,16 @@ def identify_(args) -> dict:
     for p in parameters:
         checks.one_of("--parameters entry", p, identify.PARAMETERS)
     if args.out:
-        checks.writable("--out", args.out, (".json",))
-    runs = [logs.load(path) for path in args.logs]
+        _output("--out", args.out, (".json",))
+    runs = [logs.load(path) for path in _distinct_logs(args.logs)]
     scene = build_scene(args.object, mass=args.mass)
     print(f"{len(runs)} log(s), {sum(r.duration for r in runs):.1f} s; fitting {', '.join(parameters)} of "
-          f"{scene.obj.name}'s model (compiling first)", flush=True)
+          f"{scene.obj.name}'s model", flush=True)
     t0 = time.perf_counter()
-    report = lambda i, loss: print(f"  iteration {i + 1}/{args.iterations}: loss {loss:.4g} ({time.perf_counter() - t0:.0f} s)", flush=True)
-    f = identify.fit(scene, runs, horizon=args.horizon, iterations=args.iterations, parameters=parameters, progress=report)
+    phase = lambda text: print(f"{text} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    report = lambda i, loss: print(f"  iteration {i + 1}: loss {loss:.4g} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    f = identify.fit(scene, runs, horizon=args.horizon, iterations=args.iterations, parameters=parameters, progress=report,
+                     phase=phase)
     print(f.table())
     for p in identify.PARAMETERS:
         if f.identifiable[p] is True and p in parameters and f.relative_std(p) > 0.1:
@@ -458,6 +574,24 @@ def identify_(args) -> dict:
         identify.save(args.out, f)
         print(f"wrote {args.out}")
     return {"written": True}
+
+
+def _distinct_logs(paths) -> list[str]:
+    """``paths`` without a log given twice (the same file, or the same bytes): counted twice, it
+    would narrow the fit's uncertainty; each one dropped is said on stderr."""
+    import hashlib
+    from pathlib import Path
+
+    seen, out = {}, []
+    for path in paths:
+        p = Path(path)
+        key = hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else path  # logs.load refuses the others
+        if key in seen:
+            print(f"cfjax: {path} is the same log as {seen[key]}; it is used once", file=sys.stderr)
+            continue
+        seen[key] = path
+        out.append(path)
+    return out
 
 
 def _plot_sweep(out, path):
@@ -487,14 +621,26 @@ def _plot_sweep(out, path):
     print(f"wrote {path}")
 
 
+def _warning(message, category, filename, lineno, file=None, line=None):
+    """A warning as one line on stderr, as the CLI's errors are (no source line)."""
+    print(f"cfjax: warning: {message}", file=sys.stderr)
+
+
 def main(argv=None):
     import cfjax  # noqa: F401  (XLA CPU flags before JAX starts)
     from cfjax.checks import InvalidInput
 
+    try:
+        import mujoco  # noqa: F401  (it reads MUJOCO_GL as it loads)
+    except RuntimeError as e:
+        print(f"cfjax: error: {e}; on this system it takes egl, osmesa or glfw, or leave it unset", file=sys.stderr)
+        return 2
     args = _parser().parse_args(argv)
     try:
-        out = {"run": run, "sweep": sweep, "replay": replay, "poses": poses, "view": view,
-               "identify": identify_}[args.command](args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _warning
+            out = {"run": run, "sweep": sweep, "replay": replay, "poses": poses, "view": view,
+                   "identify": identify_}[args.command](args)
     except InvalidInput as e:
         print(f"cfjax: error: {e}", file=sys.stderr)
         return 2

@@ -36,6 +36,7 @@ What the data can tell (:attr:`Fit.identifiable` says it per parameter):
 
 import copy
 import dataclasses
+import hashlib
 import json
 import time
 from pathlib import Path
@@ -46,7 +47,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from cfjax import checks, model, robot
+from cfjax import checks, model, report, robot
 from cfjax.contacts import face_contacts
 from cfjax.logs import Log
 from cfjax.rotations import axis_angle, quat_conj, quat_mul, quat_to_mat
@@ -73,6 +74,11 @@ NEAR_TRAY = 0.02
 MIN_SEGMENTS = 5
 #: The unit of the fitted start-velocity corrections (m/s, rad/s), so that one learning rate suits them.
 VELOCITY_UNIT = 0.1
+#: The values a fit may hold (inclusive): an object a tray can carry (the FR3's payload is 3 kg),
+#: and a κ within 50 times the paper's either way.
+LIMITS = {"friction": (0.01, 3.0), "mass": (1e-3, 5.0), "inertia": (1e-9, 0.5), "com": (-0.1, 0.1), "kappa": (0.04, 100.0)}
+#: Adam iterations that fit the segments' start velocities for a prediction error, at most.
+PREDICTION_ITERATIONS = 100
 #: Residuals (whitened) beyond this count less (Cauchy's loss): impacts the CF model does not
 #: resolve should not pull the parameters.
 ROBUST = 3.0
@@ -190,10 +196,8 @@ def segments(scene, logs, horizon: int = HORIZON) -> Segments:
     if any(lg.tau_ext is not None for lg in logs) and not has_tau:
         missing = [lg.name for lg in logs if lg.tau_ext is None]
         raise checks.InvalidInput(f"some logs have tau_ext and {', '.join(missing)} do not: give all or none")
-    gaps = [np.median(np.diff(lg.pose_t)) for lg in logs if len(lg.pose_t) > 1]
-    if not gaps:
+    if all(len(lg.pose_t) < 2 for lg in logs):
         raise checks.InvalidInput(f"the logs hold {sum(len(lg.pose_t) for lg in logs)} object pose(s) in all: nothing to fit")
-    n_frames = int(np.ceil(horizon * h / min(gaps))) + 2
     out = []
     for lg in logs:
         dt = np.diff(lg.t)
@@ -217,16 +221,17 @@ def segments(scene, logs, horizon: int = HORIZON) -> Segments:
                 continue
             s = (lg.pose_t[inside] - t0) / h
             step = np.minimum(np.floor(s).astype(int), horizon - 1)
-            pad = n_frames - len(inside)
             tau = lg.tau_ext[k:k + horizon] if has_tau else np.zeros((horizon, 7))
-            out.append((start[0], start[1], lg.q[k:k + horizon + 1], lg.dq[k:k + horizon + 1], tau,
-                        np.pad(step, (0, pad)), np.pad(s - step, (0, pad)), np.pad(lg.pose[inside], ((0, pad), (0, 0))),
-                        np.arange(n_frames) < len(inside)))
+            out.append((start[0], start[1], lg.q[k:k + horizon + 1], lg.dq[k:k + horizon + 1], tau, step, s - step,
+                        lg.pose[inside]))
     if len(out) < MIN_SEGMENTS:
         total = sum(lg.duration for lg in logs)
         raise checks.InvalidInput(f"the logs ({total:.2f} s) give {len(out)} usable segments of {horizon} steps, fewer than "
                                   f"{MIN_SEGMENTS}: a segment needs the object on the tray and poses at least every "
                                   f"{2 * h:.3g} s over it (at least 4 within {WINDOW} s of its start)")
+    n_frames = max(len(o[-1]) for o in out)  # every segment's frames padded to the most any has
+    pad = lambda a: np.pad(a, [(0, n_frames - len(a))] + [(0, 0)] * (a.ndim - 1))
+    out = [(*o[:5], pad(o[5]), pad(o[6]), pad(o[7]), np.arange(n_frames) < len(o[7])) for o in out]
     cols = [np.stack(c) for c in zip(*out)]
     return Segments(*cols[:5], has_tau, *cols[5:], seconds=len(out) * horizon * h)
 
@@ -326,13 +331,15 @@ def _minimise(data, consts, th, dv, free, iterations, learning_rate, progress=No
     return z[0], z[1], float(value)
 
 
-def prediction_error(scene, segs: Segments, p: Physical, iterations: int = 100, substeps: int = SUBSTEPS) -> dict:
+def prediction_error(scene, segs: Segments, p: Physical, iterations: int = PREDICTION_ITERATIONS,
+                     substeps: int = SUBSTEPS, progress=None) -> dict:
     """Median position (mm) and orientation (deg) error of the poses the segments predict with
     ``p`` in ``substeps`` model steps per period (each segment's start velocity fitted to its
-    poses), over every pose and at the last step."""
+    poses in ``iterations`` Adam iterations; ``progress(i, loss)`` every 25), over every pose and
+    at the last step."""
     data, consts = _inputs(scene, segs, _substeps(substeps))
     th = _to_free(p)
-    _, dv, _ = _minimise(data, consts, th, jnp.zeros((len(segs), 6)), (), iterations, 0.02)
+    _, dv, _ = _minimise(data, consts, th, jnp.zeros((len(segs), 6)), (), iterations, 0.02, progress)
     r = np.asarray(_residuals(th, dv, data, consts))
     F, ok = segs.frame_ok.shape[1], segs.frame_ok
     pos = r[:, : 3 * F].reshape(len(segs), F, 3) * SIGMA["position"] * 1e3
@@ -395,7 +402,8 @@ class Fit:
       nominal, fitted: :class:`Physical`; std: the fitted values' standard deviations (same
       layout, NaN where not fitted); identifiable: per parameter, True or the reason it is not;
       error_before, error_after: :func:`prediction_error` with the nominal and fitted values;
-      segments, seconds: the data used; fit_s: wall time; loss: the final mean squared residual.
+      segments, seconds: the data used; fit_s: wall time; loss: the final mean squared residual;
+      object: what it was fitted to (:func:`object_identity`).
     """
 
     nominal: Physical
@@ -408,6 +416,7 @@ class Fit:
     seconds: float
     fit_s: float
     loss: float
+    object: dict = dataclasses.field(default_factory=dict)
 
     def relative_std(self, name) -> float:
         """The standard deviation over the value (the centre of mass: over 1 cm, the largest)."""
@@ -438,12 +447,16 @@ class Fit:
 
 
 def fit(scene, logs, horizon: int = HORIZON, iterations: int = 300, learning_rate: float = 0.02,
-        parameters=PARAMETERS, substeps: int = SUBSTEPS, progress=None) -> Fit:
+        parameters=PARAMETERS, substeps: int = SUBSTEPS, progress=None, phase=None) -> Fit:
     """Fit ``parameters`` (a subset of :data:`PARAMETERS`) of the CF model for ``scene`` to ``logs``,
     its predictions made in ``substeps`` model steps per control period (:data:`SUBSTEPS`).
 
-    ``progress(i, loss)`` is called every 25 iterations. Returns a :class:`Fit`; parameters the
-    data cannot tell are kept at their nominal values and say why in ``Fit.identifiable``.
+    Each phase runs at most ``iterations`` Adam iterations: the fit (again without what the data
+    cannot tell), then the prediction errors with the nominal and fitted values (their start
+    velocities fitted in ``min(iterations, PREDICTION_ITERATIONS)``). ``phase(text)`` is called as
+    each phase starts and ``progress(i, loss)`` every 25 iterations of it. Returns a :class:`Fit`;
+    parameters the data cannot tell are kept at their nominal values and say why in
+    ``Fit.identifiable``.
     """
     for name in parameters:
         checks.one_of("parameter", name, PARAMETERS)
@@ -456,6 +469,8 @@ def fit(scene, logs, horizon: int = HORIZON, iterations: int = 300, learning_rat
     if not logs:
         raise checks.InvalidInput("no logs given")
     t_start = time.perf_counter()
+    phase = phase or (lambda text: None)
+    phase(f"cutting the logs into segments of {horizon} steps")
     segs = segments(scene, logs, horizon)
     nominal, why = Physical.nominal(scene), {}
     if "mass" in parameters and not segs.has_tau:
@@ -465,11 +480,14 @@ def fit(scene, logs, horizon: int = HORIZON, iterations: int = 300, learning_rat
     th0, dv0 = _to_free(nominal), jnp.zeros((len(segs), 6))
     while True:
         free = tuple(p for p in parameters if p not in why)
+        phase(f"fitting {', '.join(free) or 'the start velocities only'} over {len(segs)} segments "
+              f"({iterations} iterations; the first compiles)")
         th, dv, loss = _minimise(data, consts, th0, dv0, free, iterations, learning_rate, progress)
         nan = {p: np.full(np.shape(getattr(nominal, p)), np.nan).tolist() for p in PARAMETERS}
         if not free:
             std = nan
             break
+        phase("the fit's uncertainty (the residuals' Jacobians)")
         std = _std(th, _covariance(segs, data, consts, th, dv, free))
         std = {p: std[p] if p in free else nan[p] for p in PARAMETERS}
         result = Fit(nominal, _physical(th), std, {}, {}, {}, len(segs), segs.seconds, 0.0, loss)
@@ -478,10 +496,13 @@ def fit(scene, logs, horizon: int = HORIZON, iterations: int = 300, learning_rat
             break
         # what the data does not pin down is kept nominal, and the rest fitted again without it
         why |= {p: f"its standard deviation is {v:.0%} of {'1 cm' if p == 'com' else 'its value'}" for p, v in vague.items()}
-    fitted = _physical(th)
-    return Fit(nominal, fitted, std, {p: why.get(p, True) for p in PARAMETERS},
-               prediction_error(scene, segs, nominal, substeps=substeps), prediction_error(scene, segs, fitted, substeps=substeps),
-               len(segs), segs.seconds, time.perf_counter() - t_start, loss)
+    fitted, n = _physical(th), min(int(iterations), PREDICTION_ITERATIONS)
+    errors = []
+    for name, p in (("nominal", nominal), ("fitted", fitted)):
+        phase(f"the prediction error with the {name} values ({n} iterations on the start velocities)")
+        errors.append(prediction_error(scene, segs, p, n, substeps, progress))
+    return Fit(nominal, fitted, std, {p: why.get(p, True) for p in PARAMETERS}, *errors,
+               len(segs), segs.seconds, time.perf_counter() - t_start, loss, object_identity(scene.obj))
 
 
 def model_log(scene, p: Physical, commands, noise: float = 0.0, seed: int = 0, name: str = "model",
@@ -515,38 +536,72 @@ def model_log(scene, p: Physical, commands, noise: float = 0.0, seed: int = 0, n
 # --- using it ----------------------------------------------------------------------------------------
 
 def save(path, f: Fit) -> Path:
-    """Write the fit as JSON (what :func:`load` and :func:`apply` read)."""
+    """Write the fit as JSON (what :func:`load` and :func:`apply` read); values not fitted are null."""
     path = checks.writable("fit", path, (".json",))
-    doc = {"fitted": f.fitted.as_dict(), "nominal": f.nominal.as_dict(), "std": f.std,
+    doc = {"object": f.object, "fitted": f.fitted.as_dict(), "nominal": f.nominal.as_dict(), "std": f.std,
            "identifiable": f.identifiable, "error_before": f.error_before, "error_after": f.error_after,
            "segments": f.segments, "seconds": f.seconds, "fit_s": f.fit_s, "loss": f.loss}
-    path.write_text(json.dumps(doc, indent=1, allow_nan=True))
+    report.write_json(path, doc)
     return path
 
 
-def load(path) -> Physical:
-    """The fitted parameters of a file :func:`save` wrote."""
+def load(path, scene=None) -> Physical:
+    """The fitted parameters of a file :func:`save` wrote, each value checked (:func:`check`);
+    with ``scene``, refused unless the file's object is the scene's (its name and mesh)."""
     path = Path(path)
     try:
         doc = json.loads(path.read_text())
         p = doc["fitted"]
-        out = Physical(float(p["friction"]), float(p["mass"]), tuple(map(float, p["inertia"])), tuple(map(float, p["com"])),
-                       float(p["kappa"]))
+        values = {k: p[k] for k in PARAMETERS}
     except FileNotFoundError:
         raise checks.InvalidInput(f"fitted parameters {str(path)!r}: no such file") from None
-    except (OSError, ValueError, KeyError, TypeError) as e:
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as e:
         raise checks.InvalidInput(f"{str(path)!r} is not a file of fitted parameters (cfjax identify --out): {e!r}") from None
-    checks.positive("fitted friction", out.friction), checks.positive("fitted mass", out.mass)
-    checks.positive("fitted kappa", out.kappa), checks.finite("fitted com", out.com, (3,))
-    _to_free(out)  # the inertia's triangle inequality
+    out = check(values, str(path))
+    if scene is not None:
+        held, here = doc.get("object"), object_identity(scene.obj)
+        if not isinstance(held, dict):
+            raise checks.InvalidInput(f"{str(path)!r} does not say which object it was fitted to (a file of an older cfjax): "
+                                      f"fit {here['name']} again")
+        if held != here:
+            what = "mesh" if held.get("name") == here["name"] else "object"
+            raise checks.InvalidInput(f"{str(path)!r} was fitted to {held.get('name')!r} (mesh digest {held.get('digest')}), "
+                                      f"not to this {what}, {here['name']!r} ({here['digest']})")
     return out
 
 
+def object_identity(obj) -> dict:
+    """What a fit was fitted to: the object's name and a digest of its mesh (the box's size)."""
+    data = obj.mesh.read_bytes() if obj.mesh is not None else repr(tuple(map(float, obj.half_size))).encode()
+    return {"name": obj.name, "digest": hashlib.sha256(data).hexdigest()[:16]}
+
+
+def check(values, where: str = "fitted parameters") -> Physical:
+    """``values`` (a :class:`Physical` or its fields by name) as a :class:`Physical`, each refused
+    outside :data:`LIMITS` or of the wrong shape with ``where`` and the field named."""
+    if isinstance(values, Physical):
+        values = dataclasses.asdict(values)
+    out = {}
+    for name in PARAMETERS:
+        shape = (3,) if name in ("inertia", "com") else ()
+        v = checks.finite(f"{where}: {name}", values[name], shape)
+        lo, hi = LIMITS[name]
+        if np.any(v < lo) or np.any(v > hi):
+            unit = {"friction": "", "mass": " kg", "inertia": " kg m²", "com": " m", "kappa": ""}[name]
+            raise checks.InvalidInput(f"{where}: {name} {v.tolist()} is outside [{lo:g}, {hi:g}]{unit}, what cfjax takes "
+                                      f"for an object on a tray")
+        out[name] = tuple(v.tolist()) if shape else float(v)
+    p = Physical(**out)
+    _to_free(p)  # the inertia's triangle inequality
+    return p
+
+
 def apply(scene, p: Physical):
-    """``scene`` with the parameters ``p``: the CF model's friction, mass, inertia and κ, and its
-    MuJoCo model (the controller's contact queries and predictor). The body frame moves to the
-    fitted centre of mass (``Scene.com``): the controller turns the poses it is given, of the
-    mesh's frame, into that frame's."""
+    """``scene`` with the parameters ``p`` (checked: :func:`check`): the CF model's friction,
+    mass, inertia and κ, and its MuJoCo model (the controller's contact queries and predictor).
+    The body frame moves to the fitted centre of mass (``Scene.com``): the controller turns the
+    poses it is given, of the mesh's frame, into that frame's."""
+    p = check(p)
     m = copy.deepcopy(scene.plant)
     b, g, c = scene.object_body, scene.object_geom, np.asarray(p.com, float)
     m.body_mass[b], m.body_inertia[b] = p.mass, p.inertia
@@ -561,4 +616,4 @@ def fitted_scene(scene, fitted):
     :class:`Physical`, or the path of a file :func:`save` wrote."""
     if fitted is None:
         return scene
-    return apply(scene, fitted if isinstance(fitted, Physical) else load(fitted))
+    return apply(scene, fitted if isinstance(fitted, Physical) else load(fitted, scene))

@@ -15,12 +15,18 @@ A :class:`Recorder` writes cfjax's own runs: give it each observation and comman
 """
 
 import dataclasses
+import warnings
+import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
 
 from cfjax import checks
 
+#: Poses captured closer than this (s) after the one before are the same pose logged twice: the
+#: first is kept (a camera of 1 kHz is faster than any cfjax fits to).
+MIN_POSE_GAP = 1e-3
 #: The arrays every log has, and the optional one.
 REQUIRED = ("t", "q", "dq", "u", "pose_t", "pose")
 OPTIONAL = ("tau_ext",)
@@ -59,6 +65,13 @@ class Log:
                 k = int(np.argmax(step <= 0))
                 raise checks.InvalidInput(f"{self.name}: {key} must be strictly increasing; {key}[{k + 1}] = "
                                           f"{getattr(self, key)[k + 1]!r} follows {getattr(self, key)[k]!r}")
+        keep = _spaced(self.pose_t, MIN_POSE_GAP)
+        if not keep.all():
+            warnings.warn(f"{self.name}: {int((~keep).sum())} of {len(keep)} poses follow the one before by less than "
+                          f"{MIN_POSE_GAP * 1e3:g} ms; each is taken as that pose logged twice, and the first is kept",
+                          stacklevel=3)
+            object.__setattr__(self, "pose_t", self.pose_t[keep])
+            object.__setattr__(self, "pose", self.pose[keep])
         norm = np.linalg.norm(self.pose[:, 3:], axis=1)
         off = np.abs(norm - 1) > 1e-3
         if np.any(off):
@@ -72,6 +85,15 @@ class Log:
         return float(self.t[-1] - self.t[0]) if len(self.t) else 0.0
 
 
+def _spaced(t, gap) -> np.ndarray:
+    """(len(t),) which of the increasing times ``t`` come at least ``gap`` after the last one kept."""
+    keep, last = np.ones(len(t), bool), -np.inf
+    for k, tk in enumerate(t):
+        keep[k] = tk - last >= gap
+        last = tk if keep[k] else last
+    return keep
+
+
 def save(path, log: Log) -> Path:
     """Write ``log`` to ``path`` (.npz)."""
     path = checks.writable("log", path, (".npz",))
@@ -83,13 +105,17 @@ def save(path, log: Log) -> Path:
 def load(path) -> Log:
     """Read and check a log; every problem is an :class:`cfjax.checks.InvalidInput` naming the file."""
     path = Path(path)
+    if not path.is_file():
+        raise checks.InvalidInput(f"log {str(path)!r} does not exist" if not path.exists() else f"log {str(path)!r} is not a file")
+    if not zipfile.is_zipfile(path):  # a .npz is a zip of .npy files; np.load would take other files another way
+        raise checks.InvalidInput(f"log {str(path)!r} is not a .npz file (not a zip archive of arrays: empty, truncated, "
+                                  f"or another format; np.savez writes logs)")
     try:
         with np.load(path, allow_pickle=False) as f:
             arrays = {k: f[k] for k in f.files}
-    except FileNotFoundError:
-        raise checks.InvalidInput(f"log {str(path)!r} does not exist") from None
-    except (OSError, ValueError) as e:
-        raise checks.InvalidInput(f"log {str(path)!r} is not a .npz file ({e})") from None
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as e:
+        why = "it holds Python objects, not numeric arrays" if "allow_pickle" in str(e) else f"{type(e).__name__}: {e}"
+        raise checks.InvalidInput(f"log {str(path)!r} is damaged: an array in it cannot be read ({why})") from None
     missing = [k for k in REQUIRED if k not in arrays]
     if missing:
         raise checks.InvalidInput(f"log {str(path)!r} lacks {', '.join(missing)} (it has {', '.join(sorted(arrays)) or 'nothing'}; "

@@ -23,13 +23,14 @@ import dataclasses
 import sys
 import threading
 import time
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cfjax import checks, loop, model, presets, programs, report, resting, tasks
+from cfjax import checks, identify, loop, model, presets, programs, report, resting, tasks
 from cfjax.mpc import MPC
 from cfjax.optimizers import OPTIMIZERS
 from cfjax.plant import mjx_control_step, mjx_plant
@@ -71,6 +72,7 @@ def selection(task: str, objects=None, targets=None) -> list[tuple[str, str, str
     leaves each row's move to its target (the cube's resting poses by default; see
     :func:`pick_moves`)."""
     checks.one_of("task", task, (*presets.MOVES, "all", AUTO))
+    objects, targets = (None if v is None else _distinct(what, v) for what, v in (("object", objects), ("target", targets)))
     rows = []
     for name in presets.MOVES if task == "all" else (task,):
         objs = objects if objects is not None else (list(OBJECTS) if name == "sliding" else ["cube"])
@@ -82,6 +84,16 @@ def selection(task: str, objects=None, targets=None) -> list[tuple[str, str, str
     if not rows:
         raise checks.InvalidInput("the selection is empty: give at least one object and one target")
     return rows
+
+
+def _distinct(what: str, values) -> list:
+    """``values`` each once, in order; a repeat would run its row's seeds twice, and is dropped
+    with a warning."""
+    out = list(dict.fromkeys(values))
+    if len(out) < len(values):
+        repeated = [v for v in out if list(values).count(v) > 1]
+        warnings.warn(f"{what} {', '.join(map(str, repeated))} given more than once: each row runs once", stacklevel=3)
+    return out
 
 
 def expand_resting(rows, scenes) -> list[tuple[str, str, str]]:
@@ -327,7 +339,9 @@ class Settings:
       chunk: ``mjx``: control steps per compiled call. solver_caps: ``mjx``: MJX's iteration caps
       (None for ``mujoco``). masses: ((mesh path, kg), ...). assets: the meshes' folder (None:
       ``CFJAX_ASSETS``). realtime: ``mujoco``: the plants do not wait for the plans (each trial
-      plans alone; ``cfjax.loop.run``).
+      plans alone; ``cfjax.loop.run``). fitted: the planner's model parameters
+      (``cfjax.identify.Physical``, fitted to the sweep's one object), or None; the plants keep
+      their own.
     """
 
     steps: int = 500
@@ -339,6 +353,7 @@ class Settings:
     masses: tuple = ()
     assets: str | None = None
     realtime: bool = False
+    fitted: identify.Physical | None = None
 
     def scenes(self, names) -> dict[str, Scene]:
         """The scene of each object name (or mesh path) in ``names``."""
@@ -363,20 +378,25 @@ class Sweep:
 
 def prepare(task="sliding", objects=None, targets=None, trials=20, steps=500, backend=None, optimizer="hybrid",
             chunk=25, assets=None, solver_caps=None, seed=0, preset=presets.DEFAULT_PRESET,
-            realtime=False) -> tuple[Sweep, dict]:
+            realtime=False, fitted=None) -> tuple[Sweep, dict]:
     """Check a sweep before any trial runs (see :func:`run` for the arguments): every setting,
-    object and target, and that the preset reaches every target. Returns the :class:`Sweep` (its
+    object and target, that the preset reaches every target and that ``fitted`` was fitted to
+    each object. Returns the :class:`Sweep` (its
     settings name the backend, :func:`default_backend` where none is given) and its scenes by
     object."""
     backend = default_backend() if backend is None else backend
     solver_caps = _check(backend, trials, steps, seed, solver_caps, realtime)
     checks.one_of("preset", preset, presets.PRESETS)
     checks.one_of("optimizer", optimizer, OPTIMIZERS)
-    masses = dict((o, None) if isinstance(o, str) else tuple(o) for o in objects or ())  # object -> kg or None
+    objects = None if objects is None else _distinct("object", [o if isinstance(o, str) else tuple(o) for o in objects])
+    masses = dict((o, None) if isinstance(o, str) else o for o in objects or ())  # object -> kg or None
     settings = Settings(steps, backend, optimizer, preset, chunk, solver_caps,
                         tuple((o, m) for o, m in masses.items() if m is not None), assets, realtime)
     rows = selection(task, None if objects is None else list(masses), targets)
     scenes = settings.scenes(o for _, o, _ in rows)
+    if fitted is not None:
+        loaded = [fitted if isinstance(fitted, identify.Physical) else identify.load(fitted, s) for s in scenes.values()]
+        settings = dataclasses.replace(settings, fitted=identify.check(loaded[0]))
     rows = pick_moves(expand_resting(rows, scenes), scenes)
     for _, o, t in rows:
         presets.get(preset, scenes[o]).task(scenes[o], t)  # refuses what the preset cannot reach
@@ -390,7 +410,7 @@ def execute(sweep: Sweep, batches: list[Batch], scenes=None, progress=True, conc
     st = sweep.settings
     scenes = scenes or st.scenes(b.object_name for b in batches)
     group = {o: presets.get(st.preset, s) for o, s in scenes.items()}
-    mpcs = {o: p.mpc(scenes[o], st.optimizer) for o, p in group.items()}
+    mpcs = {o: p.mpc(identify.fitted_scene(scenes[o], st.fitted), st.optimizer) for o, p in group.items()}
     runs = lambda b: len(b.jobs) if st.realtime else 1  # realtime: a batch's trials run one after another
     shown = _Progress(sum(map(runs, batches)) * st.steps,
                       f"{sum(len(b.jobs) for b in batches)} trials, {len(batches)} batches", progress)
@@ -406,7 +426,7 @@ def execute(sweep: Sweep, batches: list[Batch], scenes=None, progress=True, conc
         t0 = time.perf_counter()
         scene, mpc, task_list, seeds = inputs(b)
         compiled = compile_batch(scene, mpc, loop.stack(task_list), seeds, st.steps, st.chunk, st.solver_caps,
-                                 recipe=(group[b.object_name], st.optimizer))
+                                 recipe=(group[b.object_name], st.optimizer, st.fitted))
         return compiled, time.perf_counter() - t0
 
     def on_cpu(b):
@@ -446,12 +466,13 @@ def summary(sweep: Sweep, batches: list[Batch], outcomes, timings, compile_s, ru
             "trials_per_s": n_trials / max(run_s, 1e-9), "device": info["device"], "devices": len(jax.devices()),
             "backend": st.backend, "solver_caps": st.solver_caps, "peak_memory_bytes": stats.get("peak_bytes_in_use"),
             "steps": st.steps, "seed": sweep.seed, "optimizer": st.optimizer, "preset": st.preset, "realtime": st.realtime,
-            "masses": dict(st.masses), "machine": info, **extra}
+            "masses": dict(st.masses), "fitted": None if st.fitted is None else st.fitted.as_dict(), "machine": info,
+            **extra}
 
 
 def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backend=None, batch_size=None,
         optimizer="hybrid", chunk=25, assets=None, progress=True, solver_caps=None, concurrent=None, seed=0,
-        preset=presets.DEFAULT_PRESET, realtime=False) -> dict:
+        preset=presets.DEFAULT_PRESET, realtime=False, fitted=None) -> dict:
     """Run a sweep in this process; returns the result dict (``rows``, ``wall_s``, ``compile_s``,
     ``device``, ...).
 
@@ -465,13 +486,15 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     backend only; default :data:`MJX_SOLVER_CAPS`; (100, 50) gives the model's own).
     ``concurrent`` (``mjx`` backend, default True): step the compiled batches at once (see the
     module docstring). ``realtime`` (``mujoco`` backend): the plants do not wait for the plans
-    (``cfjax.loop.run``); each trial plans alone, one after another. ``compile_s`` and ``run_s`` are the two phases' wall times (one at a time:
+    (``cfjax.loop.run``); each trial plans alone, one after another. ``fitted``: the planner's
+    model parameters (a ``cfjax.identify.Physical`` or the file ``cfjax identify --out`` wrote,
+    fitted to the sweep's object; the plants keep their own). ``compile_s`` and ``run_s`` are the two phases' wall times (one at a time:
     the sum of the batches' own); ``wall_s`` is the whole call; ``batches`` has each batch's
     object, trials, ``compile_s``, ``run_s`` and ``steps`` run.
     """
     check_batch_size("batch size", batch_size)
     sw, scenes = prepare(task, objects, targets, trials, steps, backend, optimizer, chunk, assets, solver_caps, seed,
-                         preset, realtime)
+                         preset, realtime, fitted)
     backend = sw.settings.backend
     if concurrent and backend != "mjx":
         raise checks.InvalidInput(f"concurrent batches need the mjx backend, not {backend!r}")

@@ -181,13 +181,14 @@ def _object_geom(m) -> int:
 
 
 def view(scene: Scene, targets=None, preset: str = presets.DEFAULT_PRESET, steps: int | None = None,
-         screenshot: str | None = None, keys=None, seed: int = 0, controller: Controller | None = None) -> Stats:
+         screenshot: str | None = None, keys=None, seed: int = 0, controller: Controller | None = None,
+         fitted=None) -> Stats:
     """Open MuJoCo's viewer on ``scene`` and run the controller in it until the window closes (or
     after ``steps`` control steps). ``targets``: the targets the N key cycles through (default: every
     resting pose of the object at yaw 0, then z+90); ``keys``: {control step: key code} pressed
     by the program (as if typed); ``screenshot``: a PNG of the window saved at the end;
-    ``controller``: one built already for ``scene`` (default: one of ``preset``). Returns the
-    run's :class:`Stats` (printed too)."""
+    ``controller``: one built already for ``scene`` (default: one of ``preset``, its model
+    ``fitted`` as the Controller's). Returns the run's :class:`Stats` (printed too)."""
     problem = display_problem()
     if problem:
         raise checks.InvalidInput(f"cfjax view: {problem}")
@@ -198,7 +199,7 @@ def view(scene: Scene, targets=None, preset: str = presets.DEFAULT_PRESET, steps
     if targets is None:
         poses = resting.resting_poses(scene.vertices)
         targets = ["z+90"] + resting.targets(poses, scene.q_up, yaws_deg=(0.0,))[1:]
-    controller = controller or Controller(scene, targets[0], preset=preset, seed=seed)
+    controller = controller or Controller(scene, targets[0], preset=preset, seed=seed, fitted=fitted)
     for t in targets:  # each one the controller's preset can reach, before the window opens
         controller.preset.task(scene, t)
     return _show(Live(scene, controller, targets, seed), steps, screenshot, dict(keys or {}))

@@ -2,6 +2,10 @@
 that names it (exit 2), never a traceback; a failed plot or video never loses the results."""
 
 import json
+import os
+import re
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -157,11 +161,55 @@ def test_a_failed_sweep_trial_is_replayed_by_one_command(tmp_path, capsys):
     recorded = json.loads(sweep_json.read_text())["rows"][0]["outcomes"][0]
     assert not recorded["success"]
     assert cli.main(["replay", str(sweep_json), "--json", str(replay_json)]) == 0
-    assert "replaying sliding/cube/z180, seed 0" in capsys.readouterr().out
-    trial, = json.loads(replay_json.read_text())["trials"]
+    out = capsys.readouterr().out
+    assert "replaying sliding/cube/z180, seed 0" in out and "the same trial" in out
+    replayed = json.loads(replay_json.read_text())
+    trial, = replayed["trials"]
     assert (trial["seed"], trial["success"], trial["reason"]) == (0, False, recorded["reason"])
+    assert replayed["replay"]["exact"] is True and replayed["replay"]["recorded"] == recorded
     assert cli.main(["replay", str(sweep_json), "--row", "sliding/cube/z+90"]) == 2
     assert "accepted: sliding/cube/z180" in capsys.readouterr().err
+
+    batched = json.loads(sweep_json.read_text())
+    batched["batches"][0]["trials"] = 2  # as if planned beside another trial
+    (tmp_path / "batched.json").write_text(json.dumps(batched))
+    assert cli.main(["replay", str(tmp_path / "batched.json"), "--json", str(replay_json)]) == 0
+    out = capsys.readouterr().out
+    assert "planned it in a batch of 2 trials" in out and "not exact" in out and "final errors: recorded" in out
+    assert json.loads(replay_json.read_text())["replay"]["exact"] is False
+
+
+def _edited(path, edit):
+    doc = json.loads(path.read_text())
+    edit(doc)
+    return doc
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda d: d["rows"][0]["outcomes"][0].pop("seed"), "rows\\[0\\].outcomes\\[0\\].seed must be a whole number, not None"),
+    (lambda d: d["rows"][0].pop("outcomes"), "rows\\[0\\].outcomes is missing"),
+    (lambda d: d.update(steps="40"), "'steps' must be a whole number > 0, not '40'"),
+    (lambda d: d["rows"][0]["outcomes"][0].update(seed=0.5), "seed must be a whole number, not 0.5"),
+    (lambda d: d.update(rows={}), "'rows' is missing or empty"),
+    (lambda d: d.clear() or d.update(x=[]), "'rows' is missing or empty"),
+])
+def test_replay_of_an_edited_sweep_json_names_the_field(tmp_path, capsys, edit, message):
+    base = {"rows": [{"task": "sliding", "object": "cube", "target": "z+90",
+                      "outcomes": [{"seed": 0, "success": False, "reason": "timeout"}]}], "steps": 3, "backend": "mujoco"}
+    path = tmp_path / "sweep.json"
+    path.write_text(json.dumps(base))
+    path.write_text(json.dumps(_edited(path, edit)))
+    assert cli.main(["replay", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert re.search(message, err) and "Traceback" not in err, err
+
+
+def test_replay_takes_an_outcome_without_a_reason(tmp_path, capsys):
+    path = tmp_path / "sweep.json"
+    path.write_text(json.dumps({"rows": [{"task": "sliding", "object": "cube", "target": "z+90",
+                                          "outcomes": [{"seed": 0, "success": False}]}], "steps": 2, "backend": "mujoco"}))
+    assert cli.main(["replay", str(path)]) == 0
+    assert "recorded 'no reason'" in capsys.readouterr().out
 
 
 def test_an_osmesa_backend_that_cannot_start_is_refused_with_the_fix(monkeypatch, capsys):
@@ -210,3 +258,84 @@ def test_one_preset_runs_any_target_and_the_json_names_its_move(tmp_path, target
     assert cli.main(["run", "--target", target, "--json", str(out)] + QUICK) == 0
     r = json.loads(out.read_text())
     assert (r["task"], r["preset"]) == (move, "reorient")
+
+
+def test_json_holds_null_not_nan_respects_the_umask_and_an_overwrite_is_said(tmp_path, capsys):
+    out = tmp_path / "run.json"
+    out.write_text("{}")
+    old = os.umask(0o022)
+    try:
+        assert cli.main(["run", "--steps", "1", *QUICK[2:], "--json", str(out)]) == 0
+    finally:
+        os.umask(old)
+    assert f"--json {out} exists; it will be overwritten" in capsys.readouterr().err
+    doc = json.loads(out.read_text(), parse_constant=lambda c: pytest.fail(f"{c} is not standard JSON"))
+    assert doc["mpc_ms"]["median"] is None  # one step: no plan after the compiling one
+    assert out.stat().st_mode & 0o777 == 0o644
+
+
+@pytest.mark.parametrize("targets, rows", [
+    ("0.7071068,0,0,0.7071068", ["0.7071068,0,0,0.7071068"]),
+    ("z+90,0.7071068,0,0,0.7071068", ["z+90", "0.7071068,0,0,0.7071068"]),
+    ("z+90,z+90", ["z+90"]),
+])
+def test_sweep_targets_take_one_quaternion_and_a_repeat_runs_once(tmp_path, capsys, targets, rows):
+    out = tmp_path / "sweep.json"
+    argv = ["sweep", "--objects", "cube", "--targets", targets, "--trials", "1", "--steps", "1", "--backend", "mujoco",
+            "--preset", "sliding", "--json", str(out)]
+    assert cli.main(argv) == 0
+    doc = json.loads(out.read_text())
+    assert [r["target"] for r in doc["rows"]] == rows and all(r["trials"] == 1 for r in doc["rows"])
+    assert ("given more than once" in capsys.readouterr().err) == (targets == "z+90,z+90")
+
+
+def test_three_numbers_are_not_a_quaternion(capsys):
+    assert cli.main(["sweep", "--objects", "cube", "--targets", "z+90,0.7,0.7,0"]) == 2
+    assert "3 numbers in a row (0.7,0.7,0) are not quaternions" in capsys.readouterr().err
+
+
+def test_help_says_each_default_once(capsys):
+    with pytest.raises(SystemExit):
+        cli.main(["sweep", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default: mjx with an accelerator" in text and not re.search(r"\(default[^)]*\) \(default", text)
+
+
+def test_a_bad_mujoco_gl_is_refused_naming_the_values_that_work():
+    env = os.environ | {"MUJOCO_GL": "bogus"}
+    res = subprocess.run([sys.executable, "-m", "cfjax.cli", "run"], env=env, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert "MUJOCO_GL: bogus" in res.stderr and "egl, osmesa or glfw" in res.stderr
+
+
+def test_sweep_tables_name_resting_targets_without_float_noise(capsys):
+    assert cli.main(["sweep", "--task", "auto", "--objects", "cube", "--trials", "1", "--steps", "1", "--backend",
+                     "mujoco"]) == 0
+    out = capsys.readouterr().out
+    assert "z+90" in out and "x180" in out and "e-0" not in out and "-0," not in out
+
+
+def test_run_sweep_and_view_take_a_fitted_file_for_their_object(tmp_path, capsys, cube, box_stl, monkeypatch):
+    from cfjax import identify
+
+    values = identify.Physical.nominal(cube).as_dict() | {"friction": 0.5}
+    fitted = tmp_path / "fitted.json"
+    fitted.write_text(json.dumps({"object": identify.object_identity(cube.obj), "fitted": values}))
+    out = tmp_path / "run.json"
+    assert cli.main(["run", "--steps", "2", *QUICK[2:], "--fitted", str(fitted), "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["fitted"]["friction"] == 0.5
+    assert cli.main(["sweep", "--objects", "cube", "--targets", "z+90", "--trials", "1", "--steps", "2", "--backend",
+                     "mujoco", "--preset", "sliding", "--fitted", str(fitted), "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["fitted"]["friction"] == 0.5
+    capsys.readouterr()
+    brick = box_stl(tmp_path / "brick.stl", (0.06, 0.05, 0.04))
+    assert cli.main(["sweep", "--objects", f"cube,{brick}:0.1", "--targets", "z+90", "--fitted", str(fitted)]) == 2
+    assert "was fitted to 'cube'" in capsys.readouterr().err
+
+    from cfjax import view
+
+    shown = {}
+    monkeypatch.setattr(view, "display_problem", lambda: None)
+    monkeypatch.setattr(view, "_show", lambda live, *a: shown.update(scene=live.controller.scene) or {})
+    assert cli.main(["view", "--preset", "sliding", "--target", "z+90", "--fitted", str(fitted)]) == 0
+    assert shown["scene"].friction == 0.5

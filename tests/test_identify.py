@@ -99,7 +99,7 @@ def test_saved_fit_drives_the_controller(cube, fit, tmp_path):
 @pytest.mark.parametrize("text, message", [
     ("{}", "not a file of fitted parameters"),
     (json.dumps({"fitted": {"friction": -1, "mass": 1, "inertia": [1, 1, 1], "com": [0, 0, 0], "kappa": 2}}), "friction"),
-    (json.dumps({"fitted": {"friction": 1, "mass": 1, "inertia": [1, 1, 3], "com": [0, 0, 0], "kappa": 2}}), "triangle"),
+    (json.dumps({"fitted": {"friction": 1, "mass": 1, "inertia": [1e-4, 1e-4, 3e-4], "com": [0, 0, 0], "kappa": 2}}), "triangle"),
 ])
 def test_bad_fit_files_are_refused(tmp_path, text, message):
     path = tmp_path / "bad.json"
@@ -178,3 +178,88 @@ def test_cli_identify(log, tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
     assert cli.main(["identify", str(path), "--parameters", "friction,colour"]) == 2
     assert "colour" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("damage", [
+    lambda b: b[: len(b) // 2],  # truncated
+    lambda b: b[:200] + bytes(x ^ 0xFF for x in b[200:260]) + b[260:],  # bytes flipped
+    lambda b: b"",  # empty
+    lambda b: b"t,q,dq\n0.0,1,2\n",  # a text file
+    "npy",  # a .npy renamed .npz
+])
+def test_a_corrupt_log_exits_2_naming_the_file(log, tmp_path, capsys, damage):
+    good = logs.save(tmp_path / "good.npz", log)
+    bad = tmp_path / "bad.npz"
+    if damage == "npy":
+        np.save(tmp_path / "array.npy", log.q)
+        (tmp_path / "array.npy").rename(bad)
+    else:
+        bad.write_bytes(damage(good.read_bytes()))
+    assert cli.main(["identify", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert str(bad) in err and "allow_pickle" not in err and "Traceback" not in err
+
+
+def test_poses_logged_twice_a_microsecond_apart_are_merged_and_the_padding_bounded(cube, log):
+    twice = np.sort(np.r_[log.pose_t, log.pose_t + 1e-6])
+    with pytest.warns(UserWarning, match=f"{len(log.pose_t)} of {2 * len(log.pose_t)} poses follow the one before"):
+        doubled = logs.Log(log.t, log.q, log.dq, log.u, twice, np.repeat(log.pose, 2, axis=0), log.tau_ext)
+    np.testing.assert_array_equal(doubled.pose_t, log.pose_t)
+    a, b = identify.segments(cube, [log], 5), identify.segments(cube, [doubled], 5)
+    assert a.frame_ok.shape == b.frame_ok.shape
+    assert a.frame_ok.shape[1] == a.frame_ok.sum(1).max()  # padded to the most poses a segment has, no more
+
+
+def test_iterations_bound_every_phase_and_each_phase_is_announced(cube, log):
+    phases, calls = [], []
+    identify.fit(cube, [log], horizon=5, iterations=3, parameters=("friction",), phase=phases.append,
+                 progress=lambda i, loss: calls.append(i))
+    assert any("prediction error with the nominal values (3 iterations" in p for p in phases)
+    assert any("prediction error with the fitted values (3 iterations" in p for p in phases)
+    assert max(calls) == 2 and len(calls) >= 6  # the fit and both prediction errors: iterations 0 and 2 of 3
+
+
+def test_a_saved_fit_is_standard_json_and_names_its_object(cube, fit, tmp_path, box_stl):
+    path = identify.save(tmp_path / "fitted.json", fit)
+    doc = json.loads(path.read_text(), parse_constant=lambda c: pytest.fail(f"{c} is not standard JSON"))
+    assert doc["std"]["com"] == [None, None, None]  # not fitted
+    assert doc["object"]["name"] == "cube"
+    assert identify.load(path, cube).mass == pytest.approx(fit.fitted.mass)
+    from cfjax.scene import build_scene
+
+    brick = build_scene(str(box_stl(tmp_path / "cube.stl", (0.077, 0.077, 0.077))), mass=0.1)  # another cube
+    with pytest.raises(InvalidInput, match="was fitted to 'cube' .*not to this object, 'cube.stl'"):
+        Controller(brick, "z+90", preset="sliding", fitted=path)
+    doc.pop("object")
+    (tmp_path / "old.json").write_text(json.dumps(doc))
+    with pytest.raises(InvalidInput, match="does not say which object"):
+        identify.load(tmp_path / "old.json", cube)
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("inertia", [float("nan"), 1e-4, 1e-4], "inertia contains non-finite"),
+    ("inertia", [float("inf"), 1e-4, 1e-4], "inertia contains non-finite"),
+    ("kappa", 1e30, "kappa 1e\\+30 is outside"),
+    ("inertia", [1e-4, 1e-4, 1e-4, 1e-4], "inertia must have shape \\(3,\\)"),
+    ("mass", 1000.0, "mass 1000.0 is outside"),
+    ("mass", 1e-9, "mass 1e-09 is outside"),
+    ("friction", 1e6, "friction 1000000.0 is outside"),
+])
+def test_implausible_fitted_values_are_refused_naming_the_file_and_field(cube, tmp_path, field, value, message):
+    values = identify.Physical.nominal(cube).as_dict() | {field: value}
+    path = tmp_path / "fitted.json"
+    path.write_text(json.dumps({"object": identify.object_identity(cube.obj), "fitted": values}))
+    with pytest.raises(InvalidInput, match=f"{path}: {message}"):
+        identify.load(path, cube)
+    with pytest.raises(InvalidInput, match=message):
+        identify.apply(cube, identify.Physical(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}))
+
+
+def test_the_same_log_given_twice_is_used_once(log, tmp_path, capsys):
+    path = logs.save(tmp_path / "run.npz", log)
+    copy = tmp_path / "copy.npz"
+    copy.write_bytes(path.read_bytes())
+    args = ["--parameters", "friction", "--iterations", "3", "--horizon", "5"]
+    assert cli.main(["identify", str(path), str(path), str(copy), *args]) == 0
+    out = capsys.readouterr()
+    assert out.err.count("is the same log as") == 2 and "1 log(s)" in out.out
