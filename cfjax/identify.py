@@ -34,7 +34,6 @@ What the data can tell (:attr:`Fit.identifiable` says it per parameter):
   fitted mass); :meth:`Fit.seconds_for` says how many seconds of such motion would pin it.
 """
 
-import copy
 import dataclasses
 import hashlib
 import json
@@ -597,18 +596,12 @@ def check(values, where: str = "fitted parameters") -> Physical:
 
 
 def apply(scene, p: Physical):
-    """``scene`` with the parameters ``p`` (checked: :func:`check`): the CF model's friction,
-    mass, inertia and κ, and its MuJoCo model (the controller's contact queries and predictor).
+    """``scene`` with the parameters ``p`` (checked: :func:`check`) in the CF model and its MuJoCo
+    model alike (the controller's contact queries and predictor; ``Scene.with_physics``).
     The body frame moves to the fitted centre of mass (``Scene.com``): the controller turns the
     poses it is given, of the mesh's frame, into that frame's."""
     p = check(p)
-    m = copy.deepcopy(scene.plant)
-    b, g, c = scene.object_body, scene.object_geom, np.asarray(p.com, float)
-    m.body_mass[b], m.body_inertia[b] = p.mass, p.inertia
-    m.geom_pos[g] -= c
-    m.geom_friction[[g, m.geom("tray").id], 0] = p.friction
-    return dataclasses.replace(scene, plant=m, mass=p.mass, inertia=np.asarray(p.inertia), friction=p.friction,
-                               kappa=p.kappa, vertices=scene.vertices - c, com=c)
+    return scene.with_physics(friction=p.friction, mass=p.mass, inertia=p.inertia, com=p.com, kappa=p.kappa)
 
 
 def fitted_scene(scene, fitted):

@@ -5,7 +5,6 @@ The plant is MuJoCo; the controller (:class:`cfjax.controller.Controller`) sees 
 would give it: joint readings every period and the camera's poses.
 """
 
-import copy
 import dataclasses
 
 import numpy as np
@@ -64,17 +63,11 @@ class Camera:
 
 
 def mismatched(scene: Scene, friction=1.0, mass=1.0, inertia=1.0, com=(0.0, 0.0, 0.0)) -> Scene:
-    """A copy of ``scene`` whose plant has the object–tray friction, the object's mass and its
-    inertia scaled, and its centre of mass moved by ``com`` (3,) (m, in the body frame, which stays
-    the mesh's); the controller keeps the nominal model. MuJoCo takes the larger of two geoms'
-    friction for their contact, so both the object's and the tray's are scaled."""
-    m = copy.deepcopy(scene.plant)
-    g, b = scene.object_geom, scene.object_body
-    m.geom_friction[[g, m.geom("tray").id], 0] *= friction
-    m.body_mass[b] *= mass
-    m.body_inertia[b] *= inertia
-    m.body_ipos[b] += np.asarray(com, float)
-    return dataclasses.replace(scene, plant=m)
+    """``scene`` with its friction, the object's mass and its inertia scaled by these factors and
+    its centre of mass moved by ``com`` (3,) (m, in the mesh's frame): a plant for the controller
+    that keeps the nominal model (``Scene.with_physics``)."""
+    return scene.with_physics(friction=friction * scene.friction, mass=mass * scene.mass,
+                        inertia=inertia * np.asarray(scene.inertia), com=np.asarray(com, float) + scene.com)
 
 
 class BehindCamera:

@@ -20,13 +20,16 @@ import numpy as np
 
 from cfjax import robot
 from cfjax.model import KAPPA
-from cfjax.checks import InvalidInput, positive
+from cfjax.checks import InvalidInput, finite, positive
 from cfjax.rotations import axis_angle, quat_mul
 
 #: The paper's reference object position (m): the cube's centre when resting at the tray's centre.
 P_REF = np.array([0.1, 0.55, 0.623])
 #: Side (m) of the cube: 0.1 kg with inertia m s²/6 = 2e-4 kg m² (Table II).
 CUBE_SIDE = float(np.sqrt(6 * 2e-4 / 0.1))
+#: Height of the tray's surface at the arm's start (m): where the paper's cube rests with its
+#: centre at ``P_REF``. Every object is put on this tray.
+TRAY_TOP = 0.5682277442494834
 #: Tray side lengths (m) by default, and its thickness (m).
 TRAY_SIZE = (0.3, 0.3)
 TRAY_THICKNESS = 0.01
@@ -157,7 +160,11 @@ class Scene:
       friction: μ of every surface. kv: (7,) the arm's velocity gains (N m s/rad).
       period: the control period (s). kappa: the CF model's contact stiffness κ.
       com: (3,) where the body frame (the centre of mass the model uses) is in the mesh's frame,
-        the frame poses are given in (m); nonzero after ``cfjax.identify.apply``.
+        the frame poses are given in (m); nonzero after :meth:`with_physics` moves it.
+      geom_pose: (pos, quat) strings placing the object's geom in its nominal body frame.
+
+    Physics (friction, mass, inertia, κ, centre of mass) changes through :meth:`with_physics`,
+    which rebuilds the plant from the same values the CF model reads.
     """
 
     obj: ObjectSpec
@@ -176,6 +183,43 @@ class Scene:
     period: float = PERIOD
     kappa: float = KAPPA
     com: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    geom_pose: tuple = ("0 0 0", "1 0 0 0")
+
+    def __post_init__(self):
+        """One source of truth: the plant's friction, mass and inertia must be the model's (a
+        ``dataclasses.replace`` of one alone is refused; :meth:`with_physics` changes both)."""
+        m, g, b = self.plant, self.plant.geom("object").id, self.plant.body("object").id
+        plant = {"friction": m.geom_friction[g, 0], "mass": m.body_mass[b], "inertia": np.sort(m.body_inertia[b])}
+        model = {"friction": self.friction, "mass": self.mass, "inertia": np.sort(np.asarray(self.inertia, float))}
+        for k in plant:
+            if not np.allclose(plant[k], model[k], rtol=1e-6, atol=0.0):
+                raise InvalidInput(f"the scene's {k} {np.round(model[k], 9).tolist()} is not its plant's "
+                                   f"{np.round(plant[k], 9).tolist()}: change the physics with Scene.with_physics")
+
+    def with_physics(self, *, friction=None, mass=None, inertia=None, com=None, kappa=None) -> "Scene":
+        """This scene with the object's physics changed in the CF model and in the MuJoCo plant alike
+        (one MJCF from these values); what is not given stays. ``friction``: μ of every surface;
+        ``mass`` (kg); ``inertia`` (3,) principal moments (kg m²); ``com`` (3,): the centre of mass in
+        the mesh's frame, from the nominal one (m): the body frame moves there (``Scene.com``), so
+        poses of the mesh's frame are turned into it; ``kappa``: the CF model's κ. Calibration
+        (``cfjax.identify.apply``) and the mismatch study (``cfjax.robustness.mismatched``) both
+        come through here."""
+        friction = self.friction if friction is None else positive("friction", friction)
+        mass = self.mass if mass is None else positive("mass", mass)
+        inertia = np.asarray(self.inertia if inertia is None else finite("inertia", inertia, (3,)), float)
+        com = np.asarray(self.com if com is None else finite("com", com, (3,)), float)
+        kappa = self.kappa if kappa is None else positive("kappa", kappa)
+        if np.any(inertia <= 0):
+            raise InvalidInput(f"inertia must be three moments > 0 (kg m²), got {inertia.tolist()}")
+        moved = com - self.com  # the body frame's move, in the body frame
+        geom_pos = np.array(self.geom_pose[0].split(), float) - com
+        xml = _xml(self.obj, (robot._fmt(geom_pos), self.geom_pose[1]), self.tray_top, tuple(2 * self.tray_half[:2]),
+                   friction, (mass, inertia))
+        R_up = np.zeros(9)
+        mujoco.mju_quat2Mat(R_up, self.q_up)
+        return dataclasses.replace(self, plant=_compile(xml, self.obj), mass=float(mass), inertia=inertia,
+                                   friction=float(friction), kappa=float(kappa), vertices=self.vertices - moved, com=com,
+                                   p_ref=self.p_ref + R_up.reshape(3, 3) @ moved)
 
     @property
     def object_body(self) -> int:
@@ -217,14 +261,21 @@ def _tray_mount(tray_top: float) -> tuple[np.ndarray, np.ndarray]:
     return M[:3, 3], quat
 
 
-def _xml(obj: ObjectSpec, geom_pose=("0 0 0", "1 0 0 0"), tray_top: float = 0.5, tray_size=TRAY_SIZE) -> str:
+def _xml(obj: ObjectSpec, geom_pose=("0 0 0", "1 0 0 0"), tray_top: float = 0.5, tray_size=TRAY_SIZE,
+         friction: float = FRICTION, inertial=None) -> str:
+    """The scene's MJCF: ``obj`` placed in its body by ``geom_pose`` (pos, quat strings), the tray's
+    top at ``tray_top``, ``friction`` on every surface; ``inertial`` = (mass, (3,) principal
+    inertia) written as the body's, at its origin (None: MuJoCo's from the geom and ``obj.mass``)."""
     pos, quat = _tray_mount(tray_top)
     half = (tray_size[0] / 2, tray_size[1] / 2, TRAY_THICKNESS / 2)
     tray = (
         f'<body name="tray" pos="{robot._fmt(pos)}" quat="{robot._fmt(quat)}" gravcomp="1">'
         f'<geom name="tray" type="box" size="{robot._fmt(half)}" mass="0.3" rgba="0.75 0.75 0.8 1" '
-        f'contype="1" conaffinity="0" friction="{FRICTION} 0.005 0.0001"/></body>'
+        f'contype="1" conaffinity="0" friction="{friction} 0.005 0.0001"/></body>'
     )
+    exact = lambda v: " ".join(repr(float(x)) for x in np.ravel(v))
+    body_inertial = "" if inertial is None else \
+        f'<inertial pos="0 0 0" mass="{exact(inertial[0])}" diaginertia="{exact(inertial[1])}"/>'
     world, act = robot.mjcf_chain(tray, robot.KV)
     return f"""
 <mujoco model="cfjax_on_palm">
@@ -237,12 +288,12 @@ def _xml(obj: ObjectSpec, geom_pose=("0 0 0", "1 0 0 0"), tray_top: float = 0.5,
   <visual><global offwidth="640" offheight="480"/></visual>
   <worldbody>
     <light pos="0.5 0.5 2" dir="0 0 -1"/>
-    <geom name="floor" type="plane" size="2 2 0.1" rgba="0.3 0.35 0.4 1" contype="1" conaffinity="0" friction="{FRICTION} 0.005 0.0001"/>
+    <geom name="floor" type="plane" size="2 2 0.1" rgba="0.3 0.35 0.4 1" contype="1" conaffinity="0" friction="{friction} 0.005 0.0001"/>
     {world}
     <body name="object" pos="0.1 0.55 1.0">
-      <freejoint name="object"/>
+      <freejoint name="object"/>{body_inertial}
       <geom name="object" {obj.geom_xml()} pos="{geom_pose[0]}" quat="{geom_pose[1]}" mass="{obj.mass}"
-            contype="0" conaffinity="1" friction="{FRICTION} 0.005 0.0001" rgba="0.9 0.5 0.1 1"/>
+            contype="0" conaffinity="1" friction="{friction} 0.005 0.0001" rgba="0.9 0.5 0.1 1"/>
     </body>
   </worldbody>
   <actuator>{act}</actuator>
@@ -265,10 +316,13 @@ def _compile(xml: str, obj: ObjectSpec) -> mujoco.MjModel:
         raise InvalidInput(f"MuJoCo could not build the scene for {what}: {e}") from e
 
 
-def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, assets=None, tray_size=TRAY_SIZE) -> Scene:
+def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, assets=None, tray_size=TRAY_SIZE,
+                tray_top: float = TRAY_TOP) -> Scene:
     """Build the scene for ``obj`` (an :class:`ObjectSpec` or a name/path for :func:`get_object`)
-    on a tray of ``tray_size`` (x, y side lengths, m)."""
+    on a tray of ``tray_size`` (x, y side lengths, m) whose surface is at ``tray_top`` (m) at the
+    arm's start. Its physics changes through :meth:`Scene.with_physics`."""
     tray_size = tuple(positive("tray side", v) for v in tray_size)
+    tray_top = positive("tray_top", tray_top)
     if not isinstance(obj, ObjectSpec):
         obj = get_object(obj, mass=mass, assets=assets)
     # Pass 1: where MuJoCo puts the object's inertial frame in its body; pass 2 moves the
@@ -306,13 +360,13 @@ def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, as
         unit = " A mesh in millimetres would be 1000 times too big: scale it by 0.001." if extent > min(tray_size) else ""
         raise InvalidInput(f"object {obj.name!r} is {extent:.3g} m across, where the tray is {min(tray_size):g} m and cfjax "
                            f"takes {MIN_OBJECT_SIZE:g}–{min(tray_size):g} m (mesh files are read in metres).{unit}")
-    tray_top = P_REF[2] - CUBE_SIDE / 2
     p_ref = np.array([P_REF[0], P_REF[1], tray_top + rest])
 
     plant = _compile(_xml(obj, geom_pose, tray_top, tray_size), obj)
     tray_half = plant.geom_size[plant.geom("tray").id].copy()
     return Scene(obj, plant, mass, inertia, q_up, p_ref, robot.Q_REF.copy(), float(tray_top),
-                 _object_vertices(plant), tray_half, _mount(plant, np.concatenate([robot.Q_REF, p_ref, q_up])))
+                 _object_vertices(plant), tray_half, _mount(plant, np.concatenate([robot.Q_REF, p_ref, q_up])),
+                 geom_pose=geom_pose)
 
 
 def _open_edges(model: mujoco.MjModel, mesh: int = 0) -> int:

@@ -1,3 +1,4 @@
+import jax
 import mujoco
 import numpy as np
 import pytest
@@ -136,3 +137,42 @@ def test_a_user_mesh_named_like_a_built_in_object_is_not_taken_for_it(tmp_path, 
     scene = build_scene(str(box_stl(tmp_path / "duck.stl", (0.077, 0.077, 0.077))), mass=0.1)
     assert scene.obj.name == "duck.stl"
     assert presets.get("sliding", scene) is presets.FALLBACK["sliding"]
+
+
+def test_changing_friction_changes_the_model_and_the_plant_alike(cube):
+    import dataclasses
+
+    from cfjax.queries import MujocoContacts
+
+    slick = cube.with_physics(friction=0.3)
+    g, tray = slick.object_geom, slick.plant.geom("tray").id
+    assert slick.friction == 0.3 and slick.plant.geom_friction[[g, tray], 0].tolist() == [0.3, 0.3]
+    qpos = cube.initial_qpos()
+    a, b = (jax.tree.leaves(MujocoContacts(s)(qpos)) for s in (cube, slick))  # the model's friction cone rows
+    assert any(not np.allclose(x, y) for x, y in zip(a, b))
+    with pytest.raises(InvalidInput, match="friction 0.3 is not its plant's 0.6: change the physics with Scene.with_physics"):
+        dataclasses.replace(cube, friction=0.3)
+
+
+def test_physics_changed_once_serves_the_mismatch_study_and_calibration_alike(cube):
+    from cfjax import identify
+    from cfjax.robustness import mismatched
+
+    plant = mismatched(cube, friction=1.5, mass=1.3, inertia=0.8, com=(0.003, 0.0, 0.0))
+    fitted = identify.apply(cube, identify.Physical(0.9, 1.3 * cube.mass, tuple(0.8 * cube.inertia), (0.003, 0.0, 0.0),
+                                                    cube.kappa))
+    for s in (plant, fitted):
+        b = s.object_body
+        assert s.plant.geom_friction[s.object_geom, 0] == pytest.approx(0.9) and s.friction == pytest.approx(0.9)
+        assert s.plant.body_mass[b] == pytest.approx(0.13) and s.mass == pytest.approx(0.13)
+        np.testing.assert_allclose(s.plant.body_inertia[b], 0.8 * cube.inertia, rtol=1e-9)
+        np.testing.assert_allclose(s.vertices, cube.vertices - [0.003, 0, 0])  # the body frame at the new centre
+        np.testing.assert_allclose(s.p_ref, cube.p_ref + [0.003, 0, 0])  # the mesh rests where it did
+
+
+def test_every_object_rests_on_the_same_tray(cube, box_stl, tmp_path):
+    from cfjax.scene import TRAY_TOP
+
+    brick = build_scene(str(box_stl(tmp_path / "brick.stl", (0.08, 0.05, 0.03))), mass=0.1)
+    assert cube.tray_top == brick.tray_top == TRAY_TOP
+    assert build_scene("cube", tray_top=0.4).tray_top == 0.4
