@@ -17,41 +17,45 @@ w1..w6 of eq. 11; default: the preset's). Tune on seeds 0–19; report on 100 an
 """
 
 import argparse
+import dataclasses
 
 import common
 import numpy as np
 
-from cfjax import checks, loop, presets, report
+from cfjax import checks, loop, optimizers, presets, report
 from cfjax.scene import build_scene
 from cfjax.success import TABLE_HEADERS, summarize, table_row
 
 
 #: A refiner's step count ends in one of these for Newton's steps (``cfjax.optimizers``).
-NEWTON_SUFFIXES = {"n": "newton", "g": "gauss_newton"}
+NEWTON_SUFFIXES = {"n": optimizers.NewtonConfig, "g": optimizers.GaussNewtonConfig}
 
 
-def parse_budget(budget: str) -> dict:
-    """``"SxI[~T][+N[@R]|+Nn|+Ng][*M][/F]"`` as planner settings (``cfjax.presets.PlannerPreset``)."""
+def parse_budget(budget: str, planner) -> dict:
+    """``"SxI[~T][+N[@R]|+Nn|+Ng][*M][/F]"`` as overrides of ``planner``'s fields (a
+    ``cfjax.presets.PlannerPreset`` whose optimizer is a hybrid): S samples in I iterations at
+    temperature T, then N Adam steps at rate R (+0: none), Newton's (n) or Gauss-Newton's (g),
+    from M starts; F the speed fraction. What a budget leaves out stays the planner's."""
     budget, _, fraction = budget.partition("/")
     budget, _, starts = budget.partition("*")
     sampling, _, refining = budget.partition("+")
     sampling, _, temperature = sampling.partition("~")
     samples, iters = (int(v) for v in sampling.split("x"))
-    settings = {"n_samples": samples, "n_iters": iters}
-    if temperature:
-        settings["temperature"] = float(temperature)
+    hybrid = planner.optimizer
+    sampler = dataclasses.replace(hybrid.sampler, n_samples=samples, n_iters=iters,
+                                  **({"temperature": float(temperature)} if temperature else {}))
+    refiner = hybrid.refiner
     if refining:
         steps, _, rate = refining.partition("@")
         if steps[-1:] in NEWTON_SUFFIXES:  # Newton or Gauss-Newton steps
-            steps, settings["refiner"] = steps[:-1], NEWTON_SUFFIXES[steps[-1]]
-        settings["refiner_steps"] = int(steps)
-        if rate:
-            settings["refiner_rate"] = float(rate)
-    if starts:
-        settings["n_starts"] = int(starts)
-    if fraction:
-        settings["speed_fraction"] = float(fraction)
-    return settings
+            refiner = NEWTON_SUFFIXES[steps[-1]](int(steps[:-1]))
+        elif int(steps) == 0:
+            refiner = None
+        else:
+            own = refiner.learning_rate if isinstance(refiner, optimizers.GradientConfig) else optimizers.REFINER_RATE
+            refiner = optimizers.GradientConfig(int(steps), float(rate) if rate else own)
+    hybrid = dataclasses.replace(hybrid, sampler=sampler, refiner=refiner, **({"n_starts": int(starts)} if starts else {}))
+    return {"optimizer": hybrid} | ({"speed_fraction": float(fraction)} if fraction else {})
 
 
 def parse_weights(text: str) -> tuple:
@@ -86,7 +90,7 @@ def main():
             task_list = [preset.task(scene, t, w) for t in targets for _ in range(args.trials)]
             label = ",".join(f"{v:g}" for v in (preset.weights.as_tuple() if w is None else w))
             for budget in args.budgets.split(","):
-                r = loop.run_trials(scene, preset.mpc(scene, **parse_budget(budget)), task_list, seeds, args.steps,
+                r = loop.run_trials(scene, preset.mpc(scene, **parse_budget(budget, preset.planner)), task_list, seeds, args.steps,
                                    realtime=args.realtime)
                 for k, t in enumerate(targets):
                     outcomes = r.outcomes[k * args.trials:(k + 1) * args.trials]

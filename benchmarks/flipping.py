@@ -23,6 +23,7 @@ Writes a table, a JSON and, per planner, a figure of up to 4 failed trials.
 
 import argparse
 import collections
+import dataclasses
 import time
 from pathlib import Path
 
@@ -39,27 +40,34 @@ PAPER_WEIGHTS = (6.0, 4.0, 0.8, 0.0, 1e-4, 5e-3)
 MODES = ("success", "tilted off", "thrown off", "slid off", "never flipped", "off target")
 
 
-#: Planners, each one change away from cfjax's reorienting planner (the ablation), and the paper's.
+#: Planners, each one change away from cfjax's reorienting planner (the ablation), and the paper's:
+#: overrides of its ``cfjax.presets.PlannerPreset`` fields, and under "sampler" of its sampler's.
 VARIANTS = {
     "default": {},
     "frozen": {"horizon_contacts": "first_order"},  # J̃ frozen along the horizon, φ̃ to first order
     "h6": {"horizon": 6},
-    "white": {"knots": None},  # independent noise at every step
-    "joint": {"sampling": "joint", "noise": (0.1, 0.1, 0.1, 0.1, 0.6, 0.6, 0.6)},  # per-joint noise
+    "white": {"sampler": {"knots": None}},  # independent noise at every step
+    "joint": {"sampling": "joint", "sampler": {"noise": (0.1, 0.1, 0.1, 0.1, 0.6, 0.6, 0.6)}},  # per-joint noise
     "w3=0.8": {},  # the paper's joint weight
 }
+PAPER = {"horizon": 6, "horizon_contacts": "frozen", "sampling": "joint",
+         "sampler": {"noise": (0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.6), "knots": None}}
+
+
+def _variant(planner, changes):
+    """``planner`` with ``changes`` (a value of :data:`VARIANTS`)."""
+    fields = {k: v for k, v in changes.items() if k != "sampler"}
+    return dataclasses.replace(planner.with_sampler(**changes.get("sampler", {})), **fields)
 
 
 def planner(scene, name):
     """(MPC, make_task) of planner ``name`` (``paper`` or a key of :data:`VARIANTS`)."""
     flipping = presets.get("reorient", scene)
     if name == "paper":
-        mpc = flipping.mpc(scene, horizon=6, horizon_contacts="frozen", sampling="joint",
-                           noise=(0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.6), knots=None)
-        return mpc, lambda target: tasks.make_task(scene, target, PAPER_WEIGHTS)
+        return _variant(flipping.planner, PAPER).make(scene), lambda target: tasks.make_task(scene, target, PAPER_WEIGHTS)
     w = flipping.weights.as_tuple()
     weights = (*w[:2], 0.8, *w[3:]) if name == "w3=0.8" else None
-    return flipping.mpc(scene, **VARIANTS[name]), lambda target: flipping.task(scene, target, weights)
+    return _variant(flipping.planner, VARIANTS[name]).make(scene), lambda target: flipping.task(scene, target, weights)
 
 
 class Logged:

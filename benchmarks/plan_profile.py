@@ -18,6 +18,7 @@ time is bound by launching them. Each budget's kinds of kernel that run longest 
 """
 
 import argparse
+import dataclasses
 
 import common
 import jax
@@ -39,19 +40,18 @@ def stages(mpc, planner, task, x, contacts, calls) -> dict:
     common.device_profile's}``."""
     ps = mpc.init(jax.random.PRNGKey(0))  # the hybrid's: the sampler's state and the refiner's
     problem = lambda: mpc.problem(x, contacts, task)
-    pl = planner
-    sampler = optimizers.mppi(pl.n_samples, pl.n_iters, pl.noise, pl.temperature, pl.knots)
-    refiner = optimizers.refiner_by_name(pl.refiner, pl.refiner_steps, pl.refiner_rate)
-    if pl.n_starts > 1:  # as the hybrid makes it
-        refiner = optimizers.multistart(refiner, pl.n_starts)
-    plans = jnp.zeros((pl.n_samples, mpc.horizon, 7))
+    hybrid = planner.optimizer
+    n_samples, sampler, refiner = hybrid.sampler.n_samples, hybrid.sampler.make(), hybrid.refiner.make()
+    if hybrid.n_starts > 1:  # as the hybrid makes it
+        refiner = optimizers.multistart(refiner, hybrid.n_starts, hybrid.spread)
+    plans = jnp.zeros((n_samples, mpc.horizon, 7))
     fns = {
         "face contacts of one state": lambda: mpc.requery(x.qpos())(x.qpos()),
     } if mpc.requery is not None else {}
     fns |= {
         "one rollout's cost": lambda: problem().cost(ps.plan),
         "one gradient of the smooth cost": lambda: jax.grad(problem().smooth_cost)(ps.plan),
-        f"{pl.n_samples} rollouts' costs (one sampling iteration)": lambda: jax.vmap(problem().cost)(plans),
+        f"{n_samples} rollouts' costs (one sampling iteration)": lambda: jax.vmap(problem().cost)(plans),
         "the sampler (MPPI) alone": lambda: sampler.update(ps.sampler, problem()),
         "the refiner alone": lambda: refiner.update(ps.refiner, problem()),
         "the whole plan": lambda: mpc.plan_fn(ps, x, contacts, task),
@@ -79,13 +79,13 @@ def main():
     parts = stages(mpc, preset.planner, task, x, contacts, args.calls)
     # the call alone: the plan's arguments in and outputs of its shapes out, no work between
     calls = {CALL_ALONE: (jax.jit(lambda ps, x, c, t: (ps.plan[0], ps, {"cost": x.q_o[0], "ok": True})), mpc)}
-    calls |= {b: (m.plan, m) for b in args.budgets.split(",") for m in [preset.mpc(scene, **parse_budget(b))]}
+    calls |= {b: (m.plan, m) for b in args.budgets.split(",") for m in [preset.mpc(scene, **parse_budget(b, preset.planner))]}
     budgets = {}
     for b, (plan, m) in calls.items():
         ps = m.init(jax.random.PRNGKey(0))
         budgets[b] = {"ms": common.timed(plan, ps, x, contacts, task, repeat=args.calls)[1],
                       "gpu": common.device_profile(plan, ps, x, contacts, task, calls=args.calls)}
-    out = {"machine": info, "preset": args.preset, "target": target, "planner": vars(preset.planner), "stages": parts, "budgets": budgets}
+    out = {"machine": info, "preset": args.preset, "target": target, "planner": dataclasses.asdict(preset.planner), "stages": parts, "budgets": budgets}
     if args.json:
         report.write_json(args.json, out)
 

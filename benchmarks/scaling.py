@@ -49,7 +49,7 @@ def main():
         seeds = [args.seed + i for t in targets for i in range(args.trials)]
         task_list = [preset.task(scene, t) for t in targets for _ in range(args.trials)]
         for label, planner in planners.items():
-            mpc = preset.mpc(scene, horizon=planner.horizon, noise=planner.noise)
+            mpc = planner.make(scene)
             r = loop.run_trials(scene, mpc, task_list, seeds, args.steps)
             for k, t in enumerate(targets):
                 outcomes = r.outcomes[k * args.trials:(k + 1) * args.trials]

@@ -55,7 +55,7 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescrip
 def _parser():
     import cfjax
     from cfjax import identify, presets, ray_sweep
-    from cfjax.optimizers import OPTIMIZERS
+    from cfjax.optimizers import DEFAULT as DEFAULT_OPTIMIZER, OPTIMIZERS
 
     ap = argparse.ArgumentParser(prog="cfjax", description="Contact-implicit MPC with the dynamic CF model.")
     ap.add_argument("--version", action="version", version=f"cfjax {cfjax.__version__}")
@@ -71,7 +71,7 @@ def _parser():
     run.add_argument("--trials", type=int, default=1)
     run.add_argument("--seed", type=int, default=0, help="seed of the first trial (trial i uses seed + i)")
     run.add_argument("--steps", type=int, default=500, help="control steps per trial")
-    run.add_argument("--optimizer", default="hybrid", help=" | ".join(OPTIMIZERS))
+    run.add_argument("--optimizer", default=DEFAULT_OPTIMIZER, help=" | ".join(OPTIMIZERS))
     run.add_argument("--json", default=None, help="write the results here")
     run.add_argument("--plot", default=None, help="save the to-goal cost over time (.png, .pdf, .svg, .jpg)")
     run.add_argument("--video", default=None, help="render the first trial offscreen (.gif)")
@@ -94,7 +94,7 @@ def _parser():
     sw.add_argument("--steps", type=int, default=500)
     sw.add_argument("--backend", default=None, help="mjx | mujoco (default: mjx with an accelerator, mujoco on a CPU)")
     sw.add_argument("--batch-size", type=int, default=None, help="most trials advanced at once (default: a whole row group)")
-    sw.add_argument("--optimizer", default="hybrid", help=" | ".join(OPTIMIZERS))
+    sw.add_argument("--optimizer", default=DEFAULT_OPTIMIZER, help=" | ".join(OPTIMIZERS))
     sw.add_argument("--preset", default=presets.DEFAULT_PRESET, help=" | ".join(presets.PRESETS) + " (the planner of every row)")
     sw.add_argument("--mjx-solver", default=None, metavar="ITER:LS",
                     help="caps on the MJX plant's Newton and line-search iterations (default: 10:10; the model's own: 100:50)")
@@ -388,7 +388,7 @@ def poses(args) -> dict:
 def replay(args) -> dict:
     """One trial of a sweep's JSON again, through :func:`run` (``cfjax run``'s outputs), alone on
     the CPU loop: exact only where the sweep ran it so (see :func:`_replay_note`)."""
-    from cfjax import checks, presets
+    from cfjax import checks, optimizers, presets
 
     sw = _sweep_record(args.sweep_json)
     rows = sw["rows"]
@@ -408,7 +408,7 @@ def replay(args) -> dict:
           f"{recorded.get('reason', 'no reason')!r}. {note}")
     preset = sw.get("preset", "sliding" if all(r["task"] == "sliding" for r in rows) else presets.DEFAULT_PRESET)
     ns = argparse.Namespace(preset=preset, object=obj, mass=sw.get("masses", {}).get(obj), target=target, trials=1,
-                            seed=recorded["seed"], steps=sw["steps"], optimizer=sw.get("optimizer", "hybrid"), json=args.json,
+                            seed=recorded["seed"], steps=sw["steps"], optimizer=sw.get("optimizer", optimizers.DEFAULT), json=args.json,
                             plot=args.plot, video=args.video, realtime=sw.get("realtime", False), fitted=sw.get("fitted"))
     errors = lambda o: f"{o.get('final_pos_err', float('nan')):.4f} m / {o.get('final_quat_err', float('nan')):.4f}"
     out = run(ns, extra={"replay": {"sweep": args.sweep_json, "row": name, "exact": exact, "recorded": recorded}},

@@ -37,7 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cfjax import checks, identify, model, presets, robot
+from cfjax import checks, identify, model, optimizers, presets, robot
 from cfjax.observer import Observer
 from cfjax.queries import MujocoContacts
 from cfjax.rotations import quat_to_mat
@@ -90,7 +90,7 @@ class Controller:
         ``cfjax.tasks.TARGETS`` or a quaternion; default z+90).
       preset: the planner's (``cfjax.presets.PRESETS``): ``"reorient"`` reaches any target;
         ``"sliding"``, faster, only turns about the vertical.
-      optimizer: ``"hybrid"``, ``"mppi"`` or ``"gradient"``. seed: the sampler's PRNG seed.
+      optimizer: one of ``cfjax.optimizers.OPTIMIZERS`` (``"mppi"``: the preset's sampler alone). seed: the sampler's PRNG seed.
       predictor, gain, velocity_gain, jump: the observer's (:class:`cfjax.observer.Observer`).
       pose_timeout: stop when the pose is older than this (s, > 0). quat_tol: the largest
         |‖q‖ − 1| renormalised rather than refused (in (0, 0.5)).
@@ -99,7 +99,7 @@ class Controller:
       planner: overrides of the preset's planner (``cfjax.presets.PlannerPreset`` fields).
     """
 
-    def __init__(self, scene: Scene, target=None, preset: str = presets.DEFAULT_PRESET, optimizer: str = "hybrid", seed: int = 0,
+    def __init__(self, scene: Scene, target=None, preset: str = presets.DEFAULT_PRESET, optimizer: str = optimizers.DEFAULT, seed: int = 0,
                  predictor: str = "mujoco", pose_timeout: float = 0.25, gain: float = 1.0, velocity_gain: float = 0.5,
                  jump=(0.03, 0.5), quat_tol: float = 0.05, fitted=None, **planner):
         scene = identify.fitted_scene(scene, fitted)

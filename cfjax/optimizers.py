@@ -13,7 +13,16 @@ between calls, so a plan is a pure function of its inputs and jit-compiles once.
 * :func:`multistart`: any of them from several starts at once, the best kept;
 * :func:`hybrid`: sampling, then a refiner (gradient, Newton or Gauss–Newton) from starts around
   the sampled plan.
+
+Each has a frozen config type whose fields are its factory's arguments (:class:`MPPIConfig`,
+:class:`GradientConfig`, ...; a config tree for the hybrid and multistart), picked by name from
+:data:`CONFIGS`; ``config.make()`` builds the optimizer::
+
+    opt = optimizers.config("newton", n_steps=2).make()
+    opt = optimizers.HybridConfig(sampler=MPPIConfig(n_samples=64), refiner=GaussNewtonConfig()).make()
 """
+
+import dataclasses
 
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -27,9 +36,6 @@ from jax.flatten_util import ravel_pytree
 from cfjax import checks
 from cfjax._pytree import pytree_dataclass
 
-OPTIMIZERS = ("mppi", "gradient", "hybrid")
-#: The hybrid's refiners: Adam steps on the smooth cost, damped Newton or Gauss–Newton steps.
-REFINERS = ("adam", "newton", "gauss_newton")
 #: The hybrid by default: one iteration of 16 samples, then 30 Adam steps at rate 0.1 from 4
 #: starts (the sampled plan and 3 copies perturbed by 0.6 rad/s), the best kept. One descent stops
 #: in the basin it starts in, and the warm start's basin is often not the best: from 4 starts the
@@ -322,7 +328,7 @@ def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None, n
     :data:`HYBRID_SAMPLES` samples, then :data:`REFINER_STEPS` Adam steps from
     :data:`HYBRID_STARTS` starts."""
     sampler = sampler or mppi(HYBRID_SAMPLES, n_iters=1)
-    refiner = refiner or refiner_by_name()
+    refiner = refiner or gradient(REFINER_STEPS, optax.adam(REFINER_RATE))
     if n_starts > 1:
         refiner = multistart(refiner, n_starts, spread)
 
@@ -341,26 +347,122 @@ def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None, n
     return Optimizer(init, update)
 
 
-def refiner_by_name(kind: str = "adam", steps: int = REFINER_STEPS, rate: float = REFINER_RATE) -> Optimizer:
-    """The hybrid's refiner ``kind`` (one of :data:`REFINERS`): ``steps`` Adam steps at ``rate``, or
-    ``steps`` damped :func:`newton` or :func:`gauss_newton` steps (``rate`` unused)."""
-    checks.one_of("refiner", kind, REFINERS)
-    if kind == "adam":
-        return gradient(steps, optax.adam(rate))
-    return newton(steps) if kind == "newton" else gauss_newton(steps)
+# --- configuration: a frozen dataclass per optimizer, its fields the factory's arguments ----------
+
+def _count(name: str, value, least: int = 1) -> int:
+    if not (isinstance(value, int) and not isinstance(value, bool) and value >= least):
+        raise checks.InvalidInput(f"{name} must be an integer >= {least}, got {value!r}")
+    return value
 
 
-def by_name(name: str, refiner_steps: int = REFINER_STEPS, refiner_rate: float = REFINER_RATE,
-            n_starts: int = HYBRID_STARTS, refiner: str = "adam", **sampling) -> Optimizer:
-    """The optimizer ``name`` (one of :data:`OPTIMIZERS`): ``gradient`` with its defaults, ``mppi``
-    with ``sampling`` (e.g. ``noise``, ``knots``, ``n_samples``), ``hybrid`` with that sampler and
-    ``refiner_steps`` steps of the ``refiner`` (:func:`refiner_by_name`, Adam's at ``refiner_rate``) from
-    ``n_starts`` starts (none: the sampler alone)."""
-    checks.one_of("optimizer", name, OPTIMIZERS)
-    if not (isinstance(refiner_steps, int) and refiner_steps >= 0):
-        raise checks.InvalidInput(f"refiner_steps must be a non-negative integer, got {refiner_steps!r}")
-    if name == "gradient":
-        return gradient()
-    if name == "mppi" or refiner_steps == 0:
-        return mppi(**sampling)
-    return hybrid(mppi(**sampling), refiner_by_name(refiner, refiner_steps, refiner_rate), n_starts)
+@dataclasses.dataclass(frozen=True)
+class MPPIConfig:
+    """:func:`mppi`'s settings."""
+
+    n_samples: int = 256
+    n_iters: int = 2
+    noise: tuple = NOISE
+    temperature: float = 0.3
+    knots: int | None = None
+
+    def __post_init__(self):
+        _count("n_samples", self.n_samples), _count("n_iters", self.n_iters)
+        checks.positive("temperature", self.temperature)
+        if self.knots is not None:
+            _count("knots", self.knots, 2)
+
+    def make(self) -> Optimizer:
+        return mppi(self.n_samples, self.n_iters, self.noise, self.temperature, self.knots)
+
+
+@dataclasses.dataclass(frozen=True)
+class GradientConfig:
+    """:func:`gradient`'s settings: ``n_steps`` Adam steps at ``learning_rate``."""
+
+    n_steps: int = 10
+    learning_rate: float = 0.05
+    keep_moments: bool = False
+
+    def __post_init__(self):
+        _count("n_steps", self.n_steps), checks.positive("learning_rate", self.learning_rate)
+
+    def make(self) -> Optimizer:
+        return gradient(self.n_steps, optax.adam(self.learning_rate), self.keep_moments)
+
+
+@dataclasses.dataclass(frozen=True)
+class NewtonConfig:
+    """:func:`newton`'s settings."""
+
+    n_steps: int = 1
+    dampings: tuple = DAMPINGS
+
+    def __post_init__(self):
+        _checked_steps(self.n_steps)
+
+    def make(self) -> Optimizer:
+        return newton(self.n_steps, self.dampings)
+
+
+@dataclasses.dataclass(frozen=True)
+class GaussNewtonConfig(NewtonConfig):
+    """:func:`gauss_newton`'s settings."""
+
+    def make(self) -> Optimizer:
+        return gauss_newton(self.n_steps, self.dampings)
+
+
+#: What refines a sampled plan: a config of these.
+Refiner = GradientConfig | NewtonConfig | GaussNewtonConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class MultistartConfig:
+    """:func:`multistart`'s settings: ``inner`` (a config) from ``n_starts`` starts."""
+
+    inner: Refiner = GradientConfig()
+    n_starts: int = 8
+    spread: float = START_SPREAD
+
+    def __post_init__(self):
+        _count("n_starts", self.n_starts)
+
+    def make(self) -> Optimizer:
+        return multistart(self.inner.make(), self.n_starts, self.spread)
+
+
+@dataclasses.dataclass(frozen=True)
+class HybridConfig:
+    """:func:`hybrid`'s settings: ``sampler``, then ``refiner`` (None: the sampler alone) from
+    ``n_starts`` starts. The defaults: see :data:`HYBRID_SAMPLES`."""
+
+    sampler: MPPIConfig = MPPIConfig(HYBRID_SAMPLES, n_iters=1)
+    refiner: Refiner | None = GradientConfig(REFINER_STEPS, REFINER_RATE)
+    n_starts: int = HYBRID_STARTS
+    spread: float = START_SPREAD
+
+    def __post_init__(self):
+        _count("n_starts", self.n_starts)
+
+    def make(self) -> Optimizer:
+        if self.refiner is None:
+            return self.sampler.make()
+        return hybrid(self.sampler.make(), self.refiner.make(), self.n_starts, self.spread)
+
+
+#: Every optimizer's config type, by name.
+CONFIGS = {"mppi": MPPIConfig, "gradient": GradientConfig, "newton": NewtonConfig, "gauss_newton": GaussNewtonConfig,
+           "multistart": MultistartConfig, "hybrid": HybridConfig}
+OPTIMIZERS = tuple(CONFIGS)
+#: The optimizer a planner runs unless told: its preset's hybrid.
+DEFAULT = "hybrid"
+
+
+def config(name: str, **fields):
+    """The config of optimizer ``name`` (one of :data:`OPTIMIZERS`) with ``fields`` set."""
+    kind = CONFIGS[checks.one_of("optimizer", name, OPTIMIZERS)]
+    known = {f.name for f in dataclasses.fields(kind)}
+    unknown = sorted(set(fields) - known)
+    if unknown:
+        raise checks.InvalidInput(f"unknown {name} setting {unknown[0]!r}; accepted: {', '.join(sorted(known))}")
+    return kind(**fields)

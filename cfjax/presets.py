@@ -54,7 +54,7 @@ class Weights:
 
 @dataclasses.dataclass(frozen=True)
 class PlannerPreset:
-    """How the planner solves it.
+    """How the planner solves it: the planning model's options and an optimizer's config.
 
     Attributes:
       horizon: H steps of the control period.
@@ -62,47 +62,47 @@ class PlannerPreset:
         (the paper's) or ``"face"`` (the tray's face contacts re-queried at every predicted state,
         ``cfjax.contacts.face_contacts``).
       sampling: ``"joint"`` (noise per joint) or ``"tray"`` (in the tray's task space,
-        ``cfjax.mpc.tray_space_basis``, then per joint).
-      noise: the sampler's std along its basis (rad/s, or m/s and rad/s for the tray's twist).
-      knots: sampled perturbations interpolated between this many knots (None: white).
-      n_samples, n_iters, temperature: the sampler's (``cfjax.optimizers.mppi``).
-      refiner, refiner_steps, refiner_rate, n_starts: the hybrid's refiner after sampling (one of
-        ``cfjax.optimizers.REFINERS``: Adam, damped Newton or Gauss–Newton steps), its steps,
-        Adam's rate and how many starts they descend from (``cfjax.optimizers.hybrid``).
+        ``cfjax.mpc.tray_space_basis``, then per joint); the sampler's ``noise`` is along it.
       speed_fraction: the plan's command bound, this fraction of the FR3's joint-velocity limits.
+      optimizer: the optimizer's config (``cfjax.optimizers.CONFIGS``), a hybrid by default.
     """
 
     horizon: int = 6
     horizon_contacts: str = "first_order"
     sampling: str = "joint"
-    noise: tuple = optimizers.NOISE
-    knots: int | None = None
-    n_samples: int = optimizers.HYBRID_SAMPLES
-    n_iters: int = 1
-    temperature: float = 0.3
-    refiner: str = "adam"
-    refiner_steps: int = optimizers.REFINER_STEPS
-    refiner_rate: float = optimizers.REFINER_RATE
-    n_starts: int = optimizers.HYBRID_STARTS
     speed_fraction: float = SPEED_FRACTION
+    optimizer: object = optimizers.HybridConfig()
 
     def __post_init__(self):
         checks.one_of("horizon_contacts", self.horizon_contacts, HORIZON_CONTACTS)
         checks.one_of("sampling", self.sampling, SAMPLING)
-        checks.one_of("refiner", self.refiner, optimizers.REFINERS)
         if not 0.0 < self.speed_fraction <= 1.0:
             raise checks.InvalidInput(f"speed_fraction must be in (0, 1], got {self.speed_fraction!r}")
-        if not (isinstance(self.n_starts, int) and self.n_starts >= 1):
-            raise checks.InvalidInput(f"n_starts must be a positive integer, got {self.n_starts!r}")
+        if not isinstance(self.optimizer, tuple(optimizers.CONFIGS.values())):
+            raise checks.InvalidInput(f"optimizer must be a config of cfjax.optimizers ({', '.join(optimizers.OPTIMIZERS)}), "
+                                      f"got {self.optimizer!r}")
 
-    def make(self, scene, optimizer: str = "hybrid") -> MPC:
-        """The MPC for ``scene`` with ``optimizer`` (one of ``cfjax.optimizers.OPTIMIZERS``)."""
-        settings = ("noise", "knots", "n_samples", "n_iters", "temperature", "refiner", "refiner_steps", "refiner_rate",
-                    "n_starts")
-        chosen = {k: getattr(self, k) for k in settings}
+    def optimizer_config(self, optimizer=None):
+        """The config a plan runs: this preset's (None, or ``"hybrid"`` where it is a hybrid), its
+        sampler alone (``"mppi"``), another by name with its defaults
+        (``cfjax.optimizers.OPTIMIZERS``), or a config as given."""
+        own = self.optimizer
+        if optimizer is None or (optimizer == "hybrid" and isinstance(own, optimizers.HybridConfig)):
+            return own
+        if optimizer == "mppi" and isinstance(own, optimizers.HybridConfig):
+            return own.sampler
+        return optimizers.config(optimizer) if isinstance(optimizer, str) else optimizer
+
+    def with_sampler(self, **fields) -> "PlannerPreset":
+        """This planner with its hybrid's sampler's ``fields`` (``cfjax.optimizers.MPPIConfig``) set."""
+        sampler = dataclasses.replace(self.optimizer.sampler, **fields)
+        return dataclasses.replace(self, optimizer=dataclasses.replace(self.optimizer, sampler=sampler))
+
+    def make(self, scene, optimizer=None) -> MPC:
+        """The MPC for ``scene``, its optimizer :meth:`optimizer_config` of ``optimizer``."""
         kin = robot.tray_kinematics(*scene.mount)
         face = self.horizon_contacts == "face"
-        return MPC(model.Params.of(scene), model.Body.of(scene), optimizer=optimizers.by_name(optimizer, **chosen),
+        return MPC(model.Params.of(scene), model.Body.of(scene), optimizer=self.optimizer_config(optimizer).make(),
                    horizon=self.horizon, limit=tuple(self.speed_fraction * np.asarray(robot.DQ_MAX)),
                    update_phi=self.horizon_contacts == "first_order",
                    requery=face_contacts(scene.vertices, scene.tray_half, kin, scene.friction, face_slots(scene.vertices))
@@ -136,8 +136,9 @@ class Preset:
         route = resting.route(poses, scene.q_up, _resting_target(scene, target, poses))
         return tasks.make_task(scene, target, self.weights.as_tuple() if weights is None else weights, route)
 
-    def mpc(self, scene, optimizer: str = "hybrid", **planner) -> MPC:
-        """The planner; ``planner`` overrides fields of :class:`PlannerPreset`."""
+    def mpc(self, scene, optimizer=None, **planner) -> MPC:
+        """The planner with ``optimizer`` (see :meth:`PlannerPreset.optimizer_config`);
+        ``planner`` overrides fields of :class:`PlannerPreset`."""
         fields = {f.name for f in dataclasses.fields(PlannerPreset)}
         unknown = sorted(set(planner) - fields)
         if unknown:
@@ -164,9 +165,10 @@ REORIENT_NOISE = (0.2, 0.2, 0.2, 2.0, 2.0, 0.6) + (0.05,) * 7
 #: CPU). The refiner lands the flips: against 96 samples and 3 steps, at the same speed and success,
 #: every flip lands nearer its reference (x+90 0.049 -> 0.036 m, x180 0.062 -> 0.046 m; tuning seeds
 #: 0–19, ``benchmarks/budget.py``). Its launches need the arm's full speed.
-REORIENT_PLANNER = PlannerPreset(horizon=20, horizon_contacts="face", sampling="tray", noise=REORIENT_NOISE, knots=5,
-                                 n_samples=64, n_iters=1, refiner_steps=6, refiner_rate=0.05, n_starts=1,
-                                 speed_fraction=1.0)
+REORIENT_PLANNER = PlannerPreset(horizon=20, horizon_contacts="face", sampling="tray", speed_fraction=1.0,
+                                 optimizer=optimizers.HybridConfig(
+                                     optimizers.MPPIConfig(64, n_iters=1, noise=REORIENT_NOISE, knots=5),
+                                     optimizers.GradientConfig(6, 0.05), n_starts=1))
 
 #: The length (m) the reorienting planner was tuned at: the cube's pendulum length, from the edge
 #: it tips over to its centre of mass (its side over √2).
@@ -187,9 +189,9 @@ def scaled(planner: PlannerPreset, scene) -> PlannerPreset:
     HORIZON_RANGE), the tray point's sampled speed by s and its sampled rates (tilt, yaw, joints)
     by 1/s, with s to three digits: the cube gets ``planner`` as it is."""
     s = round(float(np.sqrt(pendulum_length(scene) / TUNED_LENGTH)), 3)
-    noise = tuple(v * (s if i < 3 else 1 / s) for i, v in enumerate(planner.noise))
+    noise = tuple(v * (s if i < 3 else 1 / s) for i, v in enumerate(planner.optimizer.sampler.noise))
     horizon = int(np.clip(round(planner.horizon * s), *HORIZON_RANGE))
-    return dataclasses.replace(planner, horizon=horizon, noise=noise)
+    return dataclasses.replace(planner.with_sampler(noise=noise), horizon=horizon)
 
 
 #: Sliding plans over 6 steps, the contacts' distances followed to first order: one iteration of
@@ -198,7 +200,8 @@ def scaled(planner: PlannerPreset, scene) -> PlannerPreset:
 #: the plant waiting, in realtime and on objects nobody tuned for, in a third of the sequential
 #: steps, which a GPU runs one after another; with 3 steps it lost the thin irregular hull
 #: (``benchmarks/budget.py``, ``benchmarks/untuned.py``; benchmarks/RESULTS.md, Section 14).
-SLIDING_PLANNER = PlannerPreset(n_samples=256, temperature=0.05, refiner_steps=10, refiner_rate=0.2, n_starts=1)
+SLIDING_PLANNER = PlannerPreset(optimizer=optimizers.HybridConfig(optimizers.MPPIConfig(256, n_iters=1, temperature=0.05),
+                                                                  optimizers.GradientConfig(10, 0.2), n_starts=1))
 
 #: Per preset, for objects nobody tuned.
 FALLBACK = {
@@ -240,7 +243,7 @@ def get(name: str, scene) -> Preset:
     return dataclasses.replace(p, planner=scaled(p.planner, scene)) if p is FALLBACK["reorient"] else p
 
 
-def build(scene, target=None, preset: str = DEFAULT_PRESET, optimizer: str = "hybrid", weights=None, fitted=None,
+def build(scene, target=None, preset: str = DEFAULT_PRESET, optimizer: str = optimizers.DEFAULT, weights=None, fitted=None,
           **planner):
     """``(task, mpc)`` for ``scene`` and ``target`` from one preset (:func:`get`); see :meth:`Preset.mpc`.
     ``fitted``: parameters from ``cfjax.identify`` (a :class:`cfjax.identify.Physical` or the file

@@ -30,9 +30,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cfjax import checks, identify, loop, model, presets, programs, report, resting, tasks
+from cfjax import checks, identify, loop, model, optimizers, presets, programs, report, resting, tasks
 from cfjax.mpc import MPC
-from cfjax.optimizers import OPTIMIZERS
 from cfjax.plant import mjx_control_step, mjx_plant
 from cfjax.queries import mjx_contacts
 from cfjax.scene import OBJECTS, Scene, build_scene
@@ -346,7 +345,7 @@ class Settings:
 
     steps: int = 500
     backend: str = "mjx"
-    optimizer: str = "hybrid"
+    optimizer: str = optimizers.DEFAULT
     preset: str = presets.DEFAULT_PRESET
     chunk: int = 25
     solver_caps: tuple | None = None
@@ -376,7 +375,7 @@ class Sweep:
         return make_batches(self.rows, self.trials, batch_size, self.seed)
 
 
-def prepare(task="sliding", objects=None, targets=None, trials=20, steps=500, backend=None, optimizer="hybrid",
+def prepare(task="sliding", objects=None, targets=None, trials=20, steps=500, backend=None, optimizer=optimizers.DEFAULT,
             chunk=25, assets=None, solver_caps=None, seed=0, preset=presets.DEFAULT_PRESET,
             realtime=False, fitted=None) -> tuple[Sweep, dict]:
     """Check a sweep before any trial runs (see :func:`run` for the arguments): every setting,
@@ -387,7 +386,7 @@ def prepare(task="sliding", objects=None, targets=None, trials=20, steps=500, ba
     backend = default_backend() if backend is None else backend
     solver_caps = _check(backend, trials, steps, seed, solver_caps, realtime)
     checks.one_of("preset", preset, presets.PRESETS)
-    checks.one_of("optimizer", optimizer, OPTIMIZERS)
+    checks.one_of("optimizer", optimizer, optimizers.OPTIMIZERS)
     objects = None if objects is None else _distinct("object", [o if isinstance(o, str) else tuple(o) for o in objects])
     masses = dict((o, None) if isinstance(o, str) else o for o in objects or ())  # object -> kg or None
     settings = Settings(steps, backend, optimizer, preset, chunk, solver_caps,
@@ -471,7 +470,7 @@ def summary(sweep: Sweep, batches: list[Batch], outcomes, timings, compile_s, ru
 
 
 def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backend=None, batch_size=None,
-        optimizer="hybrid", chunk=25, assets=None, progress=True, solver_caps=None, concurrent=None, seed=0,
+        optimizer=optimizers.DEFAULT, chunk=25, assets=None, progress=True, solver_caps=None, concurrent=None, seed=0,
         preset=presets.DEFAULT_PRESET, realtime=False, fitted=None) -> dict:
     """Run a sweep in this process; returns the result dict (``rows``, ``wall_s``, ``compile_s``,
     ``device``, ...).

@@ -22,7 +22,7 @@ def setup(cube):
 @pytest.mark.parametrize("name", optimizers.OPTIMIZERS)
 def test_each_optimizer_lowers_the_horizon_cost(setup, name):
     scene, task, x, contacts = setup
-    mpc = MPC(model.Params.of(scene), model.Body.of(scene), optimizer=optimizers.by_name(name))
+    mpc = MPC(model.Params.of(scene), model.Body.of(scene), optimizer=optimizers.config(name).make())
     ps = mpc.init(jax.random.PRNGKey(0))
     before = horizon_cost(mpc.params, mpc.body, task, x, contacts, ps.plan)
     for _ in range(5):
@@ -35,7 +35,7 @@ def test_each_optimizer_lowers_the_horizon_cost(setup, name):
 def test_a_hybrid_of_no_refiner_steps_is_its_sampler_alone(setup):
     scene, task, x, contacts = setup
     key = jax.random.PRNGKey(0)
-    alone = optimizers.by_name("hybrid", refiner_steps=0, n_samples=32, n_iters=2)
+    alone = optimizers.HybridConfig(optimizers.MPPIConfig(32, n_iters=2), refiner=None).make()
     assert isinstance(alone.init(key, 6), optimizers.MPPIState)
     plans = [MPC(model.Params.of(scene), model.Body.of(scene), optimizer=o).plan_fn(o.init(key, 6), x, contacts, task)[0]
              for o in (alone, optimizers.mppi(32, 2))]
@@ -60,7 +60,7 @@ def test_the_default_hybrid_is_no_worse_than_its_parts_and_beats_the_previous_de
 def test_a_hybrid_refined_by_newton_steps_is_no_worse_than_its_sampler_and_reports_its_plans_cost(setup, refiner):
     """Newton's steps keep their start unless beaten, so the hybrid takes their plan as it is."""
     scene, task, x, contacts = setup
-    inner = optimizers.refiner_by_name(refiner.split()[0], 1)
+    inner = optimizers.config(refiner.split()[0], n_steps=1).make()
     starts = 3 if "starts" in refiner else 1
     assert inner.never_worse and optimizers.multistart(inner, starts).never_worse and not optimizers.gradient().never_worse
     plans = {}
@@ -81,8 +81,8 @@ def test_a_preset_plans_within_its_speed_fraction_and_refuses_one_out_of_range(c
     assert np.all(np.abs(np.asarray(ps.plan)) <= limit + 1e-6)
     with pytest.raises(InvalidInput, match="speed_fraction must be in"):
         presets.get("sliding", cube).mpc(cube, speed_fraction=1.5)
-    with pytest.raises(InvalidInput, match="n_starts must be a positive integer, got 0"):
-        presets.get("sliding", cube).mpc(cube, n_starts=0)
+    with pytest.raises(InvalidInput, match="n_starts must be an integer >= 1, got 0"):
+        optimizers.HybridConfig(n_starts=0)
 
 
 def test_control_loop_never_recompiles_and_stays_within_limits(setup):
@@ -104,7 +104,7 @@ def test_plan_fn_first_traced_inside_a_jit_serves_a_second_jit(setup):
     """Nothing the planner builds on first use may hold a tracer of the trace it was built in: a
     sweep traces one MPC's plan_fn into several compiled batches."""
     scene, task, x, contacts = setup
-    mpc = MPC(model.Params.of(scene), model.Body.of(scene), optimizer=optimizers.by_name("mppi"))
+    mpc = MPC(model.Params.of(scene), model.Body.of(scene), optimizer=optimizers.MPPIConfig().make())
     ps = mpc.init(jax.random.PRNGKey(0))
     first, second = (jax.jit(lambda ps, x: mpc.plan_fn(ps, x, contacts, task)[0]) for _ in range(2))
     np.testing.assert_array_equal(first(ps, x), second(ps, x))
@@ -140,11 +140,13 @@ def test_reorienting_planner_flips_the_cube_in_a_short_trial(cube):
 @pytest.mark.parametrize(
     "call, message",
     [
-        (lambda s: optimizers.by_name("newton"), "accepted: mppi, gradient, hybrid"),
-        (lambda s: presets.PlannerPreset(refiner="lbfgs"), "accepted: adam, newton"),
+        (lambda s: optimizers.config("lbfgs"), "accepted: mppi, gradient, newton, gauss_newton, multistart, hybrid"),
+        (lambda s: optimizers.config("newton", steps=2), "unknown newton setting 'steps'; accepted: dampings, n_steps"),
+        (lambda s: presets.PlannerPreset(optimizer="adam"), "optimizer must be a config of cfjax.optimizers"),
         (lambda s: optimizers.newton(0), "at least one step, got n_steps=0"),
         (lambda s: optimizers.gauss_newton(0), "at least one step, got n_steps=0"),
-        (lambda s: optimizers.by_name("hybrid", refiner_steps=-1), "refiner_steps must be a non-negative integer, got -1"),
+        (lambda s: optimizers.GradientConfig(n_steps=-1), "n_steps must be an integer >= 1, got -1"),
+        (lambda s: optimizers.NewtonConfig(n_steps=0), "at least one step, got n_steps=0"),
         (lambda s: presets.get("juggling", s), "accepted: reorient, sliding"),
         (lambda s: presets.get("sliding", s).mpc(s, horizn=3), "unknown planner setting 'horizn'"),
         (lambda s: presets.PlannerPreset(sampling="grid"), "accepted: joint, tray"),
@@ -312,7 +314,24 @@ def test_objects_nobody_tuned_get_the_reorienting_planner_scaled_to_their_size(c
     assert presets.get("reorient", cube).planner == presets.REORIENT_PLANNER  # tuned at the cube's size
     p, ref = presets.get("reorient", small).planner, presets.REORIENT_PLANNER
     assert p.horizon == ref.horizon // 2
-    np.testing.assert_allclose(p.noise, [v * (0.5 if i < 3 else 2.0) for i, v in enumerate(ref.noise)], rtol=1e-3)
+    noise = lambda planner: planner.optimizer.sampler.noise
+    np.testing.assert_allclose(noise(p), [v * (0.5 if i < 3 else 2.0) for i, v in enumerate(noise(ref))], rtol=1e-3)
     for name in presets.PRESETS:
         assert presets.get(name, small).weights == presets.FALLBACK[name].weights
     assert presets.get("sliding", small).planner.horizon_contacts == "first_order"
+
+
+@pytest.mark.parametrize("name", optimizers.OPTIMIZERS)
+def test_every_optimizer_is_picked_by_name_from_the_command_line(name, capsys):
+    from cfjax import cli
+
+    assert cli.main(["run", "--preset", "sliding", "--steps", "2", "--optimizer", name]) == 0
+    assert "success" in capsys.readouterr().out
+
+
+def test_a_preset_is_a_config_tree_and_its_optimizer_is_its_hybrid(cube):
+    planner = presets.get("sliding", cube).planner
+    assert isinstance(planner.optimizer, optimizers.HybridConfig)
+    assert planner.optimizer_config("mppi") == planner.optimizer.sampler
+    assert planner.optimizer_config("newton") == optimizers.NewtonConfig()
+    assert planner.optimizer_config(None) is planner.optimizer
