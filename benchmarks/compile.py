@@ -30,7 +30,7 @@ from cfjax.queries import MujocoContacts
 from cfjax.scene import build_scene
 s = build_scene("cube"); q = s.initial_qpos()
 x = model.State.from_mujoco(jnp.asarray(q), jnp.zeros(13)); c = MujocoContacts(s)(q)
-task, mpc = presets.build(s, "z+90", "sliding"); ps = mpc.init(jax.random.PRNGKey(0))
+planner = presets.make_planner(s, "z+90", "sliding"); task, mpc = planner.task, planner.mpc; ps = mpc.init(jax.random.PRNGKey(0))
 t = time.perf_counter(); mpc.plan(ps, x, c, task)[0].block_until_ready(); print(time.perf_counter() - t)
 """
 SWEEP = """

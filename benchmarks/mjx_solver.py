@@ -51,7 +51,9 @@ def mujoco_solver_counts(preset, obj, target, seed, steps):
     """(Newton iterations, most line-search evaluations) of every plant step of ``steps`` control
     steps under the default planner, from the protocol's start (the trial runs all the steps)."""
     scene = build_scene(obj)
-    task, mpc = presets.build(scene, target, preset)
+    planner = presets.make_planner(scene, target, preset)
+
+    task, mpc = planner.task, planner.mpc
     plant = CountingPlant(scene)
     plant.counts = []
     plant.reset(scene.start_qpos(seed))
@@ -93,7 +95,9 @@ def main():
     rows, out = [], []
     for obj in args.objects.split(","):
         scene = build_scene(obj)
-        task, mpc = presets.build(scene, preset=args.preset)
+        planner = presets.make_planner(scene, preset=args.preset)
+
+        task, mpc = planner.task, planner.mpc
         for batch in map(int, args.batches.split(",")):
             q0 = jnp.asarray(np.stack([scene.start_qpos(i) for i in range(batch)]))
             cmds = jnp.asarray(np.random.default_rng(1).normal(0, 0.2, (args.steps, batch, 7)), jnp.float32)

@@ -23,7 +23,9 @@ from cfjax.scene import build_scene
 
 
 def time_plan(scene, preset, optimizer, calls):
-    task, mpc = presets.build(scene, preset=preset, optimizer=optimizer)
+    planner = presets.make_planner(scene, preset=preset, optimizer=optimizer)
+
+    task, mpc = planner.task, planner.mpc
     qpos, x, _ = common.resting(scene)
     query = MujocoContacts(scene)
     ps = mpc.init(jax.random.PRNGKey(0))

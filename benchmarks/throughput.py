@@ -98,7 +98,9 @@ def main():
         tqdm.write(f"plan {name}, {n_samples} samples, H = {horizon}: {plan_rows[-1][3]} ms median")
     # the cube's presets, as `cfjax run` uses them
     for name, preset, target in (("sliding preset", "sliding", "z+90"), ("reorient preset", "reorient", "x+90")):
-        tk, mpc = presets.build(scene, target, preset)
+        planner = presets.make_planner(scene, target, preset)
+
+        tk, mpc = planner.task, planner.mpc
         ps = mpc.init(jax.random.PRNGKey(0))
         t = _time(lambda p: mpc.plan(p, x1, c1, tk)[0], ps, repeat=30)
         plan_js.append({"optimizer": name, "samples": 256, "horizon": mpc.horizon, "plan_s": t})

@@ -47,3 +47,43 @@ def _enable_compilation_cache():
 _enable_compilation_cache()
 
 __version__ = "0.1.0"
+
+#: The public API, from ``import cfjax`` alone (each name loads its module on first use)::
+#:
+#:     scene = cfjax.build_scene("duck")                   # cube | duck | teapot | PATH.stl (mass=KG)
+#:     planner = cfjax.make_planner(scene, "x+90")         # preset="sliding", optimizer="newton", fitted=FILE
+#:     result = cfjax.run(scene, planner, trials=10)       # closed-loop trials on MuJoCo's plant
+#:     table = cfjax.run_sweep("all", trials=20, seed=100) # the paper's protocol, batched
+#:     ctrl = cfjax.Controller(scene, "z+90")              # the MPC in a real loop
+#:
+#: (``cfjax.scene`` and ``cfjax.sweep`` are the modules these come from.)
+_API = {
+    "build_scene": ("cfjax.scene", "build_scene"), "Scene": ("cfjax.scene", "Scene"),
+    "make_planner": ("cfjax.presets", "make_planner"), "Planner": ("cfjax.presets", "Planner"),
+    "run": ("cfjax.sweep", "trials"), "run_sweep": ("cfjax.sweep", "run"),
+    "Controller": ("cfjax.controller", "Controller"), "Observation": ("cfjax.controller", "Observation"),
+    "Command": ("cfjax.controller", "Command"),
+    "resting_poses": ("cfjax.resting", "resting_poses"), "targets": ("cfjax.resting", "targets"),
+    "fit": ("cfjax.identify", "fit"), "load_log": ("cfjax.logs", "load"), "Recorder": ("cfjax.logs", "Recorder"),
+    "HybridConfig": ("cfjax.optimizers", "HybridConfig"), "MPPIConfig": ("cfjax.optimizers", "MPPIConfig"),
+    "GradientConfig": ("cfjax.optimizers", "GradientConfig"), "NewtonConfig": ("cfjax.optimizers", "NewtonConfig"),
+    "GaussNewtonConfig": ("cfjax.optimizers", "GaussNewtonConfig"),
+    "MultistartConfig": ("cfjax.optimizers", "MultistartConfig"),
+    "InvalidInput": ("cfjax.checks", "InvalidInput"),
+}
+__all__ = sorted(_API)
+
+
+def __getattr__(name):
+    if name not in _API:
+        raise AttributeError(f"module 'cfjax' has no attribute {name!r}")
+    import importlib
+
+    module, attr = _API[name]
+    value = getattr(importlib.import_module(module), attr)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

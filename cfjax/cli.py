@@ -242,7 +242,8 @@ def run(args, extra=None, after=None) -> dict:
     target = args.target
     fitted = (None if args.fitted is None else identify.check(args.fitted, "the sweep's fitted values")
               if isinstance(args.fitted, dict) else identify.load(args.fitted, scene))
-    task, mpc = presets.build(scene, target, args.preset, args.optimizer, fitted=fitted)
+    planner = presets.make_planner(scene, target, args.preset, args.optimizer, fitted)
+    task, mpc = planner.task, planner.mpc
     name = f"{presets.move(scene, target)} {scene.obj.name} {target}"
     info = report.machine()
     print(report.describe(info))

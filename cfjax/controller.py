@@ -37,7 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cfjax import checks, identify, model, optimizers, presets, robot
+from cfjax import checks, model, optimizers, presets, robot
 from cfjax.observer import Observer
 from cfjax.queries import MujocoContacts
 from cfjax.rotations import quat_to_mat
@@ -102,7 +102,8 @@ class Controller:
     def __init__(self, scene: Scene, target=None, preset: str = presets.DEFAULT_PRESET, optimizer: str = optimizers.DEFAULT, seed: int = 0,
                  predictor: str = "mujoco", pose_timeout: float = 0.25, gain: float = 1.0, velocity_gain: float = 0.5,
                  jump=(0.03, 0.5), quat_tol: float = 0.05, fitted=None, **planner):
-        scene = identify.fitted_scene(scene, fitted)
+        self.planner = presets.make_planner(scene, target, preset, optimizer, fitted, **planner)
+        scene = self.planner.scene  # the model's: the fit applied
         self.pose_timeout = checks.positive("pose_timeout", pose_timeout)
         self.quat_tol = checks.positive("quat_tol", quat_tol)
         if self.quat_tol >= 0.5:
@@ -113,8 +114,7 @@ class Controller:
         jump = checks.finite("jump", jump, (2,))
         if np.any(jump <= 0):
             raise checks.InvalidInput(f"jump must be two distances > 0 (m, rad), got {jump.tolist()}")
-        self.scene, self.preset = scene, presets.get(preset, scene)
-        self.mpc = self.preset.mpc(scene, optimizer, **planner)
+        self.scene, self.preset, self.mpc = scene, self.planner.preset, self.planner.mpc
         self._query = MujocoContacts(scene)
         self._plan = jax.jit(lambda ps, x, frames, task: _packed(*self.mpc.plan_fn(ps, x, self._query.from_frames(frames), task)))
         self.period = scene.period
@@ -128,7 +128,7 @@ class Controller:
     def reset(self, target=None, seed: int = 0):
         """Start over (a new target, a fresh warm start); forgets the poses and the clock."""
         with self._lock:
-            self.task = self.preset.task(self.scene, target)
+            self.task = self.planner.retarget(target).task
             self._plan_state = self.mpc.init(jax.random.PRNGKey(seed))
             self._t = -np.inf
             self._lost = None  # why the object is lost, until a pose near the tray comes back

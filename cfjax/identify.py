@@ -58,7 +58,7 @@ HORIZON = 10
 #: CF model steps per control period in the fit's predictions: one, the planner's model. In
 #: shorter steps the model creeps less below the friction angle and slides at Coulomb's
 #: acceleration just above it (``benchmarks/incline.py --substeps``), but on MuJoCo's plants the
-#: fitted friction is no nearer theirs (``benchmarks/identify.py --substeps``).
+#: fitted friction is no nearer theirs (``benchmarks/calibration.py --substeps``).
 SUBSTEPS = 1
 #: Half-width (s) of the window of poses that gives a segment's start pose and velocity.
 WINDOW = 0.06

@@ -458,6 +458,11 @@ OPTIMIZERS = tuple(CONFIGS)
 DEFAULT = "hybrid"
 
 
+def name_of(cfg) -> str:
+    """The name (in :data:`CONFIGS`) of the optimizer that config ``cfg`` makes."""
+    return next(name for name, kind in CONFIGS.items() if type(cfg) is kind)
+
+
 def config(name: str, **fields):
     """The config of optimizer ``name`` (one of :data:`OPTIMIZERS`) with ``fields`` set."""
     kind = CONFIGS[checks.one_of("optimizer", name, OPTIMIZERS)]

@@ -6,8 +6,8 @@ preset, ``"reorient"``, reaches every resting orientation of every object: a tas
 nothing is written per target. ``"sliding"`` is the paper's faster planner for turns about the
 vertical alone::
 
-    task, mpc = presets.build(scene, "x180")                       # the default, "reorient"
-    task, mpc = presets.build(scene, "z+90", preset="sliding")
+    planner = presets.make_planner(scene, "x180")                  # the default, "reorient"
+    planner = presets.make_planner(scene, "z+90", preset="sliding")  # planner.task, planner.mpc
 
 Every figure that chose these values is in ``benchmarks/RESULTS.md``.
 """
@@ -243,11 +243,43 @@ def get(name: str, scene) -> Preset:
     return dataclasses.replace(p, planner=scaled(p.planner, scene)) if p is FALLBACK["reorient"] else p
 
 
-def build(scene, target=None, preset: str = DEFAULT_PRESET, optimizer: str = optimizers.DEFAULT, weights=None, fitted=None,
-          **planner):
-    """``(task, mpc)`` for ``scene`` and ``target`` from one preset (:func:`get`); see :meth:`Preset.mpc`.
-    ``fitted``: parameters from ``cfjax.identify`` (a :class:`cfjax.identify.Physical` or the file
-    ``cfjax identify --out`` wrote) for the model."""
-    scene = identify.fitted_scene(scene, fitted)
-    p = get(preset, scene)
-    return p.task(scene, target, weights), p.mpc(scene, optimizer, **planner)
+@dataclasses.dataclass(frozen=True)
+class Planner:
+    """What every loop runs for one scene (``cfjax run``, sweeps, the controller, the viewer).
+
+    Attributes:
+      preset: the :class:`Preset` it came from. scene: the planning model's scene (the fit
+        applied, if any; the plant keeps its own). mpc: the MPC. target: the target's word.
+      task: the target's task. optimizer: the name of its optimizer (``cfjax.optimizers.CONFIGS``).
+      weights: (6,) the cost's weights where they override the preset's.
+    """
+
+    preset: Preset
+    scene: object
+    mpc: MPC
+    target: object
+    task: tasks.Task
+    optimizer: str = optimizers.DEFAULT
+    weights: tuple | None = None
+
+    def retarget(self, target) -> "Planner":
+        """The planner of another target: its task, the same MPC (nothing compiles again)."""
+        target = DEFAULT_TARGET if target is None else target
+        return dataclasses.replace(self, target=target, task=self.preset.task(self.scene, target, self.weights))
+
+
+def make_planner(scene, target=None, preset: str = DEFAULT_PRESET, optimizer=None, fitted=None, weights=None,
+                 **planner) -> Planner:
+    """The one way a :class:`Planner` is built: preset ``preset`` (:func:`get`) for ``scene`` and
+    ``target`` (default :data:`DEFAULT_TARGET`), with ``optimizer`` (a name of
+    ``cfjax.optimizers.OPTIMIZERS`` or a config; None: the preset's), ``planner`` overriding
+    :class:`PlannerPreset` fields and ``weights`` (6,) the preset's; ``fitted``: the model's
+    parameters from ``cfjax.identify`` (a :class:`cfjax.identify.Physical` or the file ``cfjax
+    identify --out`` wrote, checked against the scene's object)."""
+    model_scene = identify.fitted_scene(scene, fitted)
+    p = get(preset, model_scene)
+    weights = None if weights is None else tuple(weights)
+    target = DEFAULT_TARGET if target is None else target
+    name = optimizers.name_of(p.planner.optimizer_config(optimizer))
+    return Planner(p, model_scene, p.mpc(model_scene, optimizer, **planner), target, p.task(model_scene, target, weights),
+                   name, weights)

@@ -408,24 +408,23 @@ def execute(sweep: Sweep, batches: list[Batch], scenes=None, progress=True, conc
     per batch, timing per batch, compile_s, run_s)."""
     st = sweep.settings
     scenes = scenes or st.scenes(b.object_name for b in batches)
-    group = {o: presets.get(st.preset, s) for o, s in scenes.items()}
-    mpcs = {o: p.mpc(identify.fitted_scene(scenes[o], st.fitted), st.optimizer) for o, p in group.items()}
+    planners = {o: presets.make_planner(s, preset=st.preset, optimizer=st.optimizer, fitted=st.fitted) for o, s in scenes.items()}
     runs = lambda b: len(b.jobs) if st.realtime else 1  # realtime: a batch's trials run one after another
     shown = _Progress(sum(map(runs, batches)) * st.steps,
                       f"{sum(len(b.jobs) for b in batches)} trials, {len(batches)} batches", progress)
 
     rows = dict.fromkeys((b.object_name, t) for b in batches for _, t, _ in b.jobs)
-    task_of = {(o, t): group[o].task(scenes[o], t) for o, t in rows}  # one route search per row, not per trial
+    task_of = {(o, t): planners[o].retarget(t).task for o, t in rows}  # one route search per row, not per trial
 
     def inputs(b: Batch):
         o = b.object_name
-        return scenes[o], mpcs[o], [task_of[o, t] for _, t, _ in b.jobs], [s for _, _, s in b.jobs]
+        return scenes[o], planners[o].mpc, [task_of[o, t] for _, t, _ in b.jobs], [s for _, _, s in b.jobs]
 
     def build(b):
         t0 = time.perf_counter()
         scene, mpc, task_list, seeds = inputs(b)
         compiled = compile_batch(scene, mpc, loop.stack(task_list), seeds, st.steps, st.chunk, st.solver_caps,
-                                 recipe=(group[b.object_name], st.optimizer, st.fitted))
+                                 recipe=(planners[b.object_name].preset, st.optimizer, st.fitted))
         return compiled, time.perf_counter() - t0
 
     def on_cpu(b):
@@ -467,6 +466,28 @@ def summary(sweep: Sweep, batches: list[Batch], outcomes, timings, compile_s, ru
             "steps": st.steps, "seed": sweep.seed, "optimizer": st.optimizer, "preset": st.preset, "realtime": st.realtime,
             "masses": dict(st.masses), "fitted": None if st.fitted is None else st.fitted.as_dict(), "machine": info,
             **extra}
+
+
+def trials(scene: Scene, planner: presets.Planner, trials: int = 1, seed: int = 0, steps: int = 500,
+           realtime: bool = False) -> dict:
+    """``trials`` closed-loop trials of ``planner`` (``cfjax.presets.make_planner``) on ``scene``'s
+    MuJoCo plant, seeds ``seed``.. from the paper's start, batched as the ``mujoco`` backend
+    batches a row (``realtime``: one after another, the plant not waiting). Returns the result of
+    :func:`run` (one row)."""
+    check_batch_size("trials", trials)
+    _check("mujoco", trials, steps, seed, None, realtime)
+    move = presets.move(scene, planner.target)
+    builtin = scene.obj.name in OBJECTS
+    obj = scene.obj.name if builtin else str(scene.obj.mesh)  # what cfjax replay builds it from
+    st = Settings(steps, "mujoco", planner.optimizer, planner.preset.name, realtime=realtime,
+                  masses=() if builtin else ((obj, scene.obj.mass),))
+    sw = Sweep(((move, obj, planner.target),), trials, seed, st)
+    batches, seeds = sw.batches(), list(range(seed, seed + trials))
+    t0 = time.perf_counter()
+    r = loop.run_trials(scene, planner.mpc, [planner.task] * trials, seeds, steps, realtime=realtime)
+    timing = {"compile_s": r.first_s, "run_s": r.run_s, "steps": r.steps}
+    return summary(sw, batches, [r.outcomes], [timing], r.first_s, r.run_s, time.perf_counter() - t0, concurrent=False,
+                   executor="local", plan_ms=report.spread(r.policy_ms[1:]))
 
 
 def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backend=None, batch_size=None,

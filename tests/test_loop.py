@@ -26,7 +26,7 @@ class Slow:
 def _run(cube, policy, realtime, steps=12):
     plant = Plant(cube)
     plant.reset(cube.initial_qpos())
-    task, _ = presets.build(cube, "z+90", preset="sliding")
+    task = presets.make_planner(cube, "z+90", preset="sliding").task
     return loop.run(cube, [plant], policy, loop.stack([task]), steps, until_done=False, realtime=realtime), plant
 
 
@@ -57,7 +57,7 @@ def test_a_fast_policy_in_realtime_plans_every_period(cube):
 
 
 def test_realtime_runs_one_plant_at_a_time(cube):
-    task, _ = presets.build(cube, "z+90", preset="sliding")
+    task = presets.make_planner(cube, "z+90", preset="sliding").task
     with pytest.raises(ValueError, match="one plant at a time"):
         loop.run(cube, [Plant(cube), Plant(cube)], Slow(0.0), loop.stack([task, task]), 2, realtime=True)
 

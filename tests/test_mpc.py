@@ -73,7 +73,9 @@ def test_a_hybrid_refined_by_newton_steps_is_no_worse_than_its_sampler_and_repor
 
 
 def test_a_preset_plans_within_its_speed_fraction_and_refuses_one_out_of_range(cube):
-    task, mpc = presets.build(cube, "z+90", preset="sliding")
+    planner = presets.make_planner(cube, "z+90", preset="sliding")
+
+    task, mpc = planner.task, planner.mpc
     limit = presets.SPEED_FRACTION * robot.DQ_MAX
     np.testing.assert_allclose(mpc.limit, limit)
     x = model.State.from_mujoco(jnp.asarray(cube.initial_qpos()), jnp.zeros(13))
@@ -119,7 +121,9 @@ def test_non_finite_state_gives_a_safe_command(setup):
 
 
 def test_short_sliding_trial_succeeds(cube):
-    task, mpc = presets.build(cube, "z+90", "sliding")
+    planner = presets.make_planner(cube, "z+90", "sliding")
+
+    task, mpc = planner.task, planner.mpc
     r = run_trial(cube, task, mpc, seed=0, steps=120)
     assert r.success, r.reason
     assert r.pos_err <= 0.1 and r.quat_err <= 0.05
@@ -130,7 +134,9 @@ def test_reorienting_planner_flips_the_cube_in_a_short_trial(cube):
     over about y in closed loop by the paper's criterion in two of three trials (flips take 45–70
     steps; rolling over an edge moves the cube by about its side, so the strict 2 cm is not met
     this soon). A flip is chaotic: a change in the last bits of a plan decides which trial falls."""
-    task, mpc = presets.build(cube, "y+90")
+    planner = presets.make_planner(cube, "y+90")
+
+    task, mpc = planner.task, planner.mpc
     assert mpc.horizon == 20 and mpc.requery is not None and mpc.noise_basis is not None
     trials = [run_trial(cube, task, mpc, seed=seed, steps=90) for seed in range(3)]
     flipped = [r for r in trials if r.success and r.steps <= 75 and r.final_quat_err <= 0.05]

@@ -175,3 +175,24 @@ def test_the_resting_word_sweeps_every_resting_pose_at_four_yaws(cube):
     np.testing.assert_allclose(np.abs(quats[0]), np.abs(cube.q_up), atol=1e-6)  # upright, yaw 0: the start
     auto = sweep.pick_moves(sweep.expand_resting(sweep.selection("auto"), {"cube": cube}), {"cube": cube})
     assert [n for n, _, _ in auto] == ["sliding"] * 4 + ["flipping"] * 20  # the upright face's four yaws slide
+
+
+def test_the_public_api_runs_a_planner_and_gives_the_sweeps_result_shape(tmp_path):
+    import subprocess
+    import sys
+
+    import cfjax
+
+    code = "import cfjax; print(cfjax.__all__)"
+    listed = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120).stdout
+    assert all(name in listed for name in ("build_scene", "make_planner", "run", "run_sweep", "Controller"))
+    scene = cfjax.build_scene("cube")
+    planner = cfjax.make_planner(scene, "z+90", preset="sliding", optimizer="newton")
+    assert planner.optimizer == "newton" and planner.retarget("z180").mpc is planner.mpc
+    one = cfjax.run(scene, planner, trials=2, steps=3)
+    many = cfjax.run_sweep(objects=["cube"], targets=["z+90"], trials=2, steps=3, backend="mujoco", preset="sliding",
+                           optimizer="newton", progress=False)
+    assert set(one) - set(many) == {"plan_ms"} and set(many) <= set(one)  # one shape, and the plans' times
+    assert [o["seed"] for o in one["rows"][0]["outcomes"]] == [0, 1]
+    assert [(r["task"], r["object"], r["target"]) for r in one["rows"]] == [("sliding", "cube", "z+90")]
+    assert one["rows"][0]["outcomes"] == many["rows"][0]["outcomes"]  # the same batch of the same trials
