@@ -1,6 +1,6 @@
 """Sweeps on Ray, measured on a local cluster here, and what larger ones would take.
 
-    python benchmarks/ray_sweep.py [--workers 2] [--tasks 200] [--trials 8] [--shard-size 4] [--steps 200]
+    python benchmarks/ray_overhead.py [--workers 2] [--tasks 200] [--trials 8] [--shard-size 4] [--steps 200]
         [--gpu-sweep benchmarks/data/sweep_h200_mjx_all.json] [--json PATH]
 
 1. Ray's own cost: a local cluster's start, then a task that does nothing, ``--tasks`` times one

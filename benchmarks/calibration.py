@@ -2,7 +2,7 @@
 known to the benchmark and hidden from the fit, prediction error, and the closed loop with the
 fitted model against the nominal one.
 
-    python benchmarks/identify.py [--object cube] [--seconds 30] [--plants 0,1,2,3,4] [--trials 5]
+    python benchmarks/calibration.py [--object cube] [--seconds 30] [--plants 0,1,2,3,4] [--trials 5]
                                   [--parameters friction,mass,inertia,com,kappa] [--log-targets z+90,...]
                                   [--substeps N] [--json PATH]
 

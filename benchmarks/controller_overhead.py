@@ -1,6 +1,6 @@
 """What a controller call costs beyond its plan, part by part, in a closed loop behind a camera.
 
-    python benchmarks/controller.py [--preset sliding] [--steps 300] [--predictor mujoco] [--json PATH]
+    python benchmarks/controller_overhead.py [--preset sliding] [--steps 300] [--predictor mujoco] [--json PATH]
 
 The cube slides to z+90 under ``cfjax.controller.Controller`` behind a 40 Hz camera with 30 ms
 of latency (``cfjax.robustness``), the plant restarted from each seed's start when the trial

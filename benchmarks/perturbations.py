@@ -1,6 +1,6 @@
 """The controller in a simulated real loop: noisy, late 40 Hz poses; knocks and pushes; model mismatch.
 
-    python benchmarks/robustness.py [--trials 10] [--duration 180] [--parts perception,perturbation,mismatch]
+    python benchmarks/perturbations.py [--trials 10] [--duration 180] [--parts perception,perturbation,mismatch]
                                     [--predictor mujoco|cf] [--out DIR]
 
 Every trial drives :class:`cfjax.controller.Controller` (sliding, 50 Hz) from a simulated camera
