@@ -9,8 +9,9 @@ Layout, from the ground up:
   (the model's parameters fitted to logs);
 * the MuJoCo side: ``scene`` (the MJCF and the setup's constants), ``queries`` (contacts from
   MuJoCo and MJX), ``plant`` (MuJoCo and MJX as the plant);
-* loops and faces: ``loop`` (the CPU closed loop), ``sweep`` (batched sweeps), ``observer`` and
-  ``controller`` (the MPC in a real loop), ``programs`` (sweeps' compiled programs kept across
+* loops and faces: ``loop`` (the CPU closed loop), ``sweep`` (batched sweeps), ``observation``,
+  ``observer`` and ``controller`` (the MPC in a real loop: what it is given and its checks, the
+  object's estimate, the control step), ``programs`` (sweeps' compiled programs kept across
   processes), ``robustness``, ``render``, ``cli``.
 """
 
@@ -61,8 +62,8 @@ _API = {
     "build_scene": ("cfjax.scene", "build_scene"), "Scene": ("cfjax.scene", "Scene"),
     "make_planner": ("cfjax.presets", "make_planner"), "Planner": ("cfjax.presets", "Planner"),
     "run": ("cfjax.sweep", "trials"), "run_sweep": ("cfjax.sweep", "run"),
-    "Controller": ("cfjax.controller", "Controller"), "Observation": ("cfjax.controller", "Observation"),
-    "Command": ("cfjax.controller", "Command"),
+    "Controller": ("cfjax.controller", "Controller"), "Observation": ("cfjax.observation", "Observation"),
+    "Command": ("cfjax.observation", "Command"),
     "resting_poses": ("cfjax.resting", "resting_poses"), "targets": ("cfjax.resting", "targets"),
     "fit": ("cfjax.identify", "fit"), "load_log": ("cfjax.logs", "load"), "Recorder": ("cfjax.logs", "Recorder"),
     "HybridConfig": ("cfjax.optimizers", "HybridConfig"), "MPPIConfig": ("cfjax.optimizers", "MPPIConfig"),

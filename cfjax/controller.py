@@ -21,15 +21,14 @@ The controller never raises on an observation and never sends a command outside 
 joint-velocity limits. Bad input never reaches the planner: the command is zero, ``cmd.ok`` is
 False and ``cmd.reason`` names the problem, and the controller's memory (warm start, pose history,
 clock) is left as it was, for an observation of the wrong shape or type, a value that is not finite
-in float32, joint positions outside the FR3's limits, joint velocities beyond ``DQ_MARGIN`` times
+in float32, joint positions outside the FR3's limits, joint velocities beyond ``observation.DQ_MARGIN`` times
 its limits, a time going backwards, a quaternion whose norm is off by more than ``quat_tol``. A
 quaternion within ``quat_tol`` is renormalised and counted in ``renormalised``. A pose far from
-the tray (off its sides, below it, far above it: ``LOST``) means the object is lost: zero commands
+the tray (off its sides, below it, far above it: ``observation.LOST``) means the object is lost: zero commands
 until a pose near the tray comes back. A failed optimisation also gives a zero command. Everything
 the controller runs is compiled in its constructor.
 """
 
-import dataclasses
 import threading
 import time
 
@@ -37,49 +36,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cfjax import checks, model, optimizers, presets, robot
+from cfjax import checks, model, observation, optimizers, presets
+from cfjax.observation import Command, Observation
 from cfjax.observer import Observer
 from cfjax.queries import MujocoContacts
-from cfjax.rotations import quat_to_mat
 from cfjax.scene import Scene
-
-
-#: Joint velocity readings beyond this multiple of the FR3's limits are refused.
-DQ_MARGIN = 1.5
-#: An object pose further than this from the tray (m: beyond its sides; below its surface; above
-#: it) is an object lost.
-LOST = {"side": 0.05, "below": 0.05, "above": 0.5}
-
-
-@dataclasses.dataclass(frozen=True)
-class Observation:
-    """What the robot and the camera report.
-
-    Attributes:
-      t: time of the joint reading (s, any monotonic clock).
-      q, dq: (7,) joint positions (rad) and velocities (rad/s).
-      pose: the latest object pose, ``(t_capture, position (3,) m, quaternion (4,) w-x-y-z)``, or
-        None when no new one came this period (the controller keeps the last).
-    """
-
-    t: float
-    q: np.ndarray
-    dq: np.ndarray
-    pose: tuple | None = None
-
-
-@dataclasses.dataclass(frozen=True)
-class Command:
-    """u: (7,) joint velocities (rad/s), within the FR3's limits; ok: whether u came from a plan;
-    reason: why not; cost: the plan's predicted cost; plan_ms: planning time including the
-    contact query; pose_age: seconds since the pose used was captured."""
-
-    u: np.ndarray
-    ok: bool
-    reason: str = ""
-    cost: float = float("nan")
-    plan_ms: float = 0.0
-    pose_age: float = float("nan")
 
 
 class Controller:
@@ -179,12 +140,13 @@ class Controller:
     def _command(self, obs: Observation) -> Command:
         t0 = time.perf_counter()
         try:
-            t, q, dq, pose = self._check(obs)
+            t, q, dq, pose, renormalised = observation.checked(obs, self._t, self.quat_tol, self.scene.com)
         except (ValueError, TypeError, IndexError, KeyError, OverflowError) as e:
             return Command(np.zeros(7), False, f"observation refused: {e}")
         self._t = t
+        self.renormalised += renormalised
         if pose is not None:
-            self._lost = self._off_tray(q, pose[1])
+            self._lost = observation.off_tray(self._query.tray_pose(q), self.scene.tray_half, pose[1])
             if self._lost:
                 self.observer.forget()
         if self._lost:
@@ -221,56 +183,6 @@ class Controller:
         u = np.clip(u, -self.limit, self.limit)  # the robot's boundary: never a command past the limits
         self.observer.remember(t, x, frames, u)
         return Command(u, True, "", cost, ms, age)
-
-    def _off_tray(self, q, p) -> str | None:
-        """Why the object at ``p`` (3,) is off the tray at joints ``q``, or None."""
-        pos, R = self._query.tray_pose(q)
-        local = R.T @ (p - pos)
-        half = self.scene.tray_half
-        side = np.abs(local[:2]) - half[:2]
-        height = local[2] - half[2]
-        if side.max() > LOST["side"]:
-            return f"it is {side.max():.3f} m beyond the tray's side (pose {np.round(p, 3).tolist()})"
-        if height < -LOST["below"]:
-            return f"it is {-height:.3f} m below the tray's surface (pose {np.round(p, 3).tolist()})"
-        if height > LOST["above"]:
-            return f"it is {height:.3f} m above the tray (pose {np.round(p, 3).tolist()})"
-        return None
-
-    def _check(self, obs: Observation):
-        """Validated (t, q, dq, pose); raises ValueError naming the bad value."""
-        t = float(checks.finite("time t", obs.t, (), float32=True))
-        if t < self._t:
-            raise ValueError(f"time went backwards: t = {t} after {self._t}")
-        q = checks.finite("joint positions q", obs.q, (7,), float32=True)
-        dq = checks.finite("joint velocities dq", obs.dq, (7,), float32=True)
-        out = (q < robot.Q_MIN - 1e-3) | (q > robot.Q_MAX + 1e-3)
-        if out.any():
-            j = int(np.argmax(out))
-            raise ValueError(f"joint {j + 1} at {q[j]:.4f} rad is outside [{robot.Q_MIN[j]}, {robot.Q_MAX[j]}]")
-        fast = np.abs(dq) > DQ_MARGIN * robot.DQ_MAX
-        if fast.any():
-            j = int(np.argmax(fast))
-            raise ValueError(f"joint {j + 1} velocity {dq[j]:.4g} rad/s is beyond {DQ_MARGIN} times its limit {robot.DQ_MAX[j]}")
-        if obs.pose is None:
-            return t, q, dq, None
-        if not isinstance(obs.pose, (tuple, list)) or len(obs.pose) != 3:
-            raise ValueError(f"object pose must be (t_capture, position (3,), quaternion (4,)), got {obs.pose!r}")
-        tp = float(checks.finite("pose time", obs.pose[0], (), float32=True))
-        p = checks.finite("object position", obs.pose[1], (3,), float32=True)
-        quat = checks.finite("object quaternion", obs.pose[2], (4,), float32=True)
-        if tp > t:
-            raise ValueError(f"pose captured at {tp} s, after the joint reading at {t} s")
-        n = np.linalg.norm(quat)
-        if abs(n - 1.0) > self.quat_tol:
-            raise ValueError(f"object quaternion {quat.tolist()} has norm {n:.4f} (tolerance {self.quat_tol})")
-        if abs(n - 1.0) > 1e-9:
-            self.renormalised += 1
-        quat = quat / n
-        if self.scene.com.any():  # a fitted centre of mass: the mesh's frame to the body's
-            p = p + np.asarray(quat_to_mat(quat)) @ self.scene.com
-        return t, q, dq, (tp, p, quat)
-
 
 def _packed(u, plan_state, info):
     """The plan's outputs with the host's part in one array, [u (7,), cost, ok]: read back in one
