@@ -47,7 +47,8 @@ class IpoptMPC:
 
         self.ca, self.H, self.R = ca, horizon, n_rows
         h = params.h
-        Qd = np.asarray(model.q_diag(params, body))
+        self.n_r = scene.robot.n
+        Qd = np.asarray(model.q_diag(params, body, self.n_r))
         m, I, g = float(body.mass), np.asarray(body.inertia), np.asarray(body.gravity)
         nx = 20  # p 3, quat 4, v_o 6, q_r 7
         X = ca.SX.sym("X", nx, horizon + 1)
@@ -103,7 +104,7 @@ class IpoptMPC:
 
     def solve(self, x: model.State, contacts, task):
         """(plan (H, 7), seconds)."""
-        Kd, Dd = model.contact_gains(self.params, contacts.J, model.q_diag(self.params, self.body), contacts.n_d)
+        Kd, Dd = model.contact_gains(self.params, contacts.J, model.q_diag(self.params, self.body, self.n_r), contacts.n_d)
         x0 = np.r_[np.asarray(x.q_o), np.asarray(x.v_o), np.asarray(x.q_r)]
         par = np.r_[np.asarray(contacts.J).ravel(order="F"), np.asarray(contacts.phi), np.asarray(Kd), np.asarray(Dd),
                     x0, np.asarray(task.weights), np.asarray(task.p_ref), np.asarray(task.quat_ref), np.asarray(task.q_ref)]

@@ -3,7 +3,7 @@
 For each contact i (normal n_i pointing from the tray or floor to the object; tangents d_ij
 spaced evenly from the tray's x axis, or the world's for the floor) the n_d rows of J̃ are
 J_n − μ J_d,j of eq. (6), over v = [v_o (6, MuJoCo's free-joint order: linear world, angular
-body), v_r (7 joints)], with J = J_object(p_i) − J_environment(p_i): a row is positive while
+body), v_r (the robot's n joints)], with J = J_object(p_i) − J_environment(p_i): a row is positive while
 the contact separates.
 
 Where contacts come from:
@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from cfjax._pytree import pytree_dataclass
-from cfjax.model import NV, PAD_DIST, Contacts
+from cfjax.model import PAD_DIST, Contacts
 from cfjax.rotations import quat_to_mat, rodrigues, skew, small_matmul
 
 MARGIN = 0.03
@@ -53,7 +53,7 @@ class Frames:
 
     Attributes:
       obj_pos (3,), obj_R (3, 3): the object's pose. tray_pos (3,), tray_R (3, 3): the tray's.
-      tray_jacp, tray_jacr (3, 7): the tray body's linear (at its origin) and angular Jacobians.
+      tray_jacp, tray_jacr (3, n): the tray body's linear (at its origin) and angular Jacobians.
       det_dist (K,): detector distances in the shifted configuration; det_normal (K, 3) oriented
       tray/floor → object; det_pos (K, 3); det_on_tray (K,): against the tray (else the floor);
       det_ok (K,): an object contact.
@@ -82,7 +82,7 @@ def reachable(dist):
 
 
 def _cone_rows(n, ref, jac_rel, dist, mu, n_d):
-    """One contact's rows: φ̃ (n_d,), J̃ (n_d, 13), J_n (13,), from its (3, 13) relative Jacobian."""
+    """One contact's rows: φ̃ (n_d,), J̃ (n_d, 6 + n), J_n (6 + n,), from its (3, 6 + n) relative Jacobian."""
     ref = jnp.where(jnp.abs(jnp.dot(ref[0], n)) < 0.9, ref[0], ref[1])
     t1 = ref - jnp.dot(ref, n) * n
     t1 = t1 / jnp.maximum(jnp.linalg.norm(t1), 1e-12)
@@ -131,7 +131,7 @@ def assemble(f: Frames, verts, tray_half, n_contacts, mu, n_d) -> Contacts:
     def jac_rel(p, tray):
         r_body = f.obj_R.T @ (p - f.obj_pos)
         j_obj = jnp.concatenate([jnp.eye(3), -f.obj_R @ skew(r_body)], axis=1)  # (3, 6)
-        j_tray = f.tray_jacp - skew(p - f.tray_pos) @ f.tray_jacr  # (3, 7)
+        j_tray = f.tray_jacp - skew(p - f.tray_pos) @ f.tray_jacr  # (3, n)
         return jnp.concatenate([j_obj, -jnp.where(tray, j_tray, 0.0)], axis=1)
 
     jacs = jax.vmap(jac_rel)(point[idx], on_tray[idx])
@@ -140,7 +140,7 @@ def assemble(f: Frames, verts, tray_half, n_contacts, mu, n_d) -> Contacts:
     phi, J, Jn = rows(normal[idx], refs, jacs, dist[idx], mu, n_d)
     return Contacts(
         phi=jnp.where(valid[:, None], phi, PAD_DIST).reshape(-1),
-        J=jnp.where(valid[:, None, None], J, 0.0).reshape(-1, NV),
+        J=jnp.where(valid[:, None, None], J, 0.0).reshape(-1, J.shape[-1]),
         normal=jnp.where(valid[:, None], Jn, 0.0),
         active=valid,
         n_found=jnp.sum(ok),
@@ -167,7 +167,7 @@ def face_contacts(verts, tray_half, kin, mu, n_contacts: int = MAX_FACE_CONTACTS
     """Contacts of the tray's top face alone, cheap enough for every step of a planning rollout.
 
     ``verts`` (V, 3) and ``tray_half`` (3,) as in :func:`assemble`; ``kin`` the tray's pure
-    kinematics (``cfjax.robot.tray_kinematics``); ``mu`` the friction. Returns
+    kinematics (``cfjax.robot.Robot.tray_kinematics``); ``mu`` the friction. Returns
     ``around(qpos0) -> query``: ``query(qpos) -> Contacts`` (pure, differentiable) places
     the tray by the arm's kinematics linearised at ``qpos0`` (pose and Jacobians there, moved to
     first order in the joints) and takes the object's hull vertices over the face within
@@ -181,13 +181,13 @@ def face_contacts(verts, tray_half, kin, mu, n_contacts: int = MAX_FACE_CONTACTS
     k = min(n_contacts, len(verts))
 
     def around(qpos0):
-        T0, jacp, jacr = kin(qpos0[:7])
+        T0, jacp, jacr = kin(qpos0[:-7])  # qpos: the arm's n joints, then the object's 7
 
         def query(qpos):
-            dq = qpos[:7] - qpos0[:7]
+            dq = qpos[:-7] - qpos0[:-7]
             p_t, R_t = T0[:3, 3] + (jacp * dq).sum(1), small_matmul(rodrigues((jacr * dq).sum(1)), T0[:3, :3])
-            p_o = qpos[7:10]
-            R_o = quat_to_mat(qpos[10:14] / jnp.linalg.norm(qpos[10:14]))
+            p_o = qpos[-7:-4]
+            R_o = quat_to_mat(qpos[-4:] / jnp.linalg.norm(qpos[-4:]))
             w = p_o + small_matmul(verts, R_o.T)
             local = small_matmul(w - p_t, R_t)
             dist = local[:, 2] - tray_half[2]
@@ -202,11 +202,11 @@ def face_contacts(verts, tray_half, kin, mu, n_contacts: int = MAX_FACE_CONTACTS
             r, delta = point - p_o, point - p_t
             ang_o = small_matmul(jnp.cross(r[:, None], E[None]), R_o)  # R_oᵀ (r × e): body-frame angular part
             tray = -small_matmul(E, jacp)[None] + small_matmul(jnp.cross(E[None], delta[:, None]), jacr)
-            rows = jnp.concatenate([jnp.broadcast_to(E, (k, *E.shape)), ang_o, tray], axis=-1)  # (k, n_d + 1, 13)
+            rows = jnp.concatenate([jnp.broadcast_to(E, (k, *E.shape)), ang_o, tray], axis=-1)  # (k, n_d + 1, 6 + n)
             rows = jnp.where(ok[:, None, None], rows, 0.0)
             return Contacts(
                 phi=jnp.where(ok[:, None], dist[:, None], PAD_DIST).repeat(n_d, axis=1).reshape(-1),
-                J=rows[:, :n_d].reshape(-1, NV), normal=rows[:, n_d], active=ok, n_found=jnp.sum(ok), n_d=n_d,
+                J=rows[:, :n_d].reshape(-1, rows.shape[-1]), normal=rows[:, n_d], active=ok, n_found=jnp.sum(ok), n_d=n_d,
             )
 
         return query

@@ -17,11 +17,11 @@ Poses must be captured on the joint clock: one whose time goes back by more than
 says which clock is behind; commands resume once the poses are on the joint clock again. Calls
 from several threads take turns (one lock), so a second thread never corrupts MuJoCo's data.
 
-The controller never raises on an observation and never sends a command outside the FR3's
+The controller never raises on an observation and never sends a command outside the robot's
 joint-velocity limits. Bad input never reaches the planner: the command is zero, ``cmd.ok`` is
 False and ``cmd.reason`` names the problem, and the controller's memory (warm start, pose history,
 clock) is left as it was, for an observation of the wrong shape or type, a value that is not finite
-in float32, joint positions outside the FR3's limits, joint velocities beyond ``observation.DQ_MARGIN`` times
+in float32, joint positions outside the robot's limits, joint velocities beyond ``observation.DQ_MARGIN`` times
 its limits, a time going backwards, a quaternion whose norm is off by more than ``quat_tol``. A
 quaternion within ``quat_tol`` is renormalised and counted in ``renormalised``. A pose far from
 the tray (off its sides, below it, far above it: ``observation.LOST``) means the object is lost: zero commands
@@ -82,6 +82,7 @@ class Controller:
         self.observer = Observer(scene, self.mpc.params, self.mpc.body, self._query.from_frames, predictor, gain,
                                  velocity_gain, tuple(jump))
         self.limit = np.asarray(self.mpc.limit)
+        self._zero = np.zeros(len(self.limit))  # the command that stops the arm
         self.renormalised = 0
         self._lock = threading.RLock()  # one call at a time: MuJoCo's data is not for two threads
         self._warm_up(target, seed)
@@ -97,7 +98,7 @@ class Controller:
 
     @property
     def plan(self) -> np.ndarray:
-        """(H, 7) the last plan's joint velocities (rad/s); its first row was the last command."""
+        """(H, n) the last plan's joint velocities (rad/s); its first row was the last command."""
         return np.asarray(self._plan_state.plan)
 
     def prediction(self) -> model.State | None:
@@ -124,8 +125,8 @@ class Controller:
                         (3 * h, (3 * h, p + 0.1, quat)), (4 * h, (4 * h, p - 1.0, quat)), (5 * h, (5 * h, p, 2 * quat))):
             self.reset(target, seed)  # each from a fresh start, so that every path runs
             for k in range(int(round(t / h)) + 1):
-                self(Observation(t=k * h, q=q, dq=np.zeros(7), pose=(k * h, p, quat)))
-            self(Observation(t=t, q=q, dq=np.zeros(7), pose=pose))
+                self(Observation(t=k * h, q=q, dq=self._zero, pose=(k * h, p, quat)))
+            self(Observation(t=t, q=q, dq=self._zero, pose=pose))
         self.reset(target, seed)
         self.renormalised = 0
 
@@ -135,14 +136,14 @@ class Controller:
             with self._lock:
                 return self._command(obs)
         except Exception as e:  # never raise on an observation: refuse it
-            return Command(np.zeros(7), False, f"observation refused: {type(e).__name__}: {e}")
+            return Command(self._zero.copy(), False, f"observation refused: {type(e).__name__}: {e}")
 
     def _command(self, obs: Observation) -> Command:
         t0 = time.perf_counter()
         try:
-            t, q, dq, pose, renormalised = observation.checked(obs, self._t, self.quat_tol, self.scene.com)
+            t, q, dq, pose, renormalised = observation.checked(obs, self.scene.robot, self._t, self.quat_tol, self.scene.com)
         except (ValueError, TypeError, IndexError, KeyError, OverflowError) as e:
-            return Command(np.zeros(7), False, f"observation refused: {e}")
+            return Command(self._zero.copy(), False, f"observation refused: {e}")
         self._t = t
         self.renormalised += renormalised
         if pose is not None:
@@ -150,7 +151,7 @@ class Controller:
             if self._lost:
                 self.observer.forget()
         if self._lost:
-            return Command(np.zeros(7), False, f"object lost: {self._lost}; waiting for a pose near the tray")
+            return Command(self._zero.copy(), False, f"object lost: {self._lost}; waiting for a pose near the tray")
         pose_t = pose_t_was = self.observer.pose_t
         restarted = pose is not None and pose_t is not None and pose[0] < pose_t - self.pose_timeout
         if restarted:  # a pose clock that went back: start afresh from the poses on it
@@ -166,25 +167,26 @@ class Controller:
                         f"clock (poses must be captured on the joint clock)")
             elif pose is not None:
                 why += "; a new pose, so the pose clock runs behind the joint clock: a restarted or foreign clock?"
-            return Command(np.zeros(7), False, why, pose_age=age)
+            return Command(self._zero.copy(), False, why, pose_age=age)
         x = self.observer(t, q, dq, pose)
         if x is None:
-            return Command(np.zeros(7), False, "no object pose yet")
+            return Command(self._zero.copy(), False, "no object pose yet")
         age = t - self.observer.pose_t
         frames = self._query.frames(np.concatenate([x.q_r, x.q_o]))  # the estimate is on the host (NumPy)
         ps, out = self._plan(self._plan_state, x, frames, self.task)
         out = np.asarray(out)
-        u, cost, ok = out[:7], float(out[7]), bool(out[8])
+        n = len(self._zero)
+        u, cost, ok = out[:n], float(out[n]), bool(out[n + 1])
         ms = 1000 * (time.perf_counter() - t0)
         if not ok or not np.all(np.isfinite(u)):
-            self.observer.remember(t, x, frames, np.zeros(7))
-            return Command(np.zeros(7), False, "the optimizer failed (non-finite cost or plan)", cost, ms, age)
+            self.observer.remember(t, x, frames, self._zero)
+            return Command(self._zero.copy(), False, "the optimizer failed (non-finite cost or plan)", cost, ms, age)
         self._plan_state = ps
         u = np.clip(u, -self.limit, self.limit)  # the robot's boundary: never a command past the limits
         self.observer.remember(t, x, frames, u)
         return Command(u, True, "", cost, ms, age)
 
 def _packed(u, plan_state, info):
-    """The plan's outputs with the host's part in one array, [u (7,), cost, ok]: read back in one
+    """The plan's outputs with the host's part in one array, [u (n,), cost, ok]: read back in one
     transfer where three cost ~0.2 ms after a plan on a 2-core CPU."""
     return plan_state, jnp.concatenate([u, info["cost"][None], info["ok"][None].astype(u.dtype)])

@@ -46,7 +46,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from cfjax import checks, model, report, robot
+from cfjax import checks, model, report
 from cfjax.contacts import face_contacts
 from cfjax.logs import Log
 from cfjax.rotations import axis_angle, quat_conj, quat_mul, quat_to_mat
@@ -164,8 +164,8 @@ class Segments:
     """Stacked segments (S of them) of ``horizon`` steps; frames padded to F per segment.
 
     Attributes:
-      pose0: (S, 7) start pose; vel0: (S, 6) start velocity; q, dq: (S, H + 1, 7) the logged arm;
-      tau: (S, H, 7) logged torques (zeros without); has_tau: whether the log had them;
+      pose0: (S, 7) start pose; vel0: (S, 6) start velocity; q, dq: (S, H + 1, J) the logged arm;
+      tau: (S, H, J) logged torques (zeros without); has_tau: whether the log had them;
       frame_step: (S, F) the step i of each frame (between predicted states i and i + 1);
       frame_frac: (S, F) where in it (0..1); frame_pose: (S, F, 7); frame_ok: (S, F) real frames.
       seconds: the logged time the segments cover.
@@ -190,7 +190,7 @@ class Segments:
 def segments(scene, logs, horizon: int = HORIZON) -> Segments:
     """The segments of ``logs`` (a list of :class:`cfjax.logs.Log`), ``horizon`` steps apart."""
     h = scene.period
-    kin = jax.jit(robot.tray_kinematics(*scene.mount))
+    kin = jax.jit(scene.robot.tray_kinematics(*scene.mount))
     has_tau = all(lg.tau_ext is not None for lg in logs)
     if any(lg.tau_ext is not None for lg in logs) and not has_tau:
         missing = [lg.name for lg in logs if lg.tau_ext is None]
@@ -220,7 +220,7 @@ def segments(scene, logs, horizon: int = HORIZON) -> Segments:
                 continue
             s = (lg.pose_t[inside] - t0) / h
             step = np.minimum(np.floor(s).astype(int), horizon - 1)
-            tau = lg.tau_ext[k:k + horizon] if has_tau else np.zeros((horizon, 7))
+            tau = lg.tau_ext[k:k + horizon] if has_tau else np.zeros((horizon, lg.q.shape[1]))
             out.append((start[0], start[1], lg.q[k:k + horizon + 1], lg.dq[k:k + horizon + 1], tau, step, s - step,
                         lg.pose[inside]))
     if len(out) < MIN_SEGMENTS:
@@ -246,7 +246,7 @@ def _substeps(n) -> int:
 
 def _inputs(scene, segs: Segments, substeps: int):
     """(the segments as arrays, the scene's constants): the data of :func:`_segment`."""
-    kin = robot.tray_kinematics(*scene.mount)
+    kin = scene.robot.tray_kinematics(*scene.mount)
     data = {f.name: jnp.asarray(getattr(segs, f.name)) for f in dataclasses.fields(segs)
             if isinstance(getattr(segs, f.name), np.ndarray)}
     data["tray"] = jax.jit(jax.vmap(jax.vmap(kin)))(data["q"][:, :-1])  # the arm is prescribed: once, not per iteration
@@ -506,15 +506,15 @@ def fit(scene, logs, horizon: int = HORIZON, iterations: int = 300, learning_rat
 
 def model_log(scene, p: Physical, commands, noise: float = 0.0, seed: int = 0, name: str = "model",
               substeps: int = SUBSTEPS) -> Log:
-    """The log the CF model itself would give with parameters ``p`` under ``commands`` (N, 7)
+    """The log the CF model itself would give with parameters ``p`` under ``commands`` (N, J)
     (rad/s, one per period, from the scene's start at rest; ``substeps`` model steps each, as the
     fit predicts), its poses every period with
     Gaussian ``noise`` (m) on their positions, and its torques: what a fit of such motion can
     recover, before logging it on a robot. The centre of mass stays at the mesh's."""
     commands, substeps = checks.finite("commands", commands), _substeps(substeps)
-    if commands.ndim != 2 or commands.shape[1] != 7:
-        raise checks.InvalidInput(f"commands must have shape (N, 7), got {commands.shape}")
-    around = face_contacts(scene.vertices, scene.tray_half, robot.tray_kinematics(*scene.mount), p.friction)
+    if commands.ndim != 2 or commands.shape[1] != scene.robot.n:
+        raise checks.InvalidInput(f"commands must have shape (N, {scene.robot.n}), got {commands.shape}")
+    around = face_contacts(scene.vertices, scene.tray_half, scene.robot.tray_kinematics(*scene.mount), p.friction)
     params = model.Params.of(scene, kappa=p.kappa, h=scene.period / substeps)
     body = model.Body(jnp.asarray(p.mass), jnp.asarray(p.inertia), jnp.asarray(model.GRAVITY))
 
@@ -523,7 +523,7 @@ def model_log(scene, p: Physical, commands, noise: float = 0.0, seed: int = 0, n
         x2, tau = jax.lax.scan(substep, x, None, length=substeps)
         return x2, (x, tau.mean(0))
 
-    x0 = model.State.from_mujoco(jnp.asarray(scene.initial_qpos()), jnp.zeros(13))
+    x0 = model.State.from_mujoco(jnp.asarray(scene.initial_qpos()), jnp.zeros(scene.robot.n + 6))
     _, (xs, tau) = jax.jit(lambda x, us: jax.lax.scan(step, x, us))(x0, jnp.asarray(commands))
     xs, tau = jax.device_get((xs, tau))
     t = scene.period * np.arange(len(commands))

@@ -3,11 +3,11 @@
 The format (arrays named as below; times on one clock, in s)::
 
     t        (N,)    time of each joint reading and command, strictly increasing
-    q, dq    (N, 7)  joint positions (rad) and velocities (rad/s) at t
-    u        (N, 7)  the joint-velocity command sent at t[k] and held until t[k+1] (rad/s)
+    q, dq    (N, J)  joint positions (rad) and velocities (rad/s) at t, of the robot's J joints
+    u        (N, J)  the joint-velocity command sent at t[k] and held until t[k+1] (rad/s)
     pose_t   (M,)    capture time of each object pose, strictly increasing
     pose     (M, 7)  object position (m) and quaternion (w, x, y, z), of the object's mesh frame
-    tau_ext  (N, 7)  optional: external joint torques over [t[k], t[k+1]) (N m; the FR3 reports
+    tau_ext  (N, J)  optional: external joint torques over [t[k], t[k+1]) (N m; the FR3 reports
                      them), the only source of the object's mass (see ``cfjax.identify``)
 
 A :class:`Recorder` writes cfjax's own runs: give it each observation and command of a
@@ -54,7 +54,8 @@ class Log:
         :class:`cfjax.checks.InvalidInput` naming the array and the bad entry."""
         n = len(np.atleast_1d(self.t))
         m = len(np.atleast_1d(self.pose_t))
-        shapes = {"t": (n,), "q": (n, 7), "dq": (n, 7), "u": (n, 7), "pose_t": (m,), "pose": (m, 7), "tau_ext": (n, 7)}
+        j = np.shape(self.q)[1] if np.ndim(self.q) == 2 else -1  # the robot's joints, as q has them
+        shapes = {"t": (n,), "q": (n, j), "dq": (n, j), "u": (n, j), "pose_t": (m,), "pose": (m, 7), "tau_ext": (n, j)}
         for key, shape in shapes.items():
             value = getattr(self, key)
             if value is not None:
@@ -142,13 +143,13 @@ class Recorder:
             self.poses.append((float(t), np.concatenate([p, quat])))
 
     def add_torque(self, tau_ext):
-        """The external joint torques (7,) over the period of the last :meth:`add`."""
+        """The external joint torques (J,) over the period of the last :meth:`add`."""
         self.torques.append(np.asarray(tau_ext, float))
 
     def log(self, name: str = "recorded") -> Log:
         columns = list(zip(*self.rows)) or [()] * 4
         t = np.array(columns[0], float)
-        q, dq, u = (np.array(c, float).reshape(-1, 7) for c in columns[1:])
+        q, dq, u = (np.array(c, float) if c else np.zeros((0, 0)) for c in columns[1:])
         pose_t = np.array([p[0] for p in self.poses], float)
         pose = np.array([p[1] for p in self.poses], float).reshape(-1, 7)
         tau = np.array(self.torques) if self.torques else None

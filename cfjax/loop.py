@@ -3,7 +3,7 @@
 :func:`run` is the one loop that every CPU trial goes through (``cfjax run``, the sweep's
 ``mujoco`` backend, the robustness study, the benchmarks). A batch of ``n`` plants advances
 together; each control period the policy maps the plants' states to commands
-(``policy(k, qpos (n, 14), qvel (n, 13)) -> u (n, 7)``), the plants hold them for the scene's
+(``policy(k, qpos (n, n_r + 7), qvel (n, n_r + 6)) -> u (n, n_r)``, n_r the robot's joints), the plants hold them for the scene's
 period (clipped there, see :class:`cfjax.plant.Plant`), and each hook runs (``hook(plants)``:
 a recorder, a logger). :class:`MPCPolicy` is the MPC as such a policy; the controller behind a
 camera is another (``cfjax.robustness``).
@@ -41,7 +41,7 @@ def stack(trees):
 def _observe(tr, t, tasks, x, tray_top):
     """The trackers after observing the batch ``x`` at step ``t``, and its to-goal costs."""
     tr = jax.vmap(track, in_axes=(0, None, 0, 0, None))(tr, t, tasks, x, tray_top)
-    return tr, jax.vmap(lambda task, x: task.running_cost(x, jnp.zeros(7)))(tasks, x)
+    return tr, jax.vmap(lambda task, x: task.running_cost(x, jnp.zeros_like(x.v_r)))(tasks, x)
 
 
 @dataclasses.dataclass
@@ -82,7 +82,7 @@ def run(scene: Scene, plants: list[Plant], policy, tasks: Task, steps: int, hook
     costs, ms, t_start, first_s = [], [], time.perf_counter(), 0.0
     dt = plants[0].model.opt.timestep
     per_period = round(scene.period / dt)
-    held, pending, free_at, late = np.zeros((n, 7)), None, 0, 0  # realtime: the command held, (substep, u) to come
+    held, pending, free_at, late = np.zeros((n, scene.robot.n)), None, 0, 0  # realtime: the command held, (substep, u) to come
     ran = 0
     for k in range(steps):
         qpos, qvel = np.stack([p.qpos for p in plants]), np.stack([p.qvel for p in plants])
@@ -142,7 +142,7 @@ class MPCPolicy:
 
     @property
     def plans(self):
-        """(n, H, 7) each trial's last plan (rad/s)."""
+        """(n, H, n_r) each trial's last plan (rad/s)."""
         return self.state.plan[None] if self.one else self.state.plan
 
     def _plan(self, qpos, qvel):
@@ -223,7 +223,7 @@ def run_trial(scene: Scene, task: Task, mpc: MPC, seed: int = 0, steps: int = 50
 def simulate_model(scene: Scene, params: model.Params, body: model.Body, state: model.State, policy, steps: int):
     """The CF model as the simulator, contacts re-queried with MuJoCo at every step.
 
-    ``policy(k, state) -> u`` (7,) gives step k's command. Returns the stacked states after each step.
+    ``policy(k, state) -> u`` (n_r,) gives step k's command. Returns the stacked states after each step.
     """
     query = MujocoContacts(scene)
     step = jax.jit(model.step)

@@ -1,7 +1,7 @@
 """The dynamic complementarity-free contact model, eqs. (1)–(9) of the paper, in pure JAX.
 
 Velocities are v = [v_o (6: linear in world, angular in body frame, as MuJoCo's free joint),
-v_r (7 joints)]. With Q = blkdiag(M_o/h², K_v/h) and b = [τ_o + M_o v_o/h; K_v u] (eq. 3),
+v_r (the robot's n joints)]. With Q = blkdiag(M_o/h², K_v/h) and b = [τ_o + M_o v_o/h; K_v u] (eq. 3),
 
     β = max(−h K (J̃ Q⁻¹ b + φ̃) − D J̃ Q⁻¹ b / h, 0)              (8)
     v⁺ = Q⁻¹ b / h + Q⁻¹ J̃ᵀ β / h²                                (9)
@@ -33,8 +33,6 @@ from cfjax.rotations import quat_integrate
 
 GRAVITY = (0.0, 0.0, -9.81)
 SCALINGS = ("rowsum", "contact", "diagonal", "literal")
-#: Velocity dimension: the object's 6, the arm's 7.
-NV = 13
 #: φ̃ of a padding row (m): far enough that it never acts.
 PAD_DIST = 1.0
 #: The contact stiffness κ of the default ``"rowsum"`` scaling: about dead-beat.
@@ -51,8 +49,8 @@ class Contacts:
     Attributes:
       phi: (n_contacts * n_d,) φ̃: signed distance of each row's contact (m); padding rows
         :data:`PAD_DIST`.
-      J: (n_contacts * n_d, 13) J̃ over [v_o, v_r]; zero for padding.
-      normal: (n_contacts, 13) normal Jacobian J_n of each contact (zero for padding).
+      J: (n_contacts * n_d, 6 + n) J̃ over [v_o, v_r] (n the robot's joints); zero for padding.
+      normal: (n_contacts, 6 + n) normal Jacobian J_n of each contact (zero for padding).
       active: (n_contacts,) whether a slot holds a real contact.
       n_found: contacts found within the margin (may exceed n_contacts).
       n_d: cone faces per contact.
@@ -130,8 +128,8 @@ class State:
     Attributes:
       q_o: (7,) object position (m) and unit quaternion (w, x, y, z) of its centre-of-mass frame.
       v_o: (6,) object linear velocity (world, m/s) and angular velocity (body, rad/s).
-      q_r: (7,) joint positions (rad).
-      v_r: (7,) joint velocities (rad/s).
+      q_r: (n,) joint positions (rad) of the robot's n joints.
+      v_r: (n,) joint velocities (rad/s).
     """
 
     q_o: jax.Array
@@ -141,8 +139,8 @@ class State:
 
     @staticmethod
     def from_mujoco(qpos, qvel) -> "State":
-        """From MuJoCo's qpos (14: arm, object) and qvel (13: arm, object)."""
-        return State(q_o=qpos[..., 7:14], v_o=qvel[..., 7:13], q_r=qpos[..., :7], v_r=qvel[..., :7])
+        """From MuJoCo's qpos (n + 7: arm, object) and qvel (n + 6: arm, object)."""
+        return State(q_o=qpos[..., -7:], v_o=qvel[..., -6:], q_r=qpos[..., :-7], v_r=qvel[..., :-6])
 
     def qpos(self):
         return jnp.concatenate([self.q_r, self.q_o], axis=-1)
@@ -162,11 +160,11 @@ def _apply(G, x):
 
 
 def assemble_Q_b(M_o, tau_o, v_o, K_v, u, h):
-    """Q (13, 13) and b (13,) of eq. (3).
+    """Q (6 + n, 6 + n) and b (6 + n,) of eq. (3), for an arm of n joints.
 
     Args:
       M_o: (6, 6) or (6,) diagonal object mass matrix; tau_o: (6,) non-contact force;
-      v_o: (6,) object velocity; K_v: scalar, (7,) or (7, 7) impedance gain; u: (7,) joint
+      v_o: (6,) object velocity; K_v: scalar, (n,) or (n, n) impedance gain; u: (n,) joint
       velocity command (rad/s); h: time step (s).
     """
     M = jnp.asarray(M_o, dtype=float)
@@ -201,14 +199,14 @@ def next_velocity(Q, b, J, phi, *, h, K, D, smoothing=None):
     return _resolve(qinv, b, J, phi, h, K, D, smoothing)[0]
 
 
-def q_diag(params: Params, body: Body, n_r: int = 7):
-    """(13,) diagonal of Q."""
+def q_diag(params: Params, body: Body, n_r: int):
+    """(6 + n_r,) diagonal of Q, for an arm of ``n_r`` joints."""
     Kv = _as_matrix_or_vector(params.K_v, n_r)
     return jnp.concatenate([body.M() / params.h**2, Kv / params.h])
 
 
 def contact_gains(params: Params, J, Qd, n_d: int):
-    """K and D (each (R,) diagonal, or scalars for ``"literal"``) for J̃ (R, 13) of contacts of
+    """K and D (each (R,) diagonal, or scalars for ``"literal"``) for J̃ (R, 6 + n) of contacts of
     ``n_d`` rows each and Q's diagonal."""
     if params.scaling == "literal":
         return jnp.asarray(params.kappa), jnp.asarray(params.damping)
@@ -221,14 +219,14 @@ def contact_gains(params: Params, J, Qd, n_d: int):
 
 
 def step(params: Params, body: Body, state: State, u, contacts: Contacts) -> State:
-    """One step of length h: the state after commanding joint velocities ``u`` (7,)."""
+    """One step of length h: the state after commanding joint velocities ``u`` (n,)."""
     return step_with_torque(params, body, state, u, contacts)[0]
 
 
 def step_with_torque(params: Params, body: Body, state: State, u, contacts: Contacts):
-    """:func:`step`, and the contacts' mean torque on the arm's joints over the step (7,) (N m:
+    """:func:`step`, and the contacts' mean torque on the arm's joints over the step (n,) (N m:
     J̃_rᵀ β / h, what the FR3 reports as its external torques)."""
-    Qd = q_diag(params, body)
+    Qd = q_diag(params, body, state.v_r.shape[-1])
     K, D = contact_gains(params, contacts.J, Qd, contacts.n_d)
     x, beta = _step(params, body, Qd, K, D, state, u, contacts.J, contacts.phi)
     return x, contacts.J[:, 6:].T @ beta / params.h
@@ -245,7 +243,7 @@ def _step(params, body, Qd, K, D, state, u, J, phi):
 
 def rollout(params: Params, body: Body, state: State, us, contacts: Contacts, update_phi: bool = False,
             requery=None):
-    """Roll out commands ``us`` (H, 7) from ``state`` with ``contacts`` queried there.
+    """Roll out commands ``us`` (H, n) from ``state`` with ``contacts`` queried there.
 
     By default the contacts stay frozen (the paper's planning model). With ``update_phi`` the
     distances follow the predicted motion to first order, φ_i ← φ_i + h J_n,i v⁺, while J̃ stays
@@ -253,7 +251,7 @@ def rollout(params: Params, body: Body, state: State, us, contacts: Contacts, up
     ``cfjax.contacts.face_contacts``) the contacts of every later step are queried again at the
     predicted state. Returns the states after each step (stacked, H).
     """
-    Qd = q_diag(params, body)
+    Qd = q_diag(params, body, state.v_r.shape[-1])
     K, D = contact_gains(params, contacts.J, Qd, contacts.n_d)
     if requery is not None:
         # Recomputed in the backward pass rather than stacked: on a GPU the per-step residuals'
@@ -286,9 +284,10 @@ def check_state(state: State) -> State:
     when within 1e-3). Raises :class:`cfjax.checks.InvalidInput` naming the bad value."""
     q_o = checks.finite("object pose q_o", state.q_o, (7,))
     quat = checks.unit_quaternion("object quaternion", q_o[3:])
+    n = jnp.size(state.q_r)
     return State(
         q_o=jnp.concatenate([jnp.asarray(q_o[:3]), jnp.asarray(quat)]),
         v_o=jnp.asarray(checks.finite("object velocity v_o", state.v_o, (6,))),
-        q_r=jnp.asarray(checks.finite("joint positions q_r", state.q_r, (7,))),
-        v_r=jnp.asarray(checks.finite("joint velocities v_r", state.v_r, (7,))),
+        q_r=jnp.asarray(checks.finite("joint positions q_r", state.q_r, (n,))),
+        v_r=jnp.asarray(checks.finite("joint velocities v_r", state.v_r, (n,))),
     )

@@ -12,9 +12,10 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from cfjax import model, robot
+from cfjax import model
 from cfjax.model import Contacts
 from cfjax.optimizers import Optimizer, Problem, hybrid
+from cfjax.robot import FR3
 from cfjax.rotations import skew
 from cfjax.tasks import Task
 
@@ -24,13 +25,13 @@ GRADIENT_SMOOTHING = 1e4
 
 def horizon_cost(params, body, task: Task, state: model.State, contacts: Contacts, plan, update_phi=False,
                  requery=None):
-    """Σ_t c(x_t, u_t) + V_T(x_H) of eq. (10) for ``plan`` (H, 7) from ``state`` (see model.rollout)."""
+    """Σ_t c(x_t, u_t) + V_T(x_H) of eq. (10) for ``plan`` (H, n) from ``state`` (see model.rollout)."""
     traj = model.rollout(params, body, state, plan, contacts, update_phi=update_phi, requery=requery)
     return trajectory_cost(task, state, traj, plan)
 
 
 def trajectory_cost(task: Task, state: model.State, traj: model.State, plan):
-    """Eq. (10) for the states ``traj`` (stacked, H) reached from ``state`` under ``plan`` (H, 7)."""
+    """Eq. (10) for the states ``traj`` (stacked, H) reached from ``state`` under ``plan`` (H, n)."""
     prev = jax.tree.map(lambda s0, tr: jnp.concatenate([s0[None], tr[:-1]]), state, traj)
     running = jax.vmap(task.running_cost)(prev, plan).sum()
     last = jax.tree.map(lambda a: a[-1], traj)
@@ -43,11 +44,11 @@ class MPC:
 
     Attributes:
       params: the planning model. body: the object's inertia. optimizer: see cfjax.optimizers.
-      horizon: H steps of ``params.h``. limit: (7,) command bound (rad/s), the FR3's by default.
+      horizon: H steps of ``params.h``. limit: (n,) command bound (rad/s), the FR3's by default.
       update_phi: follow contact distances to first order along the horizon, φ̃ += h J_n v⁺
         (J̃ stays frozen). On by default: with it the cube's sliding succeeds by the strict
         criterion too; ``False`` is the paper's frozen φ̃.
-      noise_basis: a pure ``state -> (7, k)`` basis of the sampler's perturbations (see
+      noise_basis: a pure ``state -> (n, k)`` basis of the sampler's perturbations (see
         :func:`tray_space_basis`); None samples each joint.
       requery: ``around(qpos) -> query`` (``cfjax.contacts.face_contacts``): each plan re-queries
         the contacts at every predicted state of its rollouts with ``around`` of the current
@@ -58,14 +59,14 @@ class MPC:
     body: model.Body
     optimizer: Optimizer = dataclasses.field(default_factory=hybrid)
     horizon: int = 6
-    limit: tuple = tuple(robot.DQ_MAX)
+    limit: tuple = tuple(FR3.dq_max)
     update_phi: bool = True
     requery: Callable | None = None
     noise_basis: Callable | None = None
 
     def init(self, key) -> Any:
         """The optimizer's state for a first plan (see ``cfjax.optimizers``)."""
-        return self.optimizer.init(key, self.horizon)
+        return self.optimizer.init(key, self.horizon, len(self.limit))
 
     @functools.cached_property
     def plan(self):
@@ -80,7 +81,7 @@ class MPC:
     @functools.cached_property
     def predict(self):
         """jit-compiled ``predict(state, contacts, plan) -> states`` (stacked, H): the planning
-        model's rollout of ``plan`` (H, 7) from ``state``, as a plan from there sees it."""
+        model's rollout of ``plan`` (H, n) from ``state``, as a plan from there sees it."""
 
         def predict(state: model.State, contacts: Contacts, plan):
             requery = None if self.requery is None else self.requery(state.qpos())
@@ -107,7 +108,7 @@ class MPC:
     def plan_fn(self):
         """``plan_fn(opt_state, state, contacts, task) -> (u, opt_state, info)``, pure.
 
-        ``u`` (7,) is the first command (zero if the optimizer failed), within ``limit`` as the
+        ``u`` (n,) is the first command (zero if the optimizer failed), within ``limit`` as the
         optimizers keep every plan; ``info`` holds the plan's predicted cost and ``ok``.
         """
 
@@ -122,9 +123,9 @@ class MPC:
 
 
 def tray_space_basis(kin):
-    """``basis(state) -> (7, 13)``: sampling directions in the tray's task space, then per joint.
+    """``basis(state) -> (n, 6 + n)``: sampling directions in the tray's task space, then per joint.
 
-    ``kin`` is the tray's kinematics (``cfjax.robot.tray_kinematics``). Columns 0–5 map a twist of
+    ``kin`` is the tray's kinematics (``cfjax.robot.Robot.tray_kinematics``). Columns 0–5 map a twist of
     the tray, the linear velocity (3, m/s) of the tray's point under the object's centre and the
     angular velocity (3, rad/s), both in the world frame, to joint velocities (the Jacobian's
     pseudo-inverse at the current joints); columns 6–12 are the joints. Tilting about the object
@@ -134,7 +135,7 @@ def tray_space_basis(kin):
     def basis(state: model.State):
         T, jacp, jacr = kin(state.q_r)
         r = state.q_o[:3] - T[:3, 3]
-        J = jnp.concatenate([jacp - skew(r) @ jacr, jacr])  # (6, 7) twist at the object
-        return jnp.concatenate([jnp.linalg.pinv(J), jnp.eye(7)], axis=1)
+        J = jnp.concatenate([jacp - skew(r) @ jacr, jacr])  # (6, n) twist at the object
+        return jnp.concatenate([jnp.linalg.pinv(J), jnp.eye(jacp.shape[1])], axis=1)
 
     return basis

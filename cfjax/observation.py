@@ -10,10 +10,11 @@ import dataclasses
 
 import numpy as np
 
-from cfjax import checks, robot
+from cfjax import checks
+from cfjax.robot import Robot
 from cfjax.rotations import quat_to_mat
 
-#: Joint velocity readings beyond this multiple of the FR3's limits are refused.
+#: Joint velocity readings beyond this multiple of the robot's limits are refused.
 DQ_MARGIN = 1.5
 #: An object pose further than this from the tray (m: beyond its sides; below its surface; above
 #: it) is an object lost.
@@ -26,7 +27,7 @@ class Observation:
 
     Attributes:
       t: time of the joint reading (s, any monotonic clock).
-      q, dq: (7,) joint positions (rad) and velocities (rad/s).
+      q, dq: (n,) joint positions (rad) and velocities (rad/s) of the robot's n joints.
       pose: the latest object pose, ``(t_capture, position (3,) m, quaternion (4,) w-x-y-z)``, or
         None when no new one came this period (the controller keeps the last).
     """
@@ -39,7 +40,7 @@ class Observation:
 
 @dataclasses.dataclass(frozen=True)
 class Command:
-    """u: (7,) joint velocities (rad/s), within the FR3's limits; ok: whether u came from a plan;
+    """u: (n,) joint velocities (rad/s), within the robot's limits; ok: whether u came from a plan;
     reason: why not; cost: the plan's predicted cost; plan_ms: planning time including the
     contact query; pose_age: seconds since the pose used was captured."""
 
@@ -51,27 +52,27 @@ class Command:
     pose_age: float = float("nan")
 
 
-def checked(obs: Observation, last_t: float, quat_tol: float, com) -> tuple:
+def checked(obs: Observation, robot: Robot, last_t: float, quat_tol: float, com) -> tuple:
     """``(t, q, dq, pose, renormalised)`` of ``obs``, the pose ``(t_capture, p, quat)`` with its
     quaternion renormalised (``renormalised``: whether it had to be, within ``quat_tol``) and its
     position moved from the mesh's frame to the body's by ``com`` (3,) (a fitted centre of mass).
     Raises ValueError naming the bad value: not finite in float32, of the wrong shape, joints
-    outside the FR3's limits or faster than :data:`DQ_MARGIN` times them, a time before
+    outside ``robot``'s limits or faster than :data:`DQ_MARGIN` times them, a time before
     ``last_t``, a pose captured after the joint reading, a quaternion's norm off by more than
     ``quat_tol``."""
     t = float(checks.finite("time t", obs.t, (), float32=True))
     if t < last_t:
         raise ValueError(f"time went backwards: t = {t} after {last_t}")
-    q = checks.finite("joint positions q", obs.q, (7,), float32=True)
-    dq = checks.finite("joint velocities dq", obs.dq, (7,), float32=True)
-    out = (q < robot.Q_MIN - 1e-3) | (q > robot.Q_MAX + 1e-3)
+    q = checks.finite("joint positions q", obs.q, (robot.n,), float32=True)
+    dq = checks.finite("joint velocities dq", obs.dq, (robot.n,), float32=True)
+    out = (q < robot.q_min - 1e-3) | (q > robot.q_max + 1e-3)
     if out.any():
         j = int(np.argmax(out))
-        raise ValueError(f"joint {j + 1} at {q[j]:.4f} rad is outside [{robot.Q_MIN[j]}, {robot.Q_MAX[j]}]")
-    fast = np.abs(dq) > DQ_MARGIN * robot.DQ_MAX
+        raise ValueError(f"joint {j + 1} at {q[j]:.4f} rad is outside [{robot.q_min[j]}, {robot.q_max[j]}]")
+    fast = np.abs(dq) > DQ_MARGIN * robot.dq_max
     if fast.any():
         j = int(np.argmax(fast))
-        raise ValueError(f"joint {j + 1} velocity {dq[j]:.4g} rad/s is beyond {DQ_MARGIN} times its limit {robot.DQ_MAX[j]}")
+        raise ValueError(f"joint {j + 1} velocity {dq[j]:.4g} rad/s is beyond {DQ_MARGIN} times its limit {robot.dq_max[j]}")
     if obs.pose is None:
         return t, q, dq, None, False
     if not isinstance(obs.pose, (tuple, list)) or len(obs.pose) != 3:

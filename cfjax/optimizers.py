@@ -1,8 +1,8 @@
 """Optimizers over command sequences, in the style of optax: ``init`` and ``update`` over pytrees.
 
 Each optimizer is a pair of pure functions with a state type of its own:
-``init(key, horizon) -> state``; ``update(state, problem) -> (state, cost)`` improves
-``state.plan`` (H, 7) for ``problem``. Every state has a ``plan`` and ``with_plan(plan)``, which
+``init(key, horizon, n_u) -> state`` (plans of ``horizon`` commands of ``n_u`` joints); ``update(state, problem) -> (state, cost)`` improves
+``state.plan`` (H, n) for ``problem``. Every state has a ``plan`` and ``with_plan(plan)``, which
 is how the planner warm-starts it; whatever else it carries (a PRNG key, Adam's moments) stays
 between calls, so a plan is a pure function of its inputs and jit-compiles once.
 
@@ -48,16 +48,16 @@ REFINER_STEPS = 30
 REFINER_RATE = 0.1
 HYBRID_STARTS = 4
 START_SPREAD = 0.6
-#: Per-joint sampling std (rad/s): small on the arm's joints, large on joint 7, which turns the
+#: Per-joint sampling std of the FR3 (rad/s): small on the arm's joints, large on joint 7, which turns the
 #: tray in its plane (the sliding and twisting motions).
 NOISE = (0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.6)
 
 
 class Problem(NamedTuple):
     """cost(plan) -> scalar (exact model); smooth_cost: the same with the smooth model, for
-    gradients; limit: (7,) |u| bound (rad/s); basis: (7, k) directions of the sampled
+    gradients; limit: (n,) |u| bound (rad/s); basis: (n, k) directions of the sampled
     perturbations (basis @ (σ ξ) with ξ ~ N(0, I_k), σ the sampler's ``noise`` (k,)), or None for
-    the joints themselves (k = 7). ``smooth_cost`` in two halves, for :func:`gauss_newton`:
+    the joints themselves (k = n). ``smooth_cost`` in two halves, for :func:`gauss_newton`:
     smooth_rollout(plan) -> trajectory (a pytree) and trajectory_cost(trajectory, plan) -> scalar,
     ``smooth_cost(p) = trajectory_cost(smooth_rollout(p), p)``; None where the problem has none."""
 
@@ -70,7 +70,7 @@ class Problem(NamedTuple):
 
 
 class Optimizer(NamedTuple):
-    """init(key, horizon) -> state; update(state, problem) -> (state, exact cost of its plan).
+    """init(key, horizon, n_u) -> state; update(state, problem) -> (state, exact cost of its plan).
     ``never_worse``: update never returns a plan of higher exact cost than the one it starts
     from (it compares them itself), so a caller need not evaluate the start again."""
 
@@ -81,7 +81,7 @@ class Optimizer(NamedTuple):
 
 @pytree_dataclass
 class MPPIState:
-    """plan: (H, 7) joint-velocity commands (rad/s); key: the sampler's PRNG key."""
+    """plan: (H, n) joint-velocity commands (rad/s); key: the sampler's PRNG key."""
 
     plan: jax.Array
     key: jax.Array
@@ -92,7 +92,7 @@ class MPPIState:
 
 @pytree_dataclass
 class GradientState:
-    """plan: (H, 7) commands (rad/s); opt_state: the optax optimizer's state (Adam's moments)."""
+    """plan: (H, n) commands (rad/s); opt_state: the optax optimizer's state (Adam's moments)."""
 
     plan: jax.Array
     opt_state: Any
@@ -148,7 +148,7 @@ def mppi(n_samples: int = 256, n_iters: int = 2, noise=NOISE, temperature: float
         frac = (at - lo)[None, :, None]
         return xi[:, lo] * (1 - frac) + xi[:, lo + 1] * frac
 
-    def init(key, horizon, n_u=7):
+    def init(key, horizon, n_u):
         return MPPIState(plan=jnp.zeros((horizon, n_u)), key=key)
 
     def update(state: MPPIState, problem: Problem):
@@ -179,7 +179,7 @@ def gradient(n_steps: int = 10, optimizer: optax.GradientTransformation | None =
     (a receding horizon's problems are alike); by default each update starts it afresh."""
     opt = optimizer or optax.adam(0.05)
 
-    def init(key, horizon, n_u=7):
+    def init(key, horizon, n_u):
         plan = jnp.zeros((horizon, n_u))
         return GradientState(plan=plan, opt_state=opt.init(plan))
 
@@ -206,7 +206,7 @@ DAMPINGS = (1e-3, 1e-2, 0.1, 0.3, 1.0, 3.0, 10.0, 100.0)
 
 @pytree_dataclass
 class NewtonState:
-    """plan: (H, 7) commands (rad/s)."""
+    """plan: (H, n) commands (rad/s)."""
 
     plan: jax.Array
 
@@ -221,7 +221,7 @@ def _checked_steps(n_steps) -> int:
 
 
 def _damped_step(plan, g, H, lam, problem: Problem):
-    """The best of ``plan`` (H, 7) and its damped steps (H + λ s I) δ = −g for every λ of
+    """The best of ``plan`` (H, n) and its damped steps (H + λ s I) δ = −g for every λ of
     ``lam`` (s: H's mean |diagonal|), clipped to the limits, by the exact cost: (plan, its cost).
     ``g`` (n,) and ``H`` (n, n) are over the flattened plan; non-finite ones leave it as it is."""
     n = plan.size
@@ -240,7 +240,7 @@ def _stepper(step, n_steps: int) -> Optimizer:
     """An optimizer of ``n_steps`` steps ``step(plan, problem) -> (plan, cost)``, unrolled (few:
     so that a GPU fuses across them)."""
 
-    def init(key, horizon, n_u=7):
+    def init(key, horizon, n_u):
         return NewtonState(plan=jnp.zeros((horizon, n_u)))
 
     def update(state: NewtonState, problem: Problem):
@@ -257,7 +257,7 @@ def newton(n_steps: int = 1, dampings=DAMPINGS) -> Optimizer:
     damping λ of ``dampings`` (times the Hessian's mean |diagonal|) side by side, clips the
     candidates to the limits and keeps the one of least exact cost, or the plan where none is
     lower. A step's sequential work is one gradient's: its Hessian is computed forward-over-reverse
-    along the plan's H·7 directions at once. On a GPU, which runs sequential steps one kernel after
+    along the plan's H·n directions at once. On a GPU, which runs sequential steps one kernel after
     another, one Newton step does what several gradient steps do."""
     lam = jnp.asarray(dampings)
 
@@ -274,7 +274,7 @@ def gauss_newton(n_steps: int = 1, dampings=DAMPINGS) -> Optimizer:
     """Damped Gauss–Newton steps: :func:`newton`'s, with the Hessian Jᵀ ∇²ℓ J of the trajectory's
     cost ℓ (over the states and the plan) through the smooth rollout's Jacobian J, the rollout's
     own second derivatives left out: the exact Hessian of ℓ along the linearised trajectory. J
-    comes from one forward pass along the plan's H·7 directions at once, where Newton's Hessian
+    comes from one forward pass along the plan's H·n directions at once, where Newton's Hessian
     needs a pass forward and back and its tangents, so a GPU runs fewer kernels one after another
     (benchmarks/RESULTS.md, Section 14). Needs ``problem.smooth_rollout`` and
     ``problem.trajectory_cost``."""
@@ -303,9 +303,9 @@ def multistart(inner: Optimizer, n_starts: int = 8, spread: float = START_SPREAD
     perturbed by N(0, spread²) rad/s (clipped to the limits); keeps the plan of least exact cost.
     For non-convex problems where one descent stops in a poorer local minimum."""
 
-    def init(key, horizon):
+    def init(key, horizon, n_u):
         key, sub = jax.random.split(key)
-        return MultistartState(inner.init(sub, horizon), key)
+        return MultistartState(inner.init(sub, horizon, n_u), key)
 
     def update(state: MultistartState, problem: Problem):
         key, sub = jax.random.split(state.key)
@@ -332,8 +332,8 @@ def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None, n
     if n_starts > 1:
         refiner = multistart(refiner, n_starts, spread)
 
-    def init(key, horizon):
-        return HybridState(sampler.init(key, horizon), refiner.init(key, horizon))
+    def init(key, horizon, n_u):
+        return HybridState(sampler.init(key, horizon, n_u), refiner.init(key, horizon, n_u))
 
     def update(state: HybridState, problem: Problem):
         sampled, c_sampled = sampler.update(state.sampler, problem)

@@ -4,7 +4,7 @@
 * :func:`mjx_plant`, :func:`mjx_control_step`: the same plant in MJX, pure, to batch with vmap.
 
 A command is bounded here, at the plant: :class:`Plant` clips it to the FR3's limits, and in MJX
-the actuators' ``ctrlrange`` (the same limits, ``cfjax.robot.mjcf_chain``) clamps it.
+the actuators' ``ctrlrange`` (the same limits, ``Robot.mjcf_chain``) clamps it.
 """
 
 import copy
@@ -14,7 +14,6 @@ import jax
 import mujoco
 import numpy as np
 
-from cfjax import robot
 from cfjax.model import State
 from cfjax.scene import Scene
 
@@ -40,12 +39,12 @@ class Plant:
         self.model = scene.plant
         self.data = mujoco.MjData(self.model)
         self.torques = torques
-        #: (7,) the contacts' torque on the arm's joints, averaged over the last :meth:`step` (N m):
+        #: (n,) the contacts' torque on the arm's joints, averaged over the last :meth:`step` (N m):
         #: what the FR3 reports as its external torques (kept only with ``torques``).
-        self.external_torque = np.zeros(7)
+        self.external_torque = np.zeros(scene.robot.n)
 
     def reset(self, qpos, qvel=None):
-        """Set the state: ``qpos`` (14,), ``qvel`` (13,) in MuJoCo order (arm first)."""
+        """Set the state: ``qpos`` (n + 7,), ``qvel`` (n + 6,) in MuJoCo order (the arm's n joints first)."""
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = qpos
         self.data.qvel[:] = 0.0 if qvel is None else qvel
@@ -58,18 +57,19 @@ class Plant:
         self.data.qpos[:], self.data.qvel[:] = qpos, qvel
 
     def step(self, u, h: float | None = None):
-        """Command joint velocities ``u`` (7,) (clipped to the FR3's limits) for ``h`` seconds
+        """Command joint velocities ``u`` (n,) (clipped to the robot's limits) for ``h`` seconds
         (default: the scene's control period)."""
         h = self.scene.period if h is None else h
-        self.data.ctrl[:] = np.clip(u, -robot.DQ_MAX, robot.DQ_MAX)
+        self.data.ctrl[:] = np.clip(u, -self.scene.robot.dq_max, self.scene.robot.dq_max)
         n = max(1, round(h / self.model.opt.timestep))
         if not self.torques:  # one call: a predictor's step, ~0.05 ms cheaper a period
             mujoco.mj_step(self.model, self.data, nstep=n)
             return
-        tau = np.zeros(7)
+        arm = self.scene.robot.n
+        tau = np.zeros(arm)
         for _ in range(n):
             self.substep()
-            tau += self.data.qfrc_constraint[:7]
+            tau += self.data.qfrc_constraint[:arm]
         self.external_torque = tau / n
 
     def substep(self):
@@ -103,7 +103,7 @@ def mjx_plant(scene: Scene, solver_caps=None):
 
 def mjx_control_step(scene: Scene, m):
     """``step(d, u) -> d``: one control period of the MJX plant ``m`` (of ``scene``) under the
-    joint-velocity command ``u`` (7,) rad/s, its ``mjx.step`` calls in a ``lax.scan``."""
+    joint-velocity command ``u`` (n,) rad/s, its ``mjx.step`` calls in a ``lax.scan``."""
     from mujoco import mjx
 
     substeps = max(1, round(scene.period / scene.plant.opt.timestep))

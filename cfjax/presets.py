@@ -16,9 +16,10 @@ import dataclasses
 
 import numpy as np
 
-from cfjax import checks, identify, model, optimizers, resting, robot, tasks
+from cfjax import checks, identify, model, optimizers, resting, tasks
 from cfjax.contacts import face_contacts, face_slots
 from cfjax.mpc import MPC, tray_space_basis
+from cfjax.robot import FR3
 
 PRESETS = ("reorient", "sliding")
 DEFAULT_PRESET = "reorient"
@@ -63,7 +64,7 @@ class PlannerPreset:
         ``cfjax.contacts.face_contacts``).
       sampling: ``"joint"`` (noise per joint) or ``"tray"`` (in the tray's task space,
         ``cfjax.mpc.tray_space_basis``, then per joint); the sampler's ``noise`` is along it.
-      speed_fraction: the plan's command bound, this fraction of the FR3's joint-velocity limits.
+      speed_fraction: the plan's command bound, this fraction of the robot's joint-velocity limits.
       optimizer: the optimizer's config (``cfjax.optimizers.CONFIGS``), a hybrid by default.
     """
 
@@ -100,10 +101,10 @@ class PlannerPreset:
 
     def make(self, scene, optimizer=None) -> MPC:
         """The MPC for ``scene``, its optimizer :meth:`optimizer_config` of ``optimizer``."""
-        kin = robot.tray_kinematics(*scene.mount)
+        kin = scene.robot.tray_kinematics(*scene.mount)
         face = self.horizon_contacts == "face"
         return MPC(model.Params.of(scene), model.Body.of(scene), optimizer=self.optimizer_config(optimizer).make(),
-                   horizon=self.horizon, limit=tuple(self.speed_fraction * np.asarray(robot.DQ_MAX)),
+                   horizon=self.horizon, limit=tuple(self.speed_fraction * np.asarray(scene.robot.dq_max)),
                    update_phi=self.horizon_contacts == "first_order",
                    requery=face_contacts(scene.vertices, scene.tray_half, kin, scene.friction, face_slots(scene.vertices))
                    if face else None,
@@ -158,7 +159,7 @@ SLIDING_WEIGHTS = Weights(6.0, 2.0, 4.0, 0.0, 1e-5, 9e-3)
 REORIENT_WEIGHTS = Weights(9.0, 4.0, 5.0, 0.0, 1e-4, 5e-3)
 #: Reorienting's tray-space sampling std: the tray's point under the object (m/s, x y z), its tilt
 #: and yaw rates (rad/s, x y z), then each joint (rad/s).
-REORIENT_NOISE = (0.2, 0.2, 0.2, 2.0, 2.0, 0.6) + (0.05,) * 7
+REORIENT_NOISE = (0.2, 0.2, 0.2, 2.0, 2.0, 0.6) + (0.05,) * FR3.n
 #: Reorienting plans over 20 steps (0.4 s: a flip's launch and landing), re-queries the tray's face
 #: contacts along the horizon and samples smooth (5 knots) tray motions: one iteration of 64
 #: samples, then 6 Adam steps from one start (each step costs what ~10 sampled rollouts cost on a

@@ -16,18 +16,20 @@ from cfjax.rotations import quat_to_mat
 from cfjax.scene import Scene
 
 
-#: The kinematics' fields of :class:`Frames` and their shapes, packed first in
-#: :meth:`MujocoContacts.frames`; MuJoCo's contacts follow, one row each (:data:`ROW`).
-KINEMATICS = {"obj_pos": (3,), "obj_R": (3, 3), "tray_pos": (3,), "tray_R": (3, 3), "tray_jacp": (3, 7), "tray_jacr": (3, 7)}
+def kinematics_fields(n: int) -> dict:
+    """The kinematics' fields of :class:`Frames` and their shapes for an arm of ``n`` joints,
+    packed first in :meth:`MujocoContacts.frames`; MuJoCo's contacts follow, one row each (:data:`ROW`)."""
+    return {"obj_pos": (3,), "obj_R": (3, 3), "tray_pos": (3,), "tray_R": (3, 3), "tray_jacp": (3, n), "tray_jacr": (3, n)}
+
 #: A contact's row: distance, normal (MuJoCo's, geom1 → geom2), position, geom1, geom2.
 ROW = 9
 
 
-def _unpack(flat, k: int) -> dict:
-    """The kinematics' fields and ``"contacts"`` (k, ROW) of a packed array, as slices of it:
-    views, for a NumPy ``flat``, to write into."""
+def _unpack(flat, k: int, n: int) -> dict:
+    """The kinematics' fields (an arm of ``n`` joints) and ``"contacts"`` (k, ROW) of a packed
+    array, as slices of it: views, for a NumPy ``flat``, to write into."""
     fields, i = {}, 0
-    for name, shape in (KINEMATICS | {"contacts": (k, ROW)}).items():
+    for name, shape in (kinematics_fields(n) | {"contacts": (k, ROW)}).items():
         n = int(np.prod(shape))
         fields[name] = flat[i:i + n].reshape(shape)
         i += n
@@ -50,8 +52,8 @@ def _frames(kinematics: dict, dist, normal, pos, g1, g2, scene: Scene, ok=True) 
 class MujocoContacts:
     """Contact queries on the CPU with MuJoCo (``mj_collision``, ``mj_jacBody``).
 
-    ``MujocoContacts(scene)(qpos) -> Contacts`` for ``qpos`` (14,) in MuJoCo order
-    [arm 7, object position 3, object quaternion 4]; in two halves, MuJoCo's part on the host
+    ``MujocoContacts(scene)(qpos) -> Contacts`` for ``qpos`` (n + 7,) in MuJoCo order
+    [arm n, object position 3, object quaternion 4]; in two halves, MuJoCo's part on the host
     (:meth:`frames`, one array) and the assembly, pure (:attr:`from_frames`), for a plan that
     fuses it.
     """
@@ -64,9 +66,10 @@ class MujocoContacts:
         self.data = mujoco.MjData(scene.plant)
         self._tray, self._object = scene.tray_body, scene.object_body
         verts, half, mu, K = scene.vertices, scene.tray_half, scene.friction, self.MAX_DETECTED
+        self._n = n = scene.robot.n
 
         def from_frames(flat) -> Contacts:
-            f = _unpack(flat, K)
+            f = _unpack(flat, K, n)
             c = f.pop("contacts")
             g1, g2 = c[:, 7].astype(int), c[:, 8].astype(int)
             return assemble(_frames(f, c[:, 0], c[:, 1:4], c[:, 4:7], g1, g2, scene), verts, half, n_contacts, mu, n_d)
@@ -74,15 +77,15 @@ class MujocoContacts:
         #: ``from_frames(flat) -> Contacts`` of :meth:`frames`' array: pure, to jit or to fuse.
         self.from_frames = from_frames
         self._assemble = jax.jit(from_frames)
-        self._flat = np.zeros(sum(int(np.prod(s)) for s in KINEMATICS.values()) + K * ROW)
-        self._f = _unpack(self._flat, K)
+        self._flat = np.zeros(sum(int(np.prod(s)) for s in kinematics_fields(n).values()) + K * ROW)
+        self._f = _unpack(self._flat, K, n)
         self._none = np.array([1.0, 0, 0, 1, 0, 0, 0, -1, -1])  # a row of no contact
         self._jacp, self._jacr = np.zeros((3, scene.plant.nv)), np.zeros((3, scene.plant.nv))
 
     def tray_pose(self, q):
-        """The tray's position (3,) and rotation matrix (3, 3) at joints ``q`` (7,)."""
+        """The tray's position (3,) and rotation matrix (3, 3) at joints ``q`` (n,)."""
         d = self.data
-        d.qpos[:7] = q
+        d.qpos[:self._n] = q
         mujoco.mj_kinematics(self.scene.plant, d)
         return d.xpos[self._tray].copy(), d.xmat[self._tray].reshape(3, 3).copy()
 
@@ -90,8 +93,8 @@ class MujocoContacts:
         return self._assemble(self.frames(qpos))
 
     def frames(self, qpos) -> np.ndarray:
-        """MuJoCo's kinematics and contacts at ``qpos`` (14,), packed in one array (the
-        kinematics' fields of :data:`KINEMATICS`, then MAX_DETECTED rows of :data:`ROW`): what
+        """MuJoCo's kinematics and contacts at ``qpos`` (n + 7,), packed in one array (the
+        kinematics' fields of :func:`kinematics_fields`, then MAX_DETECTED rows of :data:`ROW`): what
         :attr:`from_frames` assembles. A new array each call (a jit may still read the last)."""
         m, d, f = self.scene.plant, self.data, self._f
         d.qpos[:] = qpos
@@ -100,8 +103,8 @@ class MujocoContacts:
         mujoco.mj_jacBody(m, d, self._jacp, self._jacr, self._tray)
         f["tray_pos"][:], f["tray_R"][:] = d.xpos[self._tray], d.xmat[self._tray].reshape(3, 3)
         f["obj_pos"][:], f["obj_R"][:] = d.xpos[self._object], d.xmat[self._object].reshape(3, 3)
-        f["tray_jacp"][:], f["tray_jacr"][:] = self._jacp[:, :7], self._jacr[:, :7]
-        d.qpos[7:10] -= MARGIN * f["tray_R"][:, 2]
+        f["tray_jacp"][:], f["tray_jacr"][:] = self._jacp[:, :self._n], self._jacr[:, :self._n]
+        d.qpos[self._n:self._n + 3] -= MARGIN * f["tray_R"][:, 2]
         mujoco.mj_kinematics(m, d)
         mujoco.mj_collision(m, d)
         c, rows, K = d.contact, f["contacts"], self.MAX_DETECTED
@@ -117,7 +120,7 @@ def mjx_contacts(scene: Scene, n_contacts: int = 8, n_d: int = 4):
     from mujoco import mjx
 
     m = mjx.put_model(scene.plant)
-    verts, half, mu = scene.vertices, scene.tray_half, scene.friction
+    verts, half, mu, n = scene.vertices, scene.tray_half, scene.friction, scene.robot.n
 
     on_object = jnp.asarray(scene.plant.geom_bodyid == scene.object_body)[:, None]
 
@@ -132,8 +135,8 @@ def mjx_contacts(scene: Scene, n_contacts: int = 8, n_d: int = 4):
         # MJX's convex collider repeats a point when it finds fewer than its fixed count
         same = (jnp.abs(c.pos[:, None] - c.pos[None]).max(-1) < 1e-9) & (jnp.abs(c.dist[:, None] - c.dist[None]) < 1e-9)
         repeat = jnp.tril(same, k=-1).any(axis=1)
-        kinematics = dict(obj_pos=qpos[7:10], obj_R=quat_to_mat(qpos[10:14] / jnp.linalg.norm(qpos[10:14])),
-                          tray_pos=tray_pos, tray_R=tray_R, tray_jacp=jacp[:7].T, tray_jacr=jacr[:7].T)
+        kinematics = dict(obj_pos=qpos[n:n + 3], obj_R=quat_to_mat(qpos[n + 3:n + 7] / jnp.linalg.norm(qpos[n + 3:n + 7])),
+                          tray_pos=tray_pos, tray_R=tray_R, tray_jacp=jacp[:n].T, tray_jacr=jacr[:n].T)
         f = _frames(kinematics, c.dist, c.frame[:, 0], c.pos, c.geom[:, 0], c.geom[:, 1], scene, ok=~repeat)
         return assemble(f, verts, half, n_contacts, mu, n_d)
 

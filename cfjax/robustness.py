@@ -82,8 +82,8 @@ class BehindCamera:
 
     def __call__(self, k, qpos, qvel):
         t = (self.start + k) * self.controller.period
-        self.camera.capture(t, qpos[0, 7:10], qpos[0, 10:14])
-        obs = Observation(t=t, q=qpos[0, :7], dq=qvel[0, :7], pose=self.camera.latest(t))
+        self.camera.capture(t, qpos[0, -7:-4], qpos[0, -4:])
+        obs = Observation(t=t, q=qpos[0, :-7], dq=qvel[0, :-6], pose=self.camera.latest(t))
         cmd = self.controller(obs)
         if self.recorder is not None:
             self.recorder.add(obs, cmd.u)
@@ -109,19 +109,20 @@ def run_trial(scene: Scene, controller: Controller, camera: Camera, target, seed
 
 
 def random_pose_on_tray(scene: Scene, rng, offset=0.04):
-    """qpos (14,) of the object upright at a random yaw and within ``offset`` (m) of the centre."""
+    """The object's position (3,) and quaternion (4,) upright at a random yaw and within
+    ``offset`` (m) of the centre."""
     p = scene.p_ref + np.r_[rng.uniform(-offset, offset, 2), 0.0]
     quat = np.asarray(quat_mul(axis_angle([0, 0, 1.0], rng.uniform(-np.pi, np.pi)), scene.q_up))
     return p, quat
 
 
 def push(qvel, rng) -> np.ndarray:
-    """``qvel`` (13,) with the object pushed: 0.2–0.4 m/s in a random direction in the plane and up
-    to ±4 rad/s of yaw added."""
+    """``qvel`` (n + 6,) with the object pushed: 0.2–0.4 m/s in a random direction in the plane and
+    up to ±4 rad/s of yaw added."""
     qvel = np.array(qvel, float)
     a = rng.uniform(0, 2 * np.pi)
-    qvel[7:9] += rng.uniform(0.2, 0.4) * np.array([np.cos(a), np.sin(a)])
-    qvel[12] += rng.uniform(-4.0, 4.0)
+    qvel[-6:-4] += rng.uniform(0.2, 0.4) * np.array([np.cos(a), np.sin(a)])
+    qvel[-1] += rng.uniform(-4.0, 4.0)
     return qvel
 
 
@@ -151,8 +152,8 @@ def perturbation_run(scene: Scene, controller: Controller, camera: Camera, kind=
         if lost:  # restart the setup
             qpos, qvel = scene.initial_qpos(), np.zeros_like(qvel)
         if kind == "knock" or lost:
-            qpos[7:10], qpos[10:14] = random_pose_on_tray(scene, rng)
-            qvel[7:] = 0.0
+            qpos[-7:-4], qpos[-4:] = random_pose_on_tray(scene, rng)
+            qvel[-6:] = 0.0
         if kind == "push" and not lost:
             qvel = push(qvel, rng)
         plant.reset(qpos, qvel)

@@ -18,7 +18,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from cfjax import robot
+from cfjax.robot import FR3, Robot, fmt
 from cfjax.model import KAPPA
 from cfjax.checks import InvalidInput, finite, positive
 from cfjax.rotations import axis_angle, quat_mul
@@ -76,7 +76,7 @@ class ObjectSpec:
 
     def geom_xml(self) -> str:
         if self.mesh is None:
-            return f'type="box" size="{robot._fmt(self.half_size)}"'
+            return f'type="box" size="{fmt(self.half_size)}"'
         return 'type="mesh" mesh="object"'
 
     def asset_xml(self) -> str:
@@ -151,17 +151,18 @@ class Scene:
       mass: object mass (kg); inertia: (3,) principal inertia (kg m²).
       q_up: (4,) object orientation that shows the mesh as in its file (identity for the cube).
       p_ref: (3,) object centre when resting upright at the tray's centre at ``q_ref`` (m).
-      q_ref: (7,) the arm's start configuration (rad).
+      q_ref: (n,) the arm's start configuration (rad), the robot's.
       tray_top: height of the tray's surface at ``q_ref`` (m).
       vertices: (V, 3) the object's collision hull in its body frame (the box's 8 corners).
       tray_half: (3,) the tray's half extents (m); its top face is at +z in its frame.
       mount: ((4, 4) the arm's base in the world, (4, 4) the tray in the flange's frame), for
-        ``cfjax.robot.tray_kinematics``.
-      friction: μ of every surface. kv: (7,) the arm's velocity gains (N m s/rad).
+        ``Robot.tray_kinematics``.
+      friction: μ of every surface. kv: (n,) the arm's velocity gains (N m s/rad), the robot's.
       period: the control period (s). kappa: the CF model's contact stiffness κ.
       com: (3,) where the body frame (the centre of mass the model uses) is in the mesh's frame,
         the frame poses are given in (m); nonzero after :meth:`with_physics` moves it.
       geom_pose: (pos, quat) strings placing the object's geom in its nominal body frame.
+      robot: the arm (``cfjax.robot.Robot``; the FR3 by default).
 
     Physics (friction, mass, inertia, κ, centre of mass) changes through :meth:`with_physics`,
     which rebuilds the plant from the same values the CF model reads.
@@ -179,11 +180,12 @@ class Scene:
     tray_half: np.ndarray
     mount: tuple
     friction: float = FRICTION
-    kv: np.ndarray = dataclasses.field(default_factory=lambda: robot.KV.copy())
+    kv: np.ndarray = dataclasses.field(default_factory=lambda: FR3.kv.copy())
     period: float = PERIOD
     kappa: float = KAPPA
     com: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
     geom_pose: tuple = ("0 0 0", "1 0 0 0")
+    robot: Robot = FR3
 
     def __post_init__(self):
         """One source of truth: the plant's friction, mass and inertia must be the model's (a
@@ -213,8 +215,8 @@ class Scene:
             raise InvalidInput(f"inertia must be three moments > 0 (kg m²), got {inertia.tolist()}")
         moved = com - self.com  # the body frame's move, in the body frame
         geom_pos = np.array(self.geom_pose[0].split(), float) - com
-        xml = _xml(self.obj, (robot._fmt(geom_pos), self.geom_pose[1]), self.tray_top, tuple(2 * self.tray_half[:2]),
-                   friction, (mass, inertia))
+        xml = _xml(self.obj, (fmt(geom_pos), self.geom_pose[1]), self.tray_top, tuple(2 * self.tray_half[:2]),
+                   friction, (mass, inertia), self.robot)
         R_up = np.zeros(9)
         mujoco.mju_quat2Mat(R_up, self.q_up)
         return dataclasses.replace(self, plant=_compile(xml, self.obj), mass=float(mass), inertia=inertia,
@@ -234,13 +236,13 @@ class Scene:
         return self.plant.geom("object").id
 
     def initial_qpos(self, p=None, quat=None) -> np.ndarray:
-        """(14,) qpos: the arm at ``q_ref``, the object at ``p`` (default ``p_ref``), ``quat`` (default ``q_up``)."""
+        """(n + 7,) qpos: the arm at ``q_ref``, the object at ``p`` (default ``p_ref``), ``quat`` (default ``q_up``)."""
         p = self.p_ref if p is None else p
         quat = self.q_up if quat is None else quat
         return np.concatenate([self.q_ref, p, quat])
 
     def start_qpos(self, seed: int, pos_noise=0.01, yaw_noise_deg=5.0) -> np.ndarray:
-        """(14,) the paper's start of trial ``seed``: upright at ``p_ref`` with uniform noise of
+        """(n + 7,) the paper's start of trial ``seed``: upright at ``p_ref`` with uniform noise of
         ``pos_noise`` (m) on the position (x, y) and of ``yaw_noise_deg`` on the yaw."""
         rng = np.random.default_rng(seed)
         p = self.p_ref + np.r_[rng.uniform(-pos_noise, pos_noise, 2), 0.0]
@@ -249,10 +251,10 @@ class Scene:
         return self.initial_qpos(p=p, quat=quat)
 
 
-def _tray_mount(tray_top: float) -> tuple[np.ndarray, np.ndarray]:
+def _tray_mount(tray_top: float, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     """Pose (pos, quat) of the tray in the flange frame that makes it level, axis-aligned with the
     base and centred under ``P_REF`` (x, y) at ``q_ref``, its top at ``tray_top``."""
-    F = robot.flange_pose(robot.Q_REF)
+    F = robot.flange_pose(robot.q_ref)
     T = np.eye(4)
     T[:3, 3] = [P_REF[0], P_REF[1], tray_top - TRAY_THICKNESS / 2]
     M = np.linalg.inv(F) @ T
@@ -262,21 +264,22 @@ def _tray_mount(tray_top: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _xml(obj: ObjectSpec, geom_pose=("0 0 0", "1 0 0 0"), tray_top: float = 0.5, tray_size=TRAY_SIZE,
-         friction: float = FRICTION, inertial=None) -> str:
+         friction: float = FRICTION, inertial=None, robot: Robot = FR3) -> str:
     """The scene's MJCF: ``obj`` placed in its body by ``geom_pose`` (pos, quat strings), the tray's
     top at ``tray_top``, ``friction`` on every surface; ``inertial`` = (mass, (3,) principal
-    inertia) written as the body's, at its origin (None: MuJoCo's from the geom and ``obj.mass``)."""
-    pos, quat = _tray_mount(tray_top)
+    inertia) written as the body's, at its origin (None: MuJoCo's from the geom and ``obj.mass``);
+    the arm is ``robot``'s."""
+    pos, quat = _tray_mount(tray_top, robot)
     half = (tray_size[0] / 2, tray_size[1] / 2, TRAY_THICKNESS / 2)
     tray = (
-        f'<body name="tray" pos="{robot._fmt(pos)}" quat="{robot._fmt(quat)}" gravcomp="1">'
-        f'<geom name="tray" type="box" size="{robot._fmt(half)}" mass="0.3" rgba="0.75 0.75 0.8 1" '
+        f'<body name="tray" pos="{fmt(pos)}" quat="{fmt(quat)}" gravcomp="1">'
+        f'<geom name="tray" type="box" size="{fmt(half)}" mass="0.3" rgba="0.75 0.75 0.8 1" '
         f'contype="1" conaffinity="0" friction="{friction} 0.005 0.0001"/></body>'
     )
     exact = lambda v: " ".join(repr(float(x)) for x in np.ravel(v))
     body_inertial = "" if inertial is None else \
         f'<inertial pos="0 0 0" mass="{exact(inertial[0])}" diaginertia="{exact(inertial[1])}"/>'
-    world, act = robot.mjcf_chain(tray, robot.KV)
+    world, act = robot.mjcf_chain(tray, robot.kv)
     return f"""
 <mujoco model="cfjax_on_palm">
   <compiler angle="radian" autolimits="true"/>
@@ -317,30 +320,31 @@ def _compile(xml: str, obj: ObjectSpec) -> mujoco.MjModel:
 
 
 def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, assets=None, tray_size=TRAY_SIZE,
-                tray_top: float = TRAY_TOP) -> Scene:
+                tray_top: float = TRAY_TOP, robot: Robot = FR3) -> Scene:
     """Build the scene for ``obj`` (an :class:`ObjectSpec` or a name/path for :func:`get_object`)
     on a tray of ``tray_size`` (x, y side lengths, m) whose surface is at ``tray_top`` (m) at the
-    arm's start. Its physics changes through :meth:`Scene.with_physics`."""
+    arm's start, carried by ``robot`` (``cfjax.robot.Robot``). Its physics changes through
+    :meth:`Scene.with_physics`."""
     tray_size = tuple(positive("tray side", v) for v in tray_size)
     tray_top = positive("tray_top", tray_top)
     if not isinstance(obj, ObjectSpec):
         obj = get_object(obj, mass=mass, assets=assets)
     # Pass 1: where MuJoCo puts the object's inertial frame in its body; pass 2 moves the
     # geom by the inverse so the body frame is the inertial frame.
-    m0 = _compile(_xml(obj), obj)
+    m0 = _compile(_xml(obj, robot=robot), obj)
     # a user's mesh; the built-in ones stay as their presets were tuned (ContactDB's teapot is open)
     open_edges = _open_edges(m0) if obj.mesh is not None and obj.name not in BUILTIN_MESHES else 0
     if open_edges and not obj.hull_inertia:
         warnings.warn(f"mesh {obj.name!r} is not watertight ({open_edges} edges bound one face only): its mass is spread "
                       f"over its convex hull's volume, which is also what it collides with", stacklevel=2)
         obj = dataclasses.replace(obj, hull_inertia=True)
-        m0 = _compile(_xml(obj), obj)
+        m0 = _compile(_xml(obj, robot=robot), obj)
     b = m0.body("object").id
     ipos, iquat = m0.body_ipos[b].copy(), m0.body_iquat[b].copy()
     inv_quat = iquat * np.array([1, -1, -1, -1])
     R_inv = np.zeros(9)
     mujoco.mju_quat2Mat(R_inv, inv_quat)
-    geom_pose = (robot._fmt(-R_inv.reshape(3, 3) @ ipos), robot._fmt(inv_quat))
+    geom_pose = (fmt(-R_inv.reshape(3, 3) @ ipos), fmt(inv_quat))
     mass = float(m0.body_mass[b])
     inertia = m0.body_inertia[b].copy()
     if not (mass > 0 and np.all(inertia > 0)):
@@ -362,11 +366,11 @@ def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, as
                            f"takes {MIN_OBJECT_SIZE:g}–{min(tray_size):g} m (mesh files are read in metres).{unit}")
     p_ref = np.array([P_REF[0], P_REF[1], tray_top + rest])
 
-    plant = _compile(_xml(obj, geom_pose, tray_top, tray_size), obj)
+    plant = _compile(_xml(obj, geom_pose, tray_top, tray_size, robot=robot), obj)
     tray_half = plant.geom_size[plant.geom("tray").id].copy()
-    return Scene(obj, plant, mass, inertia, q_up, p_ref, robot.Q_REF.copy(), float(tray_top),
-                 _object_vertices(plant), tray_half, _mount(plant, np.concatenate([robot.Q_REF, p_ref, q_up])),
-                 geom_pose=geom_pose)
+    return Scene(obj, plant, mass, inertia, q_up, p_ref, robot.q_ref.copy(), float(tray_top),
+                 _object_vertices(plant), tray_half, _mount(plant, np.concatenate([robot.q_ref, p_ref, q_up]), robot),
+                 kv=robot.kv.copy(), geom_pose=geom_pose, robot=robot)
 
 
 def _open_edges(model: mujoco.MjModel, mesh: int = 0) -> int:
@@ -386,7 +390,7 @@ def _object_vertices(plant: mujoco.MjModel) -> np.ndarray:
     return hull_vertices(plant, plant.geom_dataid[g])
 
 
-def _mount(plant: mujoco.MjModel, qpos) -> tuple[np.ndarray, np.ndarray]:
+def _mount(plant: mujoco.MjModel, qpos, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
     """(the arm's base in the world, the tray in the flange's frame), both (4, 4), from MuJoCo's
     kinematics at ``qpos``."""
     d = mujoco.MjData(plant)
@@ -394,4 +398,4 @@ def _mount(plant: mujoco.MjModel, qpos) -> tuple[np.ndarray, np.ndarray]:
     mujoco.mj_kinematics(plant, d)
     pose = lambda b: np.block([[d.xmat[b].reshape(3, 3), d.xpos[b][:, None]], [np.zeros((1, 3)), np.ones((1, 1))]])
     flange = pose(plant.body("flange").id)
-    return flange @ np.linalg.inv(robot.flange_pose(qpos[:7])), np.linalg.inv(flange) @ pose(plant.body("tray").id)
+    return flange @ np.linalg.inv(robot.flange_pose(qpos[:robot.n])), np.linalg.inv(flange) @ pose(plant.body("tray").id)

@@ -127,7 +127,7 @@ def make_batches(rows, trials: int, batch_size: int | None = None, seed: int = 0
 def mjx_trials(scene: Scene, mpc: MPC, solver_caps=MJX_SOLVER_CAPS):
     """Pure ``(init, step)`` of one trial on MJX, to vmap over a batch.
 
-    ``init(qpos (14,), seed) -> carry`` (the MJX data, the optimizer's state, the tracker);
+    ``init(qpos (n + 7,), seed) -> carry`` (the MJX data, the optimizer's state, the tracker);
     ``step(carry, task, t) -> carry``: observe, plan, and one control period of the plant
     (zero commands once the trial is done).
     """

@@ -33,7 +33,7 @@ class Task:
     """References and weights of the cost.
 
     Attributes:
-      p_ref: (3,) object position (m). quat_ref: (4,) object orientation. q_ref: (7,) joints (rad).
+      p_ref: (3,) object position (m). quat_ref: (4,) object orientation. q_ref: (n,) joints (rad).
       weights: (6,) w1..w6. terminal_scale: the factor of the terminal cost (25 in the paper).
       route: (ROUTE_LENGTH, 4) the orientations a plan turns through, one move apart (tips over an
         edge, yaws; ``cfjax.resting.route``), ending at ``quat_ref`` and padded with it.

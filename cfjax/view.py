@@ -93,7 +93,7 @@ class Live:
         """Object and arm back to the start, the controller afresh, on the current target."""
         self.plant.reset(self.scene.start_qpos(int(self.rng.integers(1 << 16))))
         self.controller.reset(self.targets[self.target_index])
-        self.t, self.u, self.last = 0.0, np.zeros(7), None
+        self.t, self.u, self.last = 0.0, np.zeros(self.scene.robot.n), None
 
     def key(self, code: int):
         """Act on a key (:data:`KEYS`); other keys are the viewer's."""
@@ -116,7 +116,7 @@ class Live:
         while the plan is computed. Returns the seconds simulated."""
         qpos, qvel = self.plant.qpos, self.plant.qvel
         t0 = time.perf_counter()
-        cmd = self.controller(Observation(t=self.t, q=qpos[:7], dq=qvel[:7], pose=(self.t, qpos[7:10], qpos[10:14])))
+        cmd = self.controller(Observation(t=self.t, q=qpos[:-7], dq=qvel[:-6], pose=(self.t, qpos[-7:-4], qpos[-4:])))
         plan_s = time.perf_counter() - t0
         dt, period = self.scene.plant.opt.timestep, self.scene.period
         held = math.ceil(plan_s / dt)

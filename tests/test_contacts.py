@@ -120,7 +120,7 @@ def _sorted_rows(c):
 
 
 def test_tray_kinematics_match_mujoco(cube):
-    kin, d = jax.jit(robot.tray_kinematics(*cube.mount)), mujoco.MjData(cube.plant)
+    kin, d = jax.jit(robot.FR3.tray_kinematics(*cube.mount)), mujoco.MjData(cube.plant)
     jacp, jacr = np.zeros((3, cube.plant.nv)), np.zeros((3, cube.plant.nv))
     for seed in range(3):
         d.qpos[:] = cube.initial_qpos()
@@ -135,7 +135,7 @@ def test_tray_kinematics_match_mujoco(cube):
 
 
 def test_face_contacts_equal_mujoco_at_the_linearisation_point_and_follow_motion(cube):
-    kin = robot.tray_kinematics(*cube.mount)
+    kin = robot.FR3.tray_kinematics(*cube.mount)
     around = face_contacts(cube.vertices, cube.tray_half, kin, cube.friction)
     q = _tilted(cube)
     q[:7] += np.random.default_rng(0).normal(0, 0.05, 7)
@@ -165,7 +165,7 @@ def test_face_slots_count_what_a_hull_can_put_on_the_face():
 
 
 def test_the_cubes_four_slots_hold_every_face_contact(cube):
-    kin = robot.tray_kinematics(*cube.mount)
+    kin = robot.FR3.tray_kinematics(*cube.mount)
     slots = face_slots(cube.vertices)
     few, every = (face_contacts(cube.vertices, cube.tray_half, kin, cube.friction, n) for n in (slots, len(cube.vertices)))
     assert slots == 4

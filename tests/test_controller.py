@@ -20,7 +20,7 @@ def _obs(scene, t=0.0, pose_t=0.0, **kw):
 @pytest.mark.parametrize("bad, words", [
     ({"q": np.r_[np.nan, np.zeros(6)]}, "joint positions"),
     ({"dq": np.full(7, np.inf)}, "joint velocities"),
-    ({"q": robot.Q_MAX + 0.1}, "outside"),
+    ({"q": robot.FR3.q_max + 0.1}, "outside"),
     ({"pose": (0.0, np.zeros(3), np.array([2.0, 0, 0, 0]))}, "norm"),
     ({"pose": (0.0, np.array([np.nan, 0, 0]), np.array([1.0, 0, 0, 0]))}, "object position"),
     ({"pose": (0.5, np.zeros(3), np.array([1.0, 0, 0, 0]))}, "after the joint reading"),
@@ -156,7 +156,7 @@ def test_no_observation_makes_the_controller_raise(cube, ctrl, bad, words):
     cmd = ctrl(_obs(cube, **bad))
     assert not cmd.ok and words in cmd.reason and np.all(cmd.u == 0.0), cmd.reason
     good = ctrl(_obs(cube))
-    assert good.ok and np.all(np.isfinite(good.u)) and np.all(np.abs(good.u) <= robot.DQ_MAX)
+    assert good.ok and np.all(np.isfinite(good.u)) and np.all(np.abs(good.u) <= robot.FR3.dq_max)
 
 
 @pytest.mark.parametrize("offset, words", [((1.0, 0, 0), "beyond the tray's side"), ((0, 0, -0.6), "below the tray"),
@@ -230,7 +230,7 @@ def test_nothing_compiles_after_construction_over_varied_calls(cube):
         plant.step(u)
     assert compiles == [], compiles
     u = np.array(commands)
-    assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= robot.DQ_MAX)
+    assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= robot.FR3.dq_max)
 
 
 def test_mismatched_friction_changes_the_friction_mujoco_uses(cube):
@@ -284,7 +284,7 @@ def test_two_threads_sharing_a_controller_take_turns_for_1000_calls(cube, ctrl):
     for th in threads:
         th.join()
     assert not errors and len(commands) == 1000
-    assert all(np.all(np.isfinite(c.u)) and np.all(np.abs(c.u) <= robot.DQ_MAX) for c in commands)
+    assert all(np.all(np.isfinite(c.u)) and np.all(np.abs(c.u) <= robot.FR3.dq_max) for c in commands)
     # a call that lost the race to the other thread's later time is refused by the clock, never a crash
     assert sum(c.ok for c in commands) >= 500
     assert all(c.ok or "backwards" in c.reason for c in commands)

@@ -93,7 +93,7 @@ def test_saved_fit_drives_the_controller(cube, fit, tmp_path):
     assert float(ctrl.mpc.body.mass) == pytest.approx(p.mass) and ctrl.scene.friction == pytest.approx(p.friction)
     q = cube.initial_qpos()
     cmd = ctrl(Observation(0.0, q[:7], np.zeros(7), (0.0, q[7:10], q[10:14])))
-    assert cmd.ok and np.all(np.abs(cmd.u) <= robot.DQ_MAX)
+    assert cmd.ok and np.all(np.abs(cmd.u) <= robot.FR3.dq_max)
 
 
 @pytest.mark.parametrize("text, message", [

@@ -107,7 +107,7 @@ def test_rest_on_level_tray(cube):
 
 def test_one_gain_per_cone_gives_each_row_of_a_contact_its_most_coupled_rows_gain(cube):
     c = MujocoContacts(cube)(np.asarray(_state(cube).qpos()))
-    Qd = model.q_diag(model.Params.of(cube), model.Body.of(cube))
+    Qd = model.q_diag(model.Params.of(cube), model.Body.of(cube), cube.robot.n)
     K_row, _ = model.contact_gains(model.Params.of(cube), c.J, Qd, c.n_d)
     K_cone, _ = model.contact_gains(model.Params.of(cube, scaling="contact"), c.J, Qd, c.n_d)
     K_row, K_cone = np.asarray(K_row).reshape(-1, c.n_d), np.asarray(K_cone).reshape(-1, c.n_d)

@@ -29,15 +29,15 @@ def test_each_optimizer_lowers_the_horizon_cost(setup, name):
         u, ps, info = mpc.plan(ps, x, contacts, task)
     after = horizon_cost(mpc.params, mpc.body, task, x, contacts, ps.plan)
     assert bool(info["ok"]) and float(after) < float(before), (before, after)
-    assert np.all(np.abs(np.asarray(u)) <= robot.DQ_MAX + 1e-12)
+    assert np.all(np.abs(np.asarray(u)) <= robot.FR3.dq_max + 1e-12)
 
 
 def test_a_hybrid_of_no_refiner_steps_is_its_sampler_alone(setup):
     scene, task, x, contacts = setup
     key = jax.random.PRNGKey(0)
     alone = optimizers.HybridConfig(optimizers.MPPIConfig(32, n_iters=2), refiner=None).make()
-    assert isinstance(alone.init(key, 6), optimizers.MPPIState)
-    plans = [MPC(model.Params.of(scene), model.Body.of(scene), optimizer=o).plan_fn(o.init(key, 6), x, contacts, task)[0]
+    assert isinstance(alone.init(key, 6, 7), optimizers.MPPIState)
+    plans = [MPC(model.Params.of(scene), model.Body.of(scene), optimizer=o).plan_fn(o.init(key, 6, 7), x, contacts, task)[0]
              for o in (alone, optimizers.mppi(32, 2))]
     np.testing.assert_array_equal(*plans)
 
@@ -76,7 +76,7 @@ def test_a_preset_plans_within_its_speed_fraction_and_refuses_one_out_of_range(c
     planner = presets.make_planner(cube, "z+90", preset="sliding")
 
     task, mpc = planner.task, planner.mpc
-    limit = presets.SPEED_FRACTION * robot.DQ_MAX
+    limit = presets.SPEED_FRACTION * robot.FR3.dq_max
     np.testing.assert_allclose(mpc.limit, limit)
     x = model.State.from_mujoco(jnp.asarray(cube.initial_qpos()), jnp.zeros(13))
     u, ps, _ = mpc.plan(mpc.init(jax.random.PRNGKey(0)), x, MujocoContacts(cube)(cube.initial_qpos()), task)
@@ -97,7 +97,7 @@ def test_control_loop_never_recompiles_and_stays_within_limits(setup):
         x = model.State.from_mujoco(jnp.asarray(plant.qpos), jnp.asarray(plant.qvel))
         u, ps, _ = mpc.plan(ps, x, query(plant.qpos), task)
         u = np.asarray(u)
-        assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= robot.DQ_MAX + 1e-12)
+        assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= robot.FR3.dq_max + 1e-12)
         plant.step(u)
     assert mpc.plan._cache_size() == 1
 
@@ -189,13 +189,13 @@ def test_knot_sampling_is_piecewise_linear_and_tray_basis_inverts_the_jacobian(c
     # with knots the sampled plan moves in straight segments: second differences vanish within them
     opt = optimizers.mppi(n_samples=8, n_iters=1, knots=3, temperature=1e9)
     problem = optimizers.Problem(lambda p: jnp.sum(p), lambda p: jnp.sum(p), jnp.full(7, 10.0))
-    ps, _ = opt.update(opt.init(jax.random.PRNGKey(0), 9), problem)
+    ps, _ = opt.update(opt.init(jax.random.PRNGKey(0), 9, 7), problem)
     d2 = np.diff(np.asarray(ps.plan), 2, axis=0)
     np.testing.assert_allclose(np.delete(d2, 3, axis=0), 0.0, atol=1e-9)
     assert np.abs(d2[3]).max() > 1e-6  # the kink at the middle knot
     # the basis's first six columns turn a twist at the object into joint velocities
     x = model.State.from_mujoco(jnp.asarray(cube.initial_qpos()), jnp.zeros(13))
-    kin = robot.tray_kinematics(*cube.mount)
+    kin = robot.FR3.tray_kinematics(*cube.mount)
     B = np.asarray(tray_space_basis(kin)(x))
     T, jacp, jacr = (np.asarray(a) for a in kin(x.q_r))
     r = np.asarray(x.q_o[:3]) - T[:3, 3]
@@ -254,8 +254,8 @@ def test_multistart_escapes_the_local_minimum_a_single_descent_stops_in():
     problem = optimizers.Problem(well, well, jnp.full(7, 3.0))
     single = optimizers.gradient(200)
     multi = optimizers.multistart(single, n_starts=64, spread=1.5)
-    _, c_single = single.update(single.init(None, 2).with_plan(jnp.ones((2, 7))), problem)
-    state, c_multi = multi.update(multi.init(jax.random.PRNGKey(0), 2).with_plan(jnp.ones((2, 7))), problem)
+    _, c_single = single.update(single.init(None, 2, 7).with_plan(jnp.ones((2, 7))), problem)
+    state, c_multi = multi.update(multi.init(jax.random.PRNGKey(0), 2, 7).with_plan(jnp.ones((2, 7))), problem)
     assert float(c_multi) < float(c_single) - 0.5
     np.testing.assert_allclose(float(well(state.plan)), float(c_multi), rtol=1e-5)
     assert np.all(np.abs(np.asarray(state.plan)) <= 3.0)
@@ -266,7 +266,7 @@ def test_a_newton_step_lands_on_a_quadratic_minimum_and_never_returns_a_worse_pl
     target = jnp.linspace(-0.5, 0.5, 14).reshape(2, 7)
     bowl = lambda p: jnp.sum(jnp.arange(1.0, 15.0).reshape(2, 7) * (p - target) ** 2)
     newton = optimizers.newton(1)
-    start = newton.init(None, 2)
+    start = newton.init(None, 2, 7)
     state, c = newton.update(start, optimizers.Problem(bowl, bowl, jnp.full(7, 3.0)))
     np.testing.assert_allclose(np.asarray(state.plan), np.asarray(target), atol=1e-2 * 0.5)
     np.testing.assert_allclose(float(c), float(bowl(state.plan)), rtol=1e-6)
@@ -288,13 +288,13 @@ def test_a_gauss_newton_step_is_exact_for_a_linear_rollout_and_needs_the_rollout
     cost = lambda p: traj_cost(rollout(p), p)
     problem = optimizers.Problem(cost, cost, jnp.full(7, 3.0), None, rollout, traj_cost)
     gn = optimizers.gauss_newton(1)
-    state, c = gn.update(gn.init(None, 2), problem)
+    state, c = gn.update(gn.init(None, 2, 7), problem)
     H, g = jax.hessian(cost)(jnp.zeros((2, 7))).reshape(14, 14), jax.grad(cost)(jnp.zeros((2, 7))).ravel()
     exact = -jnp.linalg.solve(H, g).reshape(2, 7)  # the least damping (1e-3) lands within 1 %
     np.testing.assert_allclose(np.asarray(state.plan), np.asarray(exact), atol=1e-2 * float(jnp.abs(exact).max()))
     assert float(c) < float(cost(jnp.zeros((2, 7))))
     with pytest.raises(InvalidInput, match="needs a problem with smooth_rollout"):
-        gn.update(gn.init(None, 2), optimizers.Problem(cost, cost, jnp.full(7, 3.0)))
+        gn.update(gn.init(None, 2, 7), optimizers.Problem(cost, cost, jnp.full(7, 3.0)))
 
 
 def test_one_preset_for_every_target_and_the_sliding_one_refuses_a_flip(cube):

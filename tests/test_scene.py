@@ -20,9 +20,9 @@ def test_mujoco_chain_matches_franka_dh(cube):
     rng = np.random.default_rng(0)
     flange = cube.plant.body("flange").id
     for _ in range(5):
-        q = rng.uniform(robot.Q_MIN, robot.Q_MAX)
+        q = rng.uniform(robot.FR3.q_min, robot.FR3.q_max)
         d = _kin(cube, np.r_[q, P_REF, 1, 0, 0, 0])
-        T = robot.flange_pose(q)
+        T = robot.FR3.flange_pose(q)
         np.testing.assert_allclose(d.xpos[flange], T[:3, 3], atol=1e-9)
         np.testing.assert_allclose(d.xmat[flange].reshape(3, 3), T[:3, :3], atol=1e-9)
 
@@ -176,3 +176,30 @@ def test_every_object_rests_on_the_same_tray(cube, box_stl, tmp_path):
     brick = build_scene(str(box_stl(tmp_path / "brick.stl", (0.08, 0.05, 0.03))), mass=0.1)
     assert cube.tray_top == brick.tray_top == TRAY_TOP
     assert build_scene("cube", tray_top=0.4).tray_top == 0.4
+
+
+def test_the_robot_is_data_and_the_models_dimension_follows_it(tmp_path):
+    """An arm of six joints (the FR3 without its last): the scene, the contact query, the model,
+    a plan and the controller all take their sizes from it."""
+    import dataclasses
+
+    from cfjax import optimizers, presets
+    from cfjax.controller import Controller, Observation
+    from cfjax.queries import MujocoContacts
+
+    six = dataclasses.replace(robot.FR3, name="six", dh=robot.FR3.dh[:6], q_min=robot.FR3.q_min[:6],
+                              q_max=robot.FR3.q_max[:6], dq_max=robot.FR3.dq_max[:6], tau_max=robot.FR3.tau_max[:6],
+                              kv=robot.FR3.kv[:6], link_mass=robot.FR3.link_mass[:6], q_ref=robot.FR3.q_ref[:6])
+    scene = build_scene("cube", robot=six)
+    assert scene.plant.nu == 6 and scene.plant.nv == 12 and scene.initial_qpos().shape == (13,)
+    contacts = MujocoContacts(scene)(scene.initial_qpos())
+    assert contacts.J.shape[1] == 12 and int(contacts.n_found) == 4  # the cube on the level tray
+    sampler = optimizers.MPPIConfig(64, n_iters=1, noise=(0.1,) * 6)
+    planner = presets.make_planner(scene, "z+90", "sliding", optimizer=optimizers.HybridConfig(sampler, n_starts=1))
+    assert planner.mpc.init(jax.random.PRNGKey(0)).plan.shape == (6, 6)
+    ctrl = Controller(scene, "z+90", preset="sliding", optimizer=optimizers.HybridConfig(sampler, n_starts=1))
+    q = scene.initial_qpos()
+    cmd = ctrl(Observation(0.0, q[:6], np.zeros(6), (0.0, q[6:9], q[9:13])))
+    assert cmd.ok and cmd.u.shape == (6,) and np.all(np.abs(cmd.u) <= six.dq_max)
+    refused = ctrl(Observation(0.02, np.zeros(7), np.zeros(7)))
+    assert not refused.ok and "shape (6,)" in refused.reason
