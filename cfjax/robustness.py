@@ -7,12 +7,13 @@ would give it: joint readings every period and the camera's poses.
 
 import dataclasses
 
+import jax.numpy as jnp
 import numpy as np
 
 from cfjax import loop
 from cfjax.controller import Controller, Observation
 from cfjax.plant import Plant
-from cfjax.rotations import axis_angle, quat_mul
+from cfjax.rotations import axis_angle, quat_mul, quat_to_mat
 from cfjax.scene import Scene
 
 
@@ -74,15 +75,18 @@ class BehindCamera:
     """The controller as a :func:`cfjax.loop.run` policy (one plant): at step k (time k times the
     period) it sees the plant's joint readings and the camera's latest pose. ``refused`` counts
     its zero commands, ``plan_ms`` the planning times of the others. A ``recorder``
-    (:class:`cfjax.logs.Recorder`) gets each observation and command."""
+    (:class:`cfjax.logs.Recorder`) gets each observation and command. ``com`` (3,): where the
+    plant's body frame is in the object's mesh frame (``Scene.com`` of the plant's scene): the
+    camera sees the mesh, as a real one does."""
 
-    def __init__(self, controller: Controller, camera: Camera, start: int = 0, recorder=None):
+    def __init__(self, controller: Controller, camera: Camera, start: int = 0, recorder=None, com=(0.0, 0.0, 0.0)):
         self.controller, self.camera, self.start, self.recorder = controller, camera, start, recorder
-        self.refused, self.plan_ms = 0, []
+        self.refused, self.plan_ms, self.com = 0, [], np.asarray(com, float)
 
     def __call__(self, k, qpos, qvel):
         t = (self.start + k) * self.controller.period
-        self.camera.capture(t, qpos[0, -7:-4], qpos[0, -4:])
+        quat = qpos[0, -4:]
+        self.camera.capture(t, qpos[0, -7:-4] - np.asarray(quat_to_mat(quat)) @ self.com, quat)
         obs = Observation(t=t, q=qpos[0, :-7], dq=qvel[0, :-6], pose=self.camera.latest(t))
         cmd = self.controller(obs)
         if self.recorder is not None:
@@ -96,15 +100,21 @@ class BehindCamera:
 def run_trial(scene: Scene, controller: Controller, camera: Camera, target, seed=0, steps=500, plant_scene=None,
               recorder=None) -> dict:
     """One trial of the paper's protocol with the controller behind ``camera``; the success
-    bookkeeping sees the true state. ``plant_scene`` (default ``scene``) may differ from the model.
-    A ``recorder`` (:class:`cfjax.logs.Recorder`) logs the trial with the plant's external torques."""
-    plant = Plant(plant_scene or scene)
-    plant.reset(scene.start_qpos(seed))
+    bookkeeping sees the true state. ``plant_scene`` (default ``scene``) may differ from the model
+    (``mismatched``); where its centre of mass moved, the camera still sees the mesh's frame, and
+    the bookkeeping measures the plant's body (at its centre of mass) against the target's
+    reference moved there. A ``recorder`` (:class:`cfjax.logs.Recorder`) logs the trial with the
+    plant's external torques."""
+    plant_scene = plant_scene or scene
+    plant = Plant(plant_scene)
+    plant.reset(plant_scene.start_qpos(seed))
     controller.reset(target, seed)
     camera.reset(seed)
-    policy = BehindCamera(controller, camera, recorder=recorder)
+    policy = BehindCamera(controller, camera, recorder=recorder, com=plant_scene.com)
+    task = controller.task  # its reference is of the model's body frame: moved to the plant's
+    task = task.replace(p_ref=task.p_ref + quat_to_mat(task.quat_ref) @ jnp.asarray(plant_scene.com - controller.scene.com))
     hooks = () if recorder is None else (lambda plants: recorder.add_torque(plants[0].external_torque),)
-    r = loop.run(scene, [plant], policy, loop.stack([controller.task]), steps, hooks)
+    r = loop.run(scene, [plant], policy, loop.stack([task]), steps, hooks)
     return r.outcomes[0] | {"plan_ms": policy.plan_ms, "zero_commands": policy.refused}
 
 

@@ -301,3 +301,19 @@ def test_a_restarted_pose_clock_is_named_and_the_controller_recovers(cube, ctrl)
     assert any("went back" in c.reason for c in restarted)
     again = [ctrl(obs(k, k * h)) for k in range(140, 160)]  # poses on the joint clock again
     assert all(c.ok for c in again[1:]), [c.reason for c in again]
+
+
+def test_a_plant_whose_centre_of_mass_moved_is_seen_by_its_mesh(cube, ctrl):
+    from cfjax import logs
+    from cfjax.robustness import mismatched
+
+    plant = mismatched(cube, com=(0.006, 0.0, 0.0))
+    rec = logs.Recorder()
+    camera = Camera(pos_noise=0.0, rot_noise_deg=0.0, latency=0.0, drop=0.0)
+    run_trial(cube, ctrl, camera, "z+90", seed=3, steps=2, plant_scene=plant, recorder=rec)
+    from cfjax.rotations import quat_to_mat
+
+    start = plant.start_qpos(3)  # of the plant's body frame, at its centre of mass
+    mesh = start[7:10] - np.asarray(quat_to_mat(start[10:14])) @ np.array([0.006, 0.0, 0.0])
+    np.testing.assert_allclose(rec.poses[0][1][:3], mesh, atol=1e-9)  # the camera sees the mesh's frame
+    assert np.linalg.norm(mesh - cube.start_qpos(3)[7:10]) < 1e-3  # where the nominal object starts, within its yaw
