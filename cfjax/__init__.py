@@ -76,12 +76,18 @@ __all__ = sorted(_API)
 
 
 def __getattr__(name):
-    if name not in _API:
-        raise AttributeError(f"module 'cfjax' has no attribute {name!r}")
+    """An API name (:data:`_API`), or a module of the package (``cfjax.model``, ``cfjax.robustness``),
+    loaded on first use: a notebook imports ``cfjax`` alone."""
     import importlib
+    import importlib.util
 
-    module, attr = _API[name]
-    value = getattr(importlib.import_module(module), attr)
+    if name in _API:
+        module, attr = _API[name]
+        value = getattr(importlib.import_module(module), attr)
+    elif not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
+        value = importlib.import_module(f"{__name__}.{name}")
+    else:
+        raise AttributeError(f"module 'cfjax' has no attribute {name!r}")
     globals()[name] = value
     return value
 

@@ -319,7 +319,6 @@ def _plot(results, path, title, h):
 def sweep(args) -> dict:
     from cfjax import report
     from cfjax import sweep as engine
-    from cfjax.success import TABLE_HEADERS, table_row
 
     split = lambda v: None if v is None else [x for x in v.split(",") if x]
     _check_outputs(args)
@@ -338,7 +337,7 @@ def sweep(args) -> dict:
         out = ray_sweep.run(engine.prepare(**selected)[0], args.shard_size, shard_dir, args.address, args.resume)
     else:
         out = engine.run(**selected, batch_size=args.batch_size, concurrent=False if args.one_at_a_time else None)
-    print(report.table(["task", "object", "target", *TABLE_HEADERS], [table_row((r["task"], r["object"], r["target"]), r) for r in out["rows"]]))
+    print(engine.table(out))
     print(f"{sum(r['trials'] for r in out['rows'])} trials x {args.steps} steps on {out['device']} ({out['backend']}): "
           + (f"{out['wall_s']:.1f} s wall on Ray ({out['resumed']} shards resumed); the shards' compile "
              f"{out['compile_s']:.1f} s and stepping {out['run_s']:.1f} s, summed over workers"
@@ -634,7 +633,9 @@ def main(argv=None):
     try:
         import mujoco  # noqa: F401  (it reads MUJOCO_GL as it loads)
     except RuntimeError as e:
-        print(f"cfjax: error: {e}; on this system it takes egl, osmesa or glfw, or leave it unset", file=sys.stderr)
+        from cfjax.render import GL_BACKENDS
+
+        print(f"cfjax: error: {e}; on this system it takes {', '.join(GL_BACKENDS)}, or leave it unset", file=sys.stderr)
         return 2
     args = _parser().parse_args(argv)
     try:

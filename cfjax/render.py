@@ -67,11 +67,23 @@ class Recorder:
         self.k += 1
 
     def save(self, path):
+        """Write the frames as an animated GIF at ``path``; returns ``path``."""
         from PIL import Image
 
         imgs = [Image.fromarray(f) for f in self.frames]
         imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=60, loop=0)
         print(f"wrote {path} ({len(imgs)} frames)")
+        return path
+
+
+def show(path):
+    """Show the image or GIF at ``path`` in a notebook (IPython's display), or say where it is."""
+    try:
+        from IPython.display import Image, display
+    except ImportError:
+        print(f"wrote {path}")
+        return
+    display(Image(filename=str(path)))
 
 
 def pose_sheet(scene, poses, quats, path, size=(240, 240)):

@@ -468,6 +468,14 @@ def summary(sweep: Sweep, batches: list[Batch], outcomes, timings, compile_s, ru
             **extra}
 
 
+def table(result: dict) -> str:
+    """The rows of a sweep's (or a planner's trials') ``result`` as the paper's table, in text."""
+    from cfjax.success import TABLE_HEADERS, table_row
+
+    return report.table(["task", "object", "target", *TABLE_HEADERS],
+                        [table_row((r["task"], r["object"], r["target"]), r) for r in result["rows"]])
+
+
 def trials(scene: Scene, planner: presets.Planner, trials: int = 1, seed: int = 0, steps: int = 500,
            realtime: bool = False) -> dict:
     """``trials`` closed-loop trials of ``planner`` (``cfjax.presets.make_planner``) on ``scene``'s

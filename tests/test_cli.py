@@ -305,7 +305,7 @@ def test_a_bad_mujoco_gl_is_refused_naming_the_values_that_work():
     env = os.environ | {"MUJOCO_GL": "bogus"}
     res = subprocess.run([sys.executable, "-m", "cfjax.cli", "run"], env=env, capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "Traceback" not in res.stderr
-    assert "MUJOCO_GL: bogus" in res.stderr and "egl, osmesa or glfw" in res.stderr
+    assert "MUJOCO_GL: bogus" in res.stderr and "egl, osmesa, glfw" in res.stderr
 
 
 def test_sweep_tables_name_resting_targets_without_float_noise(capsys):
