@@ -2,10 +2,11 @@
 
 Layout, from the ground up:
 
-* the pure core, which imports no MuJoCo: ``rotations``, ``robot`` (the FR3's kinematics),
-  ``model`` (eqs. 1–9 and the ``Contacts`` type), ``contacts`` (the rows of J̃ and φ̃ from
-  geometry), ``tasks`` (eqs. 11–12), ``success`` (the criteria), ``optimizers``, ``mpc`` and
-  ``presets`` (a task and its planner per object), ``logs`` (logged motion) and ``identify``
+* the pure core, which imports no MuJoCo: ``rotations``, ``robot`` (an arm as data, the FR3 one
+  value of it), ``model`` (eqs. 1–9 and the ``Contacts`` type), ``contacts`` (the rows of J̃ and
+  φ̃ from geometry), ``tasks`` (eqs. 11–12), ``success`` (the criteria), ``optimizers`` (each with
+  its config type), ``mpc`` and ``presets`` (a task and its planner per object, and
+  ``make_planner``), ``logs`` (logged motion) and ``identify``
   (the model's parameters fitted to logs);
 * the MuJoCo side: ``scene`` (the MJCF and the setup's constants), ``queries`` (contacts from
   MuJoCo and MJX), ``plant`` (MuJoCo and MJX as the plant);
