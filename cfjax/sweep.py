@@ -393,9 +393,10 @@ def prepare(task="sliding", objects=None, targets=None, trials=20, steps=500, ba
                         tuple((o, m) for o, m in masses.items() if m is not None), assets, realtime)
     rows = selection(task, None if objects is None else list(masses), targets)
     scenes = settings.scenes(o for _, o, _ in rows)
-    if fitted is not None:
-        loaded = [fitted if isinstance(fitted, identify.Physical) else identify.load(fitted, s) for s in scenes.values()]
-        settings = dataclasses.replace(settings, fitted=identify.check(loaded[0]))
+    if fitted is not None:  # a file is loaded against each object: it must be theirs
+        for s in scenes.values():
+            physical = identify.check(fitted) if isinstance(fitted, identify.Physical) else identify.load(fitted, s)
+        settings = dataclasses.replace(settings, fitted=physical)
     rows = pick_moves(expand_resting(rows, scenes), scenes)
     for _, o, t in rows:
         presets.get(preset, scenes[o]).task(scenes[o], t)  # refuses what the preset cannot reach
