@@ -19,8 +19,9 @@ import jax.numpy as jnp
 import numpy as np
 from untuned import SHAPES, write_stl
 
-from cfjax import loop, model, report
-from cfjax.scene import build_scene
+from cfjax.loops import loop
+from cfjax.core import model, report
+from cfjax.sim.scene import build_scene
 
 
 def drift(scene, steps: int, scaling: str) -> dict:

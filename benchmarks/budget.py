@@ -22,9 +22,11 @@ import dataclasses
 import common
 import numpy as np
 
-from cfjax import checks, loop, optimizers, presets, report
-from cfjax.scene import build_scene
-from cfjax.success import TABLE_HEADERS, summarize, table_row
+from cfjax.core import checks, optimizers, report
+from cfjax.loops import loop
+from cfjax.tasks import reorient
+from cfjax.sim.scene import build_scene
+from cfjax.tasks.reorient import TABLE_HEADERS, summarize, table_row
 
 
 #: A refiner's step count ends in one of these for Newton's steps (``cfjax.optimizers``).
@@ -68,10 +70,10 @@ def parse_weights(text: str) -> tuple:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--preset", default="reorient", help=" | ".join(presets.PRESETS))
+    ap.add_argument("--preset", default="reorient", help=" | ".join(reorient.PRESETS))
     ap.add_argument("--budgets", default="256x2,128x1", help="SxI[~T][+N[@R]|+Nn|+Ng][*M][/F], comma-separated (see above)")
     ap.add_argument("--weights", default=None, help="w1,..,w6 sets, semicolon-separated (default: the preset's)")
-    ap.add_argument("--targets", default=",".join(presets.PROTOCOL_TARGETS["flipping"]))
+    ap.add_argument("--targets", default=",".join(reorient.PROTOCOL_TARGETS["flipping"]))
     ap.add_argument("--objects", default="cube")
     ap.add_argument("--trials", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0, help="seed of each row's first trial (tune on 0-19, report on 100+)")
@@ -84,11 +86,11 @@ def main():
     targets, rows, out = args.targets.split(","), [], []
     for name in args.objects.split(","):
         scene = build_scene(name)
-        preset = presets.get(args.preset, scene)
+        preset = reorient.get(args.preset, scene)
         seeds = [args.seed + i for _ in targets for i in range(args.trials)]
         for w in weight_sets:
             task_list = [preset.task(scene, t, w) for t in targets for _ in range(args.trials)]
-            label = ",".join(f"{v:g}" for v in (preset.weights.as_tuple() if w is None else w))
+            label = ",".join(f"{v:g}" for v in (dataclasses.astuple(preset.weights) if w is None else w))
             for budget in args.budgets.split(","):
                 r = loop.run_trials(scene, preset.mpc(scene, **parse_budget(budget, preset.planner)), task_list, seeds, args.steps,
                                    realtime=args.realtime)

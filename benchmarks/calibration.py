@@ -29,10 +29,11 @@ from pathlib import Path
 import common
 import numpy as np
 
-from cfjax import checks, identify, logs, presets, report
-from cfjax.controller import Controller
-from cfjax.robustness import Camera, mismatched, run_trial
-from cfjax.scene import build_scene
+from cfjax.core import checks, identify, logs, report
+from cfjax.tasks import reorient
+from cfjax.loops.controller import Controller
+from cfjax.loops.robustness import Camera, mismatched, run_trial
+from cfjax.sim.scene import build_scene
 
 #: The hidden plants: friction μ, mass and inertia factors, centre-of-mass offset (m, body frame).
 PLANTS = (
@@ -112,7 +113,7 @@ def main():
     log_targets = tuple(args.log_targets.split(","))
     try:
         for t in log_targets:
-            presets.get(presets.DEFAULT_PRESET, scene).task(scene, t)  # refuses a target the object cannot rest in
+            reorient.get(reorient.PRESETS[0], scene).task(scene, t)  # refuses a target the object cannot rest in
     except checks.InvalidInput as e:
         ap.error(f"--log-targets: {e}")
     nominal = identify.Physical.nominal(scene)

@@ -13,8 +13,8 @@ import cfjax  # noqa: F401  (XLA CPU flags before JAX starts)
 import jax
 import jax.numpy as jnp
 
-from cfjax import model, report
-from cfjax.queries import MujocoContacts
+from cfjax.core import model, report
+from cfjax.sim.queries import MujocoContacts
 
 
 def header() -> dict:

@@ -1,12 +1,12 @@
 """Two sweeps of the same seeds side by side: success per row, and the trials whose outcome differs.
 
-    cfjax sweep --task all --backend mjx --json mjx.json
-    cfjax sweep --task all --backend mujoco --json mujoco.json
+    cfjax sweep --move all --backend mjx --json mjx.json
+    cfjax sweep --move all --backend mujoco --json mujoco.json
     python benchmarks/compare.py mjx.json mujoco.json [--bar 0.10] [--json PATH]
 
 Two backends (``mjx`` against ``mujoco``: every row should be within ``--bar``, 10 points), or two
 versions of cfjax on one backend (``--bar 0``: every trial should have the same outcome). Rows are
-matched by (task, object, target) and must hold the same trials on both sides; trials by seed,
+matched by (move, object, target) and must hold the same trials on both sides; trials by seed,
 their outcome being success, strict success and the steps to each. A side may be several sweeps,
 comma-separated (``sliding.json,flipping.json``); later files' rows win.
 """
@@ -15,13 +15,14 @@ import argparse
 import json
 import sys
 
-from cfjax import report
+from cfjax.core import report
 
 OUTCOME = ("success", "success_strict", "steps", "steps_strict")
 
 
 def row_key(r: dict) -> tuple:
-    return r["task"], r["object"], r["target"]
+    """(move, object, target); sweeps written before rows named their move ``task``."""
+    return r.get("move", r.get("task")), r["object"], r["target"]
 
 
 def compare(a: dict, b: dict) -> list[dict]:
@@ -38,7 +39,7 @@ def compare(a: dict, b: dict) -> list[dict]:
         trials_b = {o["seed"]: o for o in rb["outcomes"]}
         differ = [{"seed": o["seed"], **{k: (o[k], trials_b[o["seed"]][k]) for k in OUTCOME}}
                   for o in ra["outcomes"] if any(o[k] != trials_b[o["seed"]][k] for k in OUTCOME)]
-        out.append({"task": ra["task"], "object": ra["object"], "target": ra["target"], "trials": ra["trials"],
+        out.append({"move": row_key(ra)[0], "object": ra["object"], "target": ra["target"], "trials": ra["trials"],
                     "a": ra["success_rate"], "b": rb["success_rate"],
                     "a_strict": ra["success_rate_strict"], "b_strict": rb["success_rate_strict"],
                     "gap": abs(ra["success_rate"] - rb["success_rate"]), "differ": differ})
@@ -67,12 +68,12 @@ def main():
     pct = lambda x: f"{100 * x:.1f} %"
     print(f"first: {args.first} ({a['backend']} on {a['device']})\nsecond: {args.second} ({b['backend']} on {b['device']})")
     print(report.table(
-        ["task", "object", "target", "trials", "first", "second", "gap", "strict first", "strict second", "trials differing"],
-        [[r["task"], r["object"], r["target"], r["trials"], pct(r["a"]), pct(r["b"]), f"{100 * r['gap']:.1f}",
+        ["move", "object", "target", "trials", "first", "second", "gap", "strict first", "strict second", "trials differing"],
+        [[r["move"], r["object"], r["target"], r["trials"], pct(r["a"]), pct(r["b"]), f"{100 * r['gap']:.1f}",
           pct(r["a_strict"]), pct(r["b_strict"]), len(r["differ"])] for r in rows]))
     for r in rows:
         for d in r["differ"]:
-            print(f"  {r['task']} {r['object']} {r['target']} seed {d['seed']}: "
+            print(f"  {r['move']} {r['object']} {r['target']} seed {d['seed']}: "
                   + ", ".join(f"{k} {d[k][0]} -> {d[k][1]}" for k in OUTCOME if d[k][0] != d[k][1]))
     worst = max(r["gap"] for r in rows)
     differ = sum(len(r["differ"]) for r in rows)

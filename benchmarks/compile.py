@@ -25,24 +25,24 @@ from pathlib import Path
 
 PLAN = """
 import time, cfjax, jax, jax.numpy as jnp
-from cfjax import model, presets
-from cfjax.queries import MujocoContacts
-from cfjax.scene import build_scene
+from cfjax.core import model, presets
+from cfjax.sim.queries import MujocoContacts
+from cfjax.sim.scene import build_scene
 s = build_scene("cube"); q = s.initial_qpos()
 x = model.State.from_mujoco(jnp.asarray(q), jnp.zeros(13)); c = MujocoContacts(s)(q)
-planner = presets.make_planner(s, "z+90", "sliding"); task, mpc = planner.task, planner.mpc; ps = mpc.init(jax.random.PRNGKey(0))
+planner = tasks.make_planner(s, "z+90", "sliding"); task, mpc = planner.task, planner.mpc; ps = mpc.init(jax.random.PRNGKey(0))
 t = time.perf_counter(); mpc.plan(ps, x, c, task)[0].block_until_ready(); print(time.perf_counter() - t)
 """
 SWEEP = """
 import cfjax
-from cfjax import sweep
+from cfjax.loops import sweep
 out = sweep.run(objects={objects!r}, targets=["z+90"], trials=2, steps=25, backend={backend!r}, progress=False)
 print(out["compile_s"])
 """
 PROTOCOL = """
 import cfjax
-from cfjax import sweep
-out = sweep.run(task="all", trials=20, seed=100, steps=1, backend="mjx", progress=False)
+from cfjax.loops import sweep
+out = sweep.run(move="all", trials=20, seed=100, steps=1, backend="mjx", progress=False)
 print(out["compile_s"])
 """
 #: What a measurement may be; ``warm`` reads the cache its ``cold`` wrote.
@@ -88,7 +88,8 @@ def main():
     if args.against is not None and not (Path(args.against) / "cfjax" / "__init__.py").is_file():
         ap.error(f"--against {args.against!r} holds no cfjax package (DIR/cfjax/__init__.py)")
     import common
-    from cfjax import report, sweep
+    from cfjax.core import report
+    from cfjax.loops import sweep
 
     info = common.header()
     sources = {"this": HERE} | ({} if args.against is None else {"against": Path(args.against).resolve()})

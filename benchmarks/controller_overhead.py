@@ -16,13 +16,13 @@ import common
 import jax
 import numpy as np
 
-from cfjax import report
-from cfjax.controller import Controller, Observation
-from cfjax.observer import PREDICTORS
-from cfjax.plant import Plant
-from cfjax.presets import PRESETS
-from cfjax.robustness import Camera
-from cfjax.scene import build_scene
+from cfjax.core import report
+from cfjax.loops.controller import Controller, Observation
+from cfjax.loops.observer import PREDICTORS
+from cfjax.sim.plant import Plant
+from cfjax.core.presets import PRESETS
+from cfjax.loops.robustness import Camera
+from cfjax.sim.scene import build_scene
 
 
 class Timed:

@@ -31,10 +31,12 @@ import common
 import numpy as np
 from tqdm import tqdm
 
-from cfjax import loop, presets, report, tasks
-from cfjax.plant import Plant
-from cfjax.rotations import quat_angle
-from cfjax.scene import build_scene
+from cfjax.loops import loop
+from cfjax.core import report
+from cfjax.tasks import reorient
+from cfjax.sim.plant import Plant
+from cfjax.core.rotations import quat_angle
+from cfjax.sim.scene import build_scene
 
 PAPER_WEIGHTS = (6.0, 4.0, 0.8, 0.0, 1e-4, 5e-3)
 MODES = ("success", "tilted off", "thrown off", "slid off", "never flipped", "off target")
@@ -62,10 +64,10 @@ def _variant(planner, changes):
 
 def planner(scene, name):
     """(MPC, make_task) of planner ``name`` (``paper`` or a key of :data:`VARIANTS`)."""
-    flipping = presets.get("reorient", scene)
+    flipping = reorient.get("reorient", scene)
     if name == "paper":
-        return _variant(flipping.planner, PAPER).make(scene), lambda target: tasks.make_task(scene, target, PAPER_WEIGHTS)
-    w = flipping.weights.as_tuple()
+        return _variant(flipping.planner, PAPER).make(scene), lambda target: reorient.make_task(scene, target, PAPER_WEIGHTS)
+    w = dataclasses.astuple(flipping.weights)
     weights = (*w[:2], 0.8, *w[3:]) if name == "w3=0.8" else None
     return _variant(flipping.planner, VARIANTS[name]).make(scene), lambda target: flipping.task(scene, target, weights)
 
@@ -117,7 +119,7 @@ def failure_mode(o, log, rest_height):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--planners", default="paper,default")
-    ap.add_argument("--targets", default=",".join(presets.PROTOCOL_TARGETS["flipping"]))
+    ap.add_argument("--targets", default=",".join(reorient.PROTOCOL_TARGETS["flipping"]))
     ap.add_argument("--trials", type=int, default=3)
     ap.add_argument("--steps", type=int, default=500)
     ap.add_argument("--out", default="benchmarks/out/flipping")

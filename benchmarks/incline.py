@@ -20,10 +20,10 @@ import mujoco
 import numpy as np
 from tqdm import tqdm
 
-from cfjax import model, report
-from cfjax.loop import hold_arm, simulate_model
-from cfjax.plant import Plant
-from cfjax.scene import build_scene
+from cfjax.core import model, report
+from cfjax.loops.loop import hold_arm, simulate_model
+from cfjax.sim.plant import Plant
+from cfjax.sim.scene import build_scene
 
 TILTS = (0, 5, 10, 15, 20, 25, 35, 40, 50)
 STEPS = 30

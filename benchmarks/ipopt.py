@@ -32,11 +32,13 @@ import numpy as np
 import optax
 from tqdm import tqdm
 
-from cfjax import loop, model, optimizers, presets, report, tasks
-from cfjax.mpc import GRADIENT_SMOOTHING, horizon_cost
-from cfjax.plant import Plant
-from cfjax.queries import MujocoContacts
-from cfjax.scene import build_scene
+from cfjax.loops import loop
+from cfjax.core import model, optimizers, report
+from cfjax.tasks import reorient
+from cfjax.core.mpc import GRADIENT_SMOOTHING, horizon_cost
+from cfjax.sim.plant import Plant
+from cfjax.sim.queries import MujocoContacts
+from cfjax.sim.scene import build_scene
 
 
 class IpoptMPC:
@@ -90,7 +92,7 @@ class IpoptMPC:
             cost += ca.dot(w, terms(X[:, t], U[:, t]))
             g_eq.append(X[:, t + 1] - f(X[:, t], U[:, t]))
         wt = ca.vertcat(w[0], w[1], 0, w[3], w[4], w[5])
-        cost += tasks.TERMINAL_SCALE * ca.dot(wt, terms(X[:, horizon], U[:, horizon - 1]))
+        cost += reorient.TERMINAL_SCALE * ca.dot(wt, terms(X[:, horizon], U[:, horizon - 1]))
         z = ca.vertcat(ca.vec(X), ca.vec(U))
         par = ca.vertcat(ca.vec(J), phi, K, D, x0, w, p_ref, quat_ref, q_ref)
         opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.max_iter": max_iter, "ipopt.tol": 1e-6,
@@ -203,9 +205,9 @@ def main():
     info = common.header()
     scene = build_scene("cube")
     params, body = model.Params.of(scene), model.Body.of(scene)
-    sliding, reorient = presets.get("sliding", scene), presets.get("reorient", scene)
+    sliding, flipping = reorient.get("sliding", scene), reorient.get("reorient", scene)
     problems = {"sliding z+90": (sliding.task(scene, "z+90"), sliding.mpc(scene)),
-                "flipping x+90": (reorient.task(scene, "x+90"), reorient.mpc(scene))}
+                "flipping x+90": (flipping.task(scene, "x+90"), flipping.mpc(scene))}
     exact = jax.jit(lambda task, x, c, plan: horizon_cost(params, body, task, x, c, plan))
     frozen = sliding.mpc(scene, horizon_contacts="frozen")  # the paper's frozen φ̃, as IPOPT's
     o, adam = optimizers, optax.adam

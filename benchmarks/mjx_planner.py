@@ -17,10 +17,12 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from cfjax import loop, model, optimizers, presets, report
-from cfjax.mpc import MPC, trajectory_cost
-from cfjax.plant import Plant, mjx_control_step
-from cfjax.scene import build_scene
+from cfjax.loops import loop
+from cfjax.core import model, optimizers, report
+from cfjax.tasks import reorient
+from cfjax.core.mpc import MPC, trajectory_cost
+from cfjax.sim.plant import Plant, mjx_control_step
+from cfjax.sim.scene import build_scene
 
 
 def mjx_planner(scene, n_samples, horizon, limit):
@@ -38,7 +40,7 @@ def mjx_planner(scene, n_samples, horizon, limit):
             return d, model.State.from_mujoco(d.qpos, d.qvel)
 
         _, traj = jax.lax.scan(control, d0, plan)
-        return trajectory_cost(task, model.State.from_mujoco(d0.qpos, d0.qvel), traj, plan)
+        return trajectory_cost(task, model.State.from_mujoco(d0.qpos, d0.qvel), 0, traj, plan)
 
     @jax.jit
     def plan(ps, qpos, qvel, task):
@@ -75,7 +77,7 @@ def main():
     info = common.header()
     scene = build_scene("cube")
     params, body = model.Params.of(scene), model.Body.of(scene)
-    sliding = presets.get("sliding", scene)
+    sliding = reorient.get("sliding", scene)
     task = sliding.task(scene, "z+90")
     qpos, x, c = common.resting(scene)
 
@@ -104,7 +106,7 @@ def main():
                 return loop.MPCPolicy(scene, mpc, loop.stack([task]), [seed])
             return MJXPolicy(plan, init, args.horizon, task, seed)
 
-        targets = [presets.PROTOCOL_TARGETS["sliding"][i % 3] for i in range(args.trials)]
+        targets = [reorient.PROTOCOL_TARGETS["sliding"][i % 3] for i in range(args.trials)]
         loop_rows = []
         for name in ("CF model", "MJX physics"):
             outs, ms = [], []

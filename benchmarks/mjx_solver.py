@@ -27,10 +27,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cfjax import loop, model, presets, report
-from cfjax.plant import Plant, mjx_control_step, mjx_plant
-from cfjax.queries import mjx_contacts
-from cfjax.scene import build_scene
+from cfjax.loops import loop
+from cfjax.core import model, report
+from cfjax import tasks
+from cfjax.sim.plant import Plant, mjx_control_step, mjx_plant
+from cfjax.sim.queries import mjx_contacts
+from cfjax.sim.scene import build_scene
 
 
 class CountingPlant(Plant):
@@ -51,7 +53,7 @@ def mujoco_solver_counts(preset, obj, target, seed, steps):
     """(Newton iterations, most line-search evaluations) of every plant step of ``steps`` control
     steps under the default planner, from the protocol's start (the trial runs all the steps)."""
     scene = build_scene(obj)
-    planner = presets.make_planner(scene, target, preset)
+    planner = tasks.make_planner(scene, target, preset)
 
     task, mpc = planner.task, planner.mpc
     plant = CountingPlant(scene)
@@ -95,7 +97,7 @@ def main():
     rows, out = [], []
     for obj in args.objects.split(","):
         scene = build_scene(obj)
-        planner = presets.make_planner(scene, preset=args.preset)
+        planner = tasks.make_planner(scene, preset=args.preset)
 
         task, mpc = planner.task, planner.mpc
         for batch in map(int, args.batches.split(",")):

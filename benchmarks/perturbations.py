@@ -26,10 +26,11 @@ import common
 import numpy as np
 from tqdm import tqdm
 
-from cfjax import presets, report
-from cfjax.controller import Controller
-from cfjax.robustness import Camera, mismatched, perturbation_run, run_trial
-from cfjax.scene import build_scene
+from cfjax.core import report
+from cfjax.tasks import reorient
+from cfjax.loops.controller import Controller
+from cfjax.loops.robustness import Camera, mismatched, perturbation_run, run_trial
+from cfjax.sim.scene import build_scene
 
 PERCEPTION = (("none", 0.0, 0.0, 0.0), ("2 mm / 1°", 0.002, 1.0, 0.0), ("5 mm / 3°", 0.005, 3.0, 0.0),
               ("25 ms latency", 0.0, 0.0, 0.025), ("2 mm / 1° + 25 ms", 0.002, 1.0, 0.025))
@@ -40,7 +41,7 @@ MISMATCH = (("nominal", {}), ("friction 0.7x", {"friction": 0.7}), ("friction 1.
 
 def trials(scene, ctrl, camera, n, steps, plant_scene=None, bar=None, first_seed=0):
     outs = []
-    for target in presets.PROTOCOL_TARGETS["sliding"]:
+    for target in reorient.PROTOCOL_TARGETS["sliding"]:
         for seed in range(first_seed, first_seed + n):
             outs.append(run_trial(scene, ctrl, camera, target, seed, steps, plant_scene=plant_scene))
             if bar:

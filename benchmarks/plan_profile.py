@@ -25,8 +25,9 @@ import jax
 import jax.numpy as jnp
 from budget import parse_budget
 
-from cfjax import optimizers, presets, report
-from cfjax.scene import build_scene
+from cfjax.core import optimizers, report
+from cfjax.tasks import reorient
+from cfjax.sim.scene import build_scene
 
 #: The row of the budgets' table that times a call doing no work: what calling a plan costs alone.
 CALL_ALONE = "the call alone (no work)"
@@ -73,7 +74,7 @@ def main():
     info = common.header()
     scene = build_scene("cube")
     _, x, contacts = common.resting(scene)
-    preset, target = presets.get(args.preset, scene), TARGETS[args.preset]
+    preset, target = reorient.get(args.preset, scene), TARGETS[args.preset]
     task = preset.task(scene, target)
     mpc = preset.mpc(scene)
     parts = stages(mpc, preset.planner, task, x, contacts, args.calls)

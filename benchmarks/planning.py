@@ -16,14 +16,16 @@ import jax
 import numpy as np
 from tqdm import tqdm
 
-from cfjax import optimizers, presets, report
-from cfjax.loop import run_trial
-from cfjax.queries import MujocoContacts
-from cfjax.scene import build_scene
+from cfjax.core import optimizers, report
+from cfjax import tasks
+from cfjax.tasks import reorient
+from cfjax.loops.loop import run_trial
+from cfjax.sim.queries import MujocoContacts
+from cfjax.sim.scene import build_scene
 
 
 def time_plan(scene, preset, optimizer, calls):
-    planner = presets.make_planner(scene, preset=preset, optimizer=optimizer)
+    planner = tasks.make_planner(scene, preset=preset, optimizer=optimizer)
 
     task, mpc = planner.task, planner.mpc
     qpos, x, _ = common.resting(scene)
@@ -63,8 +65,8 @@ def main():
                          f"{t['compile_s']:.1f}") for t in timing]))
 
     compare, rows = {}, []
-    sliding = presets.get("sliding", scene)
-    runs = [(n, tg, s) for n in optimizers.OPTIMIZERS for tg in presets.PROTOCOL_TARGETS["sliding"] for s in range(args.trials)]
+    sliding = reorient.get("sliding", scene)
+    runs = [(n, tg, s) for n in optimizers.OPTIMIZERS for tg in reorient.PROTOCOL_TARGETS["sliding"] for s in range(args.trials)]
     mpcs = {n: sliding.mpc(scene, n) for n in optimizers.OPTIMIZERS}
     for n, tg, seed in tqdm(runs, desc="closed loop"):
         r = run_trial(scene, sliding.task(scene, tg), mpcs[n], seed=seed, steps=args.steps)
@@ -76,7 +78,7 @@ def main():
                      f"{np.mean(steps):.0f}" if steps else "-", fmt(report.spread(ms))))
         compare[n] = {"trials": rs, "plan_ms": report.spread(ms)}
     if rows:
-        print(f"\nsliding, cube, targets {', '.join(presets.PROTOCOL_TARGETS['sliding'])}, {args.trials} seeds each, {args.steps} steps")
+        print(f"\nsliding, cube, targets {', '.join(reorient.PROTOCOL_TARGETS['sliding'])}, {args.trials} seeds each, {args.steps} steps")
         print(report.table(["optimizer", "success (paper)", "success (strict)", "mean steps to success", "query + plan ms"], rows))
     report.write_json(args.json, {"machine": info, "timing": timing, "closed_loop": compare})
     print(f"\nwrote {args.json}")

@@ -26,9 +26,10 @@ from pathlib import Path
 import common
 import ray
 
-from cfjax import ray_sweep, report, sweep
+from cfjax.loops import ray_sweep, sweep
+from cfjax.core import report
 
-SELECTION = dict(task="sliding", objects=["cube"], targets=["z+90", "z180"], backend="mujoco", preset="sliding")
+SELECTION = dict(move="sliding", objects=["cube"], targets=["z+90", "z180"], backend="mujoco", preset="sliding")
 TRIALS = (10**5, 10**6)
 GPUS = (1, 8, 64)
 

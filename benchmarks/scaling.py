@@ -1,4 +1,4 @@
-"""The reorienting planner scaled to each object (``cfjax.presets.scaled``) against the planner as
+"""The reorienting planner scaled to each object (``cfjax.tasks.reorient.scaled``) against the planner as
 tuned for the cube, side by side on the same trials (MuJoCo plant, the CPU loop).
 
     python benchmarks/scaling.py [--objects duck,teapot,brick_8x5x4] [--targets z180,tip] [--trials 5] [--seed 0]
@@ -14,9 +14,11 @@ from pathlib import Path
 import common
 import numpy as np
 
-from cfjax import loop, presets, report, resting
-from cfjax.scene import build_scene
-from cfjax.success import TABLE_HEADERS, summarize, table_row
+from cfjax.loops import loop
+from cfjax.core import report, resting
+from cfjax.tasks import reorient
+from cfjax.sim.scene import build_scene
+from cfjax.tasks.reorient import TABLE_HEADERS, summarize, table_row
 
 
 def scene_of(name, folder):
@@ -44,8 +46,8 @@ def main():
         poses = resting.resting_poses(scene.vertices)
         tip = resting.targets(poses, scene.q_up, yaws_deg=(0.0,))[1] if len(poses) > 1 else None
         targets = [tip if t == "tip" else t for t in args.targets.split(",") if t != "tip" or tip]
-        preset = presets.get("reorient", scene)
-        planners = {"scaled": preset.planner, "as tuned": presets.REORIENT_PLANNER}
+        preset = reorient.get("reorient", scene)
+        planners = {"scaled": preset.planner, "as tuned": reorient.REORIENT_PLANNER}
         seeds = [args.seed + i for t in targets for i in range(args.trials)]
         task_list = [preset.task(scene, t) for t in targets for _ in range(args.trials)]
         for label, planner in planners.items():

@@ -19,10 +19,12 @@ import jax
 import jax.numpy as jnp
 from tqdm import tqdm
 
-from cfjax import model, optimizers, presets, report
-from cfjax.mpc import MPC
-from cfjax.queries import mjx_contacts
-from cfjax.scene import build_scene
+from cfjax.core import model, optimizers, report
+from cfjax import tasks
+from cfjax.tasks import reorient
+from cfjax.core.mpc import MPC
+from cfjax.sim.queries import mjx_contacts
+from cfjax.sim.scene import build_scene
 
 
 def _time(fn, *args, repeat=10):
@@ -81,7 +83,7 @@ def main():
     print(f"\nsteps per second (median of 10 calls; 1 step per call, or {args.scan} in a lax.scan)")
     print(report.table(["batch", "steps / call", "CF model", "mjx.step", "CF / MJX per step", "per simulated second"], rows))
 
-    task = presets.get("sliding", scene).task(scene, "z+90")
+    task = reorient.get("sliding", scene).task(scene, "z+90")
     x1 = model.State.from_mujoco(qpos0, jnp.zeros(13))
     c1 = jax.tree.map(lambda a: a[0], query(qpos0[None]))
     plan_rows, plan_js = [], []
@@ -98,7 +100,7 @@ def main():
         tqdm.write(f"plan {name}, {n_samples} samples, H = {horizon}: {plan_rows[-1][3]} ms median")
     # the cube's presets, as `cfjax run` uses them
     for name, preset, target in (("sliding preset", "sliding", "z+90"), ("reorient preset", "reorient", "x+90")):
-        planner = presets.make_planner(scene, target, preset)
+        planner = tasks.make_planner(scene, target, preset)
 
         tk, mpc = planner.task, planner.mpc
         ps = mpc.init(jax.random.PRNGKey(0))

@@ -16,8 +16,9 @@ import common
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from cfjax import report, sweep
-from cfjax.success import TABLE_HEADERS, table_row
+from cfjax.core import report
+from cfjax.loops import sweep
+from cfjax.tasks.reorient import TABLE_HEADERS, table_row
 
 
 def box(x, y, z):

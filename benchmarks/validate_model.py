@@ -18,11 +18,11 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm import tqdm
 
-from cfjax import model, report
-from cfjax.plant import Plant
-from cfjax.queries import mjx_contacts
-from cfjax.rotations import quat_angle
-from cfjax.scene import PERIOD, build_scene
+from cfjax.core import model, report
+from cfjax.sim.plant import Plant
+from cfjax.sim.queries import mjx_contacts
+from cfjax.core.rotations import quat_angle
+from cfjax.sim.scene import PERIOD, build_scene
 
 H = PERIOD
 AHEAD = 10

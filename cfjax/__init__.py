@@ -1,19 +1,14 @@
 """cfjax: the dynamic complementarity-free contact model and contact-implicit MPC, in JAX.
 
-Layout, from the ground up:
+Layout, from the ground up (each folder's ``__init__`` says what its modules do):
 
-* the pure core, which imports no MuJoCo: ``rotations``, ``robot`` (an arm as data, the FR3 one
-  value of it), ``model`` (eqs. 1–9 and the ``Contacts`` type), ``contacts`` (the rows of J̃ and
-  φ̃ from geometry), ``tasks`` (eqs. 11–12), ``success`` (the criteria), ``optimizers`` (each with
-  its config type), ``mpc`` and ``presets`` (a task and its planner per object, and
-  ``make_planner``), ``logs`` (logged motion) and ``identify``
-  (the model's parameters fitted to logs);
-* the MuJoCo side: ``scene`` (the MJCF and the setup's constants), ``queries`` (contacts from
-  MuJoCo and MJX), ``plant`` (MuJoCo and MJX as the plant);
-* loops and faces: ``loop`` (the CPU closed loop), ``sweep`` (batched sweeps), ``observation``,
-  ``observer`` and ``controller`` (the MPC in a real loop: what it is given and its checks, the
-  object's estimate, the control step), ``programs`` (sweeps' compiled programs kept across
-  processes), ``robustness``, ``render``, ``cli``.
+* ``core/``: the pure core, which imports no MuJoCo (the model, contacts, optimizers, the MPC,
+  presets, resting poses, fitting);
+* ``tasks/``: what a plan optimises and what counts as success, one file per task (``reorient``,
+  ``carry``), their registry and ``make_planner``;
+* ``sim/``: the MuJoCo side (the scene and its MJCF, contact queries, the plants, rendering);
+* ``loops/``: the CPU loop, batched and Ray sweeps, the real-loop controller and its observer;
+* ``faces/``: the command line, the viewer, plots.
 """
 
 import os
@@ -54,37 +49,51 @@ __version__ = "0.1.0"
 #:
 #:     scene = cfjax.build_scene("duck")                   # cube | duck | teapot | PATH.stl (mass=KG)
 #:     planner = cfjax.make_planner(scene, "x+90")         # preset="sliding", optimizer="newton", fitted=FILE
+#:     carry = cfjax.make_planner(scene, "line@0.6", task="carry")   # any task of cfjax.TASKS
 #:     result = cfjax.run(scene, planner, trials=10)       # closed-loop trials on MuJoCo's plant
 #:     table = cfjax.run_sweep("all", trials=20, seed=100) # the paper's protocol, batched
 #:     ctrl = cfjax.Controller(scene, "z+90")              # the MPC in a real loop
 #:
 #: (``cfjax.scene`` and ``cfjax.sweep`` are the modules these come from.)
 _API = {
-    "build_scene": ("cfjax.scene", "build_scene"), "Scene": ("cfjax.scene", "Scene"),
-    "make_planner": ("cfjax.presets", "make_planner"), "Planner": ("cfjax.presets", "Planner"),
-    "run": ("cfjax.sweep", "trials"), "run_sweep": ("cfjax.sweep", "run"),
-    "Controller": ("cfjax.controller", "Controller"), "Observation": ("cfjax.observation", "Observation"),
-    "Command": ("cfjax.observation", "Command"),
-    "resting_poses": ("cfjax.resting", "resting_poses"), "targets": ("cfjax.resting", "targets"),
-    "fit": ("cfjax.identify", "fit"), "load_log": ("cfjax.logs", "load"), "Recorder": ("cfjax.logs", "Recorder"),
-    "HybridConfig": ("cfjax.optimizers", "HybridConfig"), "MPPIConfig": ("cfjax.optimizers", "MPPIConfig"),
-    "GradientConfig": ("cfjax.optimizers", "GradientConfig"), "NewtonConfig": ("cfjax.optimizers", "NewtonConfig"),
-    "GaussNewtonConfig": ("cfjax.optimizers", "GaussNewtonConfig"),
-    "MultistartConfig": ("cfjax.optimizers", "MultistartConfig"),
-    "InvalidInput": ("cfjax.checks", "InvalidInput"),
+    "build_scene": ("cfjax.sim.scene", "build_scene"), "Scene": ("cfjax.sim.scene", "Scene"),
+    "make_planner": ("cfjax.tasks", "make_planner"), "Planner": ("cfjax.tasks", "Planner"),
+    "TASKS": ("cfjax.tasks", "REGISTRY"),
+    "run": ("cfjax.loops.sweep", "trials"), "run_sweep": ("cfjax.loops.sweep", "run"),
+    "Controller": ("cfjax.loops.controller", "Controller"), "Observation": ("cfjax.core.observation", "Observation"),
+    "Command": ("cfjax.core.observation", "Command"),
+    "resting_poses": ("cfjax.core.resting", "resting_poses"), "targets": ("cfjax.core.resting", "targets"),
+    "fit": ("cfjax.core.identify", "fit"), "load_log": ("cfjax.core.logs", "load"), "Recorder": ("cfjax.core.logs", "Recorder"),
+    "HybridConfig": ("cfjax.core.optimizers", "HybridConfig"), "MPPIConfig": ("cfjax.core.optimizers", "MPPIConfig"),
+    "GradientConfig": ("cfjax.core.optimizers", "GradientConfig"), "NewtonConfig": ("cfjax.core.optimizers", "NewtonConfig"),
+    "GaussNewtonConfig": ("cfjax.core.optimizers", "GaussNewtonConfig"),
+    "MultistartConfig": ("cfjax.core.optimizers", "MultistartConfig"),
+    "PlannerPreset": ("cfjax.core.presets", "PlannerPreset"),
+    "InvalidInput": ("cfjax.core.checks", "InvalidInput"),
 }
+#: Each module by its short name (``cfjax.model``, ``cfjax.loop``): the folder it lives in.
+_MODULES = {m: f"cfjax.{layer}.{m}" for layer, names in {
+    "core": ("checks", "rotations", "robot", "model", "contacts", "optimizers", "mpc", "presets", "resting", "logs",
+             "identify", "observation", "report"),
+    "sim": ("scene", "queries", "plant", "render"),
+    "loops": ("loop", "sweep", "ray_sweep", "programs", "controller", "observer", "robustness"),
+    "faces": ("cli", "view", "plots"),
+}.items() for m in names}
 __all__ = sorted(_API)
 
 
 def __getattr__(name):
-    """An API name (:data:`_API`), or a module of the package (``cfjax.model``, ``cfjax.robustness``),
-    loaded on first use: a notebook imports ``cfjax`` alone."""
+    """An API name (:data:`_API`), a module by its short name (:data:`_MODULES`: ``cfjax.model``,
+    ``cfjax.loop``) or a folder (``cfjax.tasks``), loaded on first use: a notebook imports
+    ``cfjax`` alone."""
     import importlib
     import importlib.util
 
     if name in _API:
         module, attr = _API[name]
         value = getattr(importlib.import_module(module), attr)
+    elif name in _MODULES:
+        value = importlib.import_module(_MODULES[name])
     elif not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
         value = importlib.import_module(f"{__name__}.{name}")
     else:

@@ -5,7 +5,7 @@ import jax
 import numpy as np
 import pytest
 
-from cfjax.scene import asset_dir, build_scene
+from cfjax.sim.scene import asset_dir, build_scene
 
 jax.config.update("jax_enable_x64", True)
 

@@ -10,7 +10,8 @@ import sys
 import numpy as np
 import pytest
 
-from cfjax import cli, render
+from cfjax.faces import cli
+from cfjax.sim import render
 
 QUICK = ["--steps", "5", "--optimizer", "mppi"]
 
@@ -20,11 +21,12 @@ def test_cli_writes_json_and_equal_seeds_give_equal_results(tmp_path):
     for p in paths:
         assert cli.main(["run", "--steps", "25", "--trials", "2", "--seed", "3", "--optimizer", "mppi", "--json", str(p)]) == 0
     a, b = (json.loads(p.read_text()) for p in paths)
-    for key in ("success_rate", "success_rate_strict", "mpc_ms_median", "first_plan_s", "trials"):
-        assert key in a
-    assert [t["seed"] for t in a["trials"]] == [3, 4]
-    strip = lambda d: [{k: v for k, v in t.items() if k != "plan_ms_median"} for t in d["trials"]]
-    assert strip(a) == strip(b)
+    row, = a["rows"]
+    for key in ("success_rate", "success_rate_strict", "outcomes"):
+        assert key in row
+    assert a["task"] == "reorient" and row["move"] == "sliding" and a["compile_s"] > 0 and "plan_ms" in a
+    assert [t["seed"] for t in row["outcomes"]] == [3, 4]
+    assert row == b["rows"][0]
 
 
 @pytest.mark.parametrize(
@@ -69,10 +71,12 @@ def test_a_failing_plot_keeps_the_json(tmp_path, monkeypatch, capsys):
     def broken(*a, **k):
         raise RuntimeError("no space left for the figure")
 
-    monkeypatch.setattr(cli, "_plot", broken)
+    from cfjax.faces import plots
+
+    monkeypatch.setattr(plots, "cost", broken)
     out = tmp_path / "ok.json"
     assert cli.main(["run", "--json", str(out), "--plot", str(tmp_path / "cost.png")] + QUICK) == 1
-    assert json.loads(out.read_text())["trials"]
+    assert json.loads(out.read_text())["rows"][0]["outcomes"]
     assert f"could not write --plot {tmp_path / 'cost.png'}" in capsys.readouterr().err
 
 
@@ -80,8 +84,8 @@ def test_one_step_reports_the_compiling_call_apart(capsys, tmp_path):
     out = tmp_path / "one.json"
     assert cli.main(["run", "--steps", "1", "--json", str(out), "--optimizer", "mppi"]) == 0
     text = capsys.readouterr().out
-    assert "nan" not in text and "no plan after the first" in text and "with its compilation" in text
-    assert json.loads(out.read_text())["first_plan_s"] > 0
+    assert "nan" not in text and "no plan after the first" in text and "with the plan's compilation" in text
+    assert json.loads(out.read_text())["compile_s"] > 0
 
 
 @pytest.mark.parametrize("side, message", [(10.0, "1000 times too big"), (5e-5, "mesh files are read in metres")])
@@ -122,7 +126,7 @@ def test_version_and_help_show_defaults_and_examples(capsys):
 def test_default_run_succeeds(tmp_path):
     out = tmp_path / "run.json"
     assert cli.main(["run", "--json", str(out)]) == 0
-    assert json.loads(out.read_text())["success_rate"] == 1.0
+    assert json.loads(out.read_text())["rows"][0]["success_rate"] == 1.0
 
 
 def test_cli_video_and_plot(cube, tmp_path):
@@ -164,7 +168,7 @@ def test_a_failed_sweep_trial_is_replayed_by_one_command(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "replaying sliding/cube/z180, seed 0" in out and "the same trial" in out
     replayed = json.loads(replay_json.read_text())
-    trial, = replayed["trials"]
+    trial, = replayed["rows"][0]["outcomes"]
     assert (trial["seed"], trial["success"], trial["reason"]) == (0, False, recorded["reason"])
     assert replayed["replay"]["exact"] is True and replayed["replay"]["recorded"] == recorded
     assert cli.main(["replay", str(sweep_json), "--row", "sliding/cube/z+90"]) == 2
@@ -194,7 +198,7 @@ def _edited(path, edit):
     (lambda d: d.clear() or d.update(x=[]), "'rows' is missing or empty"),
 ])
 def test_replay_of_an_edited_sweep_json_names_the_field(tmp_path, capsys, edit, message):
-    base = {"rows": [{"task": "sliding", "object": "cube", "target": "z+90",
+    base = {"task": "reorient", "preset": "sliding", "rows": [{"move": "sliding", "object": "cube", "target": "z+90",
                       "outcomes": [{"seed": 0, "success": False, "reason": "timeout"}]}], "steps": 3, "backend": "mujoco"}
     path = tmp_path / "sweep.json"
     path.write_text(json.dumps(base))
@@ -206,7 +210,7 @@ def test_replay_of_an_edited_sweep_json_names_the_field(tmp_path, capsys, edit, 
 
 def test_replay_takes_an_outcome_without_a_reason(tmp_path, capsys):
     path = tmp_path / "sweep.json"
-    path.write_text(json.dumps({"rows": [{"task": "sliding", "object": "cube", "target": "z+90",
+    path.write_text(json.dumps({"task": "reorient", "preset": "sliding", "rows": [{"move": "sliding", "object": "cube", "target": "z+90",
                                           "outcomes": [{"seed": 0, "success": False}]}], "steps": 2, "backend": "mujoco"}))
     assert cli.main(["replay", str(path)]) == 0
     assert "recorded 'no reason'" in capsys.readouterr().out
@@ -257,7 +261,7 @@ def test_one_preset_runs_any_target_and_the_json_names_its_move(tmp_path, target
     out = tmp_path / "r.json"
     assert cli.main(["run", "--target", target, "--json", str(out)] + QUICK) == 0
     r = json.loads(out.read_text())
-    assert (r["task"], r["preset"]) == (move, "reorient")
+    assert (r["task"], r["rows"][0]["move"], r["preset"]) == ("reorient", move, "reorient")
 
 
 def test_json_holds_null_not_nan_respects_the_umask_and_an_overwrite_is_said(tmp_path, capsys):
@@ -270,7 +274,7 @@ def test_json_holds_null_not_nan_respects_the_umask_and_an_overwrite_is_said(tmp
         os.umask(old)
     assert f"--json {out} exists; it will be overwritten" in capsys.readouterr().err
     doc = json.loads(out.read_text(), parse_constant=lambda c: pytest.fail(f"{c} is not standard JSON"))
-    assert doc["mpc_ms"]["median"] is None  # one step: no plan after the compiling one
+    assert doc["plan_ms"]["median"] is None  # one step: no plan after the compiling one
     assert out.stat().st_mode & 0o777 == 0o644
 
 
@@ -303,20 +307,20 @@ def test_help_says_each_default_once(capsys):
 
 def test_a_bad_mujoco_gl_is_refused_naming_the_values_that_work():
     env = os.environ | {"MUJOCO_GL": "bogus"}
-    res = subprocess.run([sys.executable, "-m", "cfjax.cli", "run"], env=env, capture_output=True, text=True, timeout=120)
+    res = subprocess.run([sys.executable, "-m", "cfjax", "run"], env=env, capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "Traceback" not in res.stderr
     assert "MUJOCO_GL: bogus" in res.stderr and "egl, osmesa, glfw" in res.stderr
 
 
 def test_sweep_tables_name_resting_targets_without_float_noise(capsys):
-    assert cli.main(["sweep", "--task", "auto", "--objects", "cube", "--trials", "1", "--steps", "1", "--backend",
+    assert cli.main(["sweep", "--move", "auto", "--objects", "cube", "--trials", "1", "--steps", "1", "--backend",
                      "mujoco"]) == 0
     out = capsys.readouterr().out
     assert "z+90" in out and "x180" in out and "e-0" not in out and "-0," not in out
 
 
 def test_run_sweep_and_view_take_a_fitted_file_for_their_object(tmp_path, capsys, cube, box_stl, monkeypatch):
-    from cfjax import identify
+    from cfjax.core import identify
 
     values = identify.Physical.nominal(cube).as_dict() | {"friction": 0.5}
     fitted = tmp_path / "fitted.json"
@@ -332,7 +336,7 @@ def test_run_sweep_and_view_take_a_fitted_file_for_their_object(tmp_path, capsys
     assert cli.main(["sweep", "--objects", f"cube,{brick}:0.1", "--targets", "z+90", "--fitted", str(fitted)]) == 2
     assert "was fitted to 'cube'" in capsys.readouterr().err
 
-    from cfjax import view
+    from cfjax.faces import view
 
     shown = {}
     monkeypatch.setattr(view, "display_problem", lambda: None)

@@ -4,12 +4,13 @@ import mujoco
 import numpy as np
 import pytest
 
-from cfjax import loop, model, robot
-from cfjax.contacts import MAX_FACE_CONTACTS, face_contacts, face_slots
-from cfjax.model import PAD_DIST
-from cfjax.queries import MujocoContacts, mjx_contacts
-from cfjax.rotations import axis_angle, quat_mul
-from cfjax.scene import ObjectSpec, build_scene
+from cfjax.loops import loop
+from cfjax.core import model, robot
+from cfjax.core.contacts import MAX_FACE_CONTACTS, face_contacts, face_slots
+from cfjax.core.model import PAD_DIST
+from cfjax.sim.queries import MujocoContacts, mjx_contacts
+from cfjax.core.rotations import axis_angle, quat_mul
+from cfjax.sim.scene import ObjectSpec, build_scene
 
 
 def _tilted(scene, dz=-0.002, angle=0.05, axis=(1.0, 0.3, 0.0)):

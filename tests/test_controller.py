@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from cfjax import robot
-from cfjax.controller import Controller, Observation
-from cfjax.robustness import Camera, perturbation_run, run_trial
+from cfjax.core import robot
+from cfjax.loops.controller import Controller, Observation
+from cfjax.loops.robustness import Camera, perturbation_run, run_trial
 
 
 @pytest.fixture(scope="module")
@@ -98,8 +98,8 @@ def test_perturbation_run_reports_each_knock(cube, ctrl):
 
 @pytest.mark.parametrize("predictor, bound", [("mujoco", 0.002), ("cf", 0.01)])
 def test_observer_tracks_the_object_through_camera_latency(cube, ctrl, predictor, bound):
-    from cfjax.plant import Plant
-    from cfjax.robustness import BehindCamera
+    from cfjax.sim.plant import Plant
+    from cfjax.loops.robustness import BehindCamera
 
     ctrl.observer.predictor, errors = predictor, {}
     for latency in (0.0, 0.025):
@@ -121,8 +121,8 @@ def test_observer_tracks_the_object_through_camera_latency(cube, ctrl, predictor
 
 
 def test_a_pose_correction_moves_the_estimate_by_its_gain_and_the_velocity_by_its_rate():
-    from cfjax import model
-    from cfjax.observer import _correct, _jumped
+    from cfjax.core import model
+    from cfjax.loops.observer import _correct, _jumped
 
     a = np.deg2rad(4.0)  # the estimate 4 degrees about z from the pose, 1 cm away in x
     x = model.State(q_o=np.r_[0.1, 0.2, 0.3, 1.0, 0, 0, 0], v_o=np.zeros(6), q_r=np.zeros(7), v_r=np.zeros(7))
@@ -179,7 +179,7 @@ def test_an_object_far_from_the_tray_is_lost_until_a_pose_near_it_comes_back(cub
     ({"jump": (0.1,)}, "jump must have shape"),
 ])
 def test_controller_arguments_are_checked_before_anything_is_built(cube, kw, message):
-    from cfjax.checks import InvalidInput
+    from cfjax.core.checks import InvalidInput
 
     with pytest.raises(InvalidInput, match=message):
         Controller(cube, "z+90", preset="sliding", **kw)
@@ -202,8 +202,8 @@ def test_nothing_compiles_after_construction_over_varied_calls(cube):
     gapped times, knocks, a lost object and bad observations."""
     import jax
 
-    from cfjax.plant import Plant
-    from cfjax.robustness import BehindCamera
+    from cfjax.sim.plant import Plant
+    from cfjax.loops.robustness import BehindCamera
 
     ctrl = Controller(cube, "z+90", preset="sliding")
     compiles = []
@@ -236,7 +236,7 @@ def test_nothing_compiles_after_construction_over_varied_calls(cube):
 def test_mismatched_friction_changes_the_friction_mujoco_uses(cube):
     import mujoco
 
-    from cfjax.robustness import mismatched
+    from cfjax.loops.robustness import mismatched
 
     for scale in (0.7, 1.3):
         scene = mismatched(cube, friction=scale)
@@ -248,7 +248,7 @@ def test_mismatched_friction_changes_the_friction_mujoco_uses(cube):
 
 
 def test_an_unstable_plant_warns_instead_of_writing_a_log_file(cube, tmp_path, monkeypatch):
-    from cfjax.plant import Plant, UnstableSimulation
+    from cfjax.sim.plant import Plant, UnstableSimulation
 
     monkeypatch.chdir(tmp_path)
     plant = Plant(cube)
@@ -304,14 +304,14 @@ def test_a_restarted_pose_clock_is_named_and_the_controller_recovers(cube, ctrl)
 
 
 def test_a_plant_whose_centre_of_mass_moved_is_seen_by_its_mesh(cube, ctrl):
-    from cfjax import logs
-    from cfjax.robustness import mismatched
+    from cfjax.core import logs
+    from cfjax.loops.robustness import mismatched
 
     plant = mismatched(cube, com=(0.006, 0.0, 0.0))
     rec = logs.Recorder()
     camera = Camera(pos_noise=0.0, rot_noise_deg=0.0, latency=0.0, drop=0.0)
     run_trial(cube, ctrl, camera, "z+90", seed=3, steps=2, plant_scene=plant, recorder=rec)
-    from cfjax.rotations import quat_to_mat
+    from cfjax.core.rotations import quat_to_mat
 
     start = plant.start_qpos(3)  # of the plant's body frame, at its centre of mass
     mesh = start[7:10] - np.asarray(quat_to_mat(start[10:14])) @ np.array([0.006, 0.0, 0.0])

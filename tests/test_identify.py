@@ -8,11 +8,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from cfjax import cli, identify, logs, model, robot
-from cfjax.checks import InvalidInput
-from cfjax.controller import Controller, Observation
-from cfjax.plant import Plant
-from cfjax.queries import MujocoContacts
+from cfjax.faces import cli
+from cfjax.core import identify, logs, model, robot
+from cfjax.core.checks import InvalidInput
+from cfjax.loops.controller import Controller, Observation
+from cfjax.sim.plant import Plant
+from cfjax.sim.queries import MujocoContacts
 
 #: What the synthetic plant is: the CF model itself with these parameters.
 TRUTH = dict(friction=0.4, mass=0.15, inertia_scale=(1.5, 1.65, 1.35), kappa=2.0)
@@ -225,7 +226,7 @@ def test_a_saved_fit_is_standard_json_and_names_its_object(cube, fit, tmp_path, 
     assert doc["std"]["com"] == [None, None, None]  # not fitted
     assert doc["object"]["name"] == "cube"
     assert identify.load(path, cube).mass == pytest.approx(fit.fitted.mass)
-    from cfjax.scene import build_scene
+    from cfjax.sim.scene import build_scene
 
     brick = build_scene(str(box_stl(tmp_path / "cube.stl", (0.077, 0.077, 0.077))), mass=0.1)  # another cube
     with pytest.raises(InvalidInput, match="was fitted to 'cube' .*not to this object, 'cube.stl'"):

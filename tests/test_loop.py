@@ -5,8 +5,9 @@ import time
 import numpy as np
 import pytest
 
-from cfjax import loop, presets
-from cfjax.plant import Plant
+from cfjax.loops import loop
+from cfjax import tasks
+from cfjax.sim.plant import Plant
 
 TURN = np.r_[np.zeros(6), 1.0]  # joint 7 at 1 rad/s
 
@@ -26,7 +27,7 @@ class Slow:
 def _run(cube, policy, realtime, steps=12):
     plant = Plant(cube)
     plant.reset(cube.initial_qpos())
-    task = presets.make_planner(cube, "z+90", preset="sliding").task
+    task = tasks.make_planner(cube, "z+90", preset="sliding").task
     return loop.run(cube, [plant], policy, loop.stack([task]), steps, until_done=False, realtime=realtime), plant
 
 
@@ -57,13 +58,13 @@ def test_a_fast_policy_in_realtime_plans_every_period(cube):
 
 
 def test_realtime_runs_one_plant_at_a_time(cube):
-    task = presets.make_planner(cube, "z+90", preset="sliding").task
+    task = tasks.make_planner(cube, "z+90", preset="sliding").task
     with pytest.raises(ValueError, match="one plant at a time"):
         loop.run(cube, [Plant(cube), Plant(cube)], Slow(0.0), loop.stack([task, task]), 2, realtime=True)
 
 
 def test_a_realtime_sweep_plans_each_trial_alone_and_counts_late_plans(cube):
-    from cfjax import sweep
+    from cfjax.loops import sweep
 
     out = sweep.run("sliding", ["cube"], ["z+90"], trials=2, steps=30, backend="mujoco", preset="sliding",
                     realtime=True, progress=False)

@@ -6,11 +6,11 @@ import mujoco
 import numpy as np
 import pytest
 
-from cfjax import model
-from cfjax.checks import InvalidInput
-from cfjax.loop import hold_arm, simulate_model
-from cfjax.queries import MujocoContacts
-from cfjax.scene import build_scene
+from cfjax.core import model
+from cfjax.core.checks import InvalidInput
+from cfjax.loops.loop import hold_arm, simulate_model
+from cfjax.sim.queries import MujocoContacts
+from cfjax.sim.scene import build_scene
 
 
 def _state(scene, p=None, quat=None, v_o=None):
@@ -69,8 +69,8 @@ def test_free_flight_off_the_principal_axes_matches_mujoco():
     term's sign flipped or removed fails this."""
     import dataclasses
 
-    from cfjax.plant import Plant
-    from cfjax.scene import ObjectSpec
+    from cfjax.sim.plant import Plant
+    from cfjax.sim.scene import ObjectSpec
 
     brick = build_scene(ObjectSpec("brick", 0.2, half_size=(0.06, 0.03, 0.015)))
     euler = dataclasses.replace(brick, plant=copy.deepcopy(brick.plant))

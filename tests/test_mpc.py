@@ -1,19 +1,23 @@
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from cfjax import model, optimizers, presets, robot, tasks
-from cfjax.checks import InvalidInput
-from cfjax.loop import run_trial
-from cfjax.mpc import MPC, horizon_cost
-from cfjax.plant import Plant
-from cfjax.queries import MujocoContacts
+from cfjax import tasks
+from cfjax.core import model, optimizers, presets, robot
+from cfjax.tasks import reorient
+from cfjax.core.checks import InvalidInput
+from cfjax.loops.loop import run_trial
+from cfjax.core.mpc import MPC, horizon_cost
+from cfjax.sim.plant import Plant
+from cfjax.sim.queries import MujocoContacts
 
 
 @pytest.fixture(scope="module")
 def setup(cube):
-    task = presets.get("sliding", cube).task(cube, "z+90")
+    task = reorient.get("sliding", cube).task(cube, "z+90")
     x = model.State.from_mujoco(jnp.asarray(cube.initial_qpos()), jnp.zeros(13))
     contacts = MujocoContacts(cube)(cube.initial_qpos())
     return cube, task, x, contacts
@@ -73,7 +77,7 @@ def test_a_hybrid_refined_by_newton_steps_is_no_worse_than_its_sampler_and_repor
 
 
 def test_a_preset_plans_within_its_speed_fraction_and_refuses_one_out_of_range(cube):
-    planner = presets.make_planner(cube, "z+90", preset="sliding")
+    planner = tasks.make_planner(cube, "z+90", preset="sliding")
 
     task, mpc = planner.task, planner.mpc
     limit = presets.SPEED_FRACTION * robot.FR3.dq_max
@@ -82,7 +86,7 @@ def test_a_preset_plans_within_its_speed_fraction_and_refuses_one_out_of_range(c
     u, ps, _ = mpc.plan(mpc.init(jax.random.PRNGKey(0)), x, MujocoContacts(cube)(cube.initial_qpos()), task)
     assert np.all(np.abs(np.asarray(ps.plan)) <= limit + 1e-6)
     with pytest.raises(InvalidInput, match="speed_fraction must be in"):
-        presets.get("sliding", cube).mpc(cube, speed_fraction=1.5)
+        reorient.get("sliding", cube).mpc(cube, speed_fraction=1.5)
     with pytest.raises(InvalidInput, match="n_starts must be an integer >= 1, got 0"):
         optimizers.HybridConfig(n_starts=0)
 
@@ -121,7 +125,7 @@ def test_non_finite_state_gives_a_safe_command(setup):
 
 
 def test_short_sliding_trial_succeeds(cube):
-    planner = presets.make_planner(cube, "z+90", "sliding")
+    planner = tasks.make_planner(cube, "z+90", "sliding")
 
     task, mpc = planner.task, planner.mpc
     r = run_trial(cube, task, mpc, seed=0, steps=120)
@@ -134,7 +138,7 @@ def test_reorienting_planner_flips_the_cube_in_a_short_trial(cube):
     over about y in closed loop by the paper's criterion in two of three trials (flips take 45–70
     steps; rolling over an edge moves the cube by about its side, so the strict 2 cm is not met
     this soon). A flip is chaotic: a change in the last bits of a plan decides which trial falls."""
-    planner = presets.make_planner(cube, "y+90")
+    planner = tasks.make_planner(cube, "y+90")
 
     task, mpc = planner.task, planner.mpc
     assert mpc.horizon == 20 and mpc.requery is not None and mpc.noise_basis is not None
@@ -153,12 +157,12 @@ def test_reorienting_planner_flips_the_cube_in_a_short_trial(cube):
         (lambda s: optimizers.gauss_newton(0), "at least one step, got n_steps=0"),
         (lambda s: optimizers.GradientConfig(n_steps=-1), "n_steps must be an integer >= 1, got -1"),
         (lambda s: optimizers.NewtonConfig(n_steps=0), "at least one step, got n_steps=0"),
-        (lambda s: presets.get("juggling", s), "accepted: reorient, sliding"),
-        (lambda s: presets.get("sliding", s).mpc(s, horizn=3), "unknown planner setting 'horizn'"),
+        (lambda s: reorient.get("juggling", s), "accepted: reorient, sliding"),
+        (lambda s: reorient.get("sliding", s).mpc(s, horizn=3), "unknown planner setting 'horizn'"),
         (lambda s: presets.PlannerPreset(sampling="grid"), "accepted: joint, tray"),
-        (lambda s: tasks.target_quaternion(s, "z+45"), "accepted: z\\+90"),
-        (lambda s: tasks.target_quaternion(s, "1,0,0"), "accepted"),
-        (lambda s: tasks.target_quaternion(s, "1,1,0,0"), "unit quaternion"),
+        (lambda s: reorient.target_quaternion(s, "z+45"), "accepted: z\\+90"),
+        (lambda s: reorient.target_quaternion(s, "1,0,0"), "accepted"),
+        (lambda s: reorient.target_quaternion(s, "1,1,0,0"), "unit quaternion"),
     ],
 )
 def test_bad_names_are_refused_with_what_is_accepted(cube, call, message):
@@ -167,24 +171,22 @@ def test_bad_names_are_refused_with_what_is_accepted(cube, call, message):
 
 
 def test_custom_targets(cube):
-    by_axis = tasks.target_quaternion(cube, ((0, 0, 1), 90))
-    np.testing.assert_allclose(by_axis, tasks.target_quaternion(cube, "z+90"), atol=1e-12)
-    np.testing.assert_allclose(tasks.target_quaternion(cube, "0,1,0,0"), [0, 1, 0, 0])
+    by_axis = reorient.target_quaternion(cube, ((0, 0, 1), 90))
+    np.testing.assert_allclose(by_axis, reorient.target_quaternion(cube, "z+90"), atol=1e-12)
+    np.testing.assert_allclose(reorient.target_quaternion(cube, "0,1,0,0"), [0, 1, 0, 0])
 
 
 def test_tracker_marks_a_non_finite_state_failed_and_says_why(setup):
-    from cfjax.success import Tracker, outcome, track
-
     scene, task, x, _ = setup
-    tr = track(Tracker.new(), 0, task, x, scene.tray_top)
-    tr = track(tr, 1, task, x.replace(q_o=x.q_o.at[0].set(jnp.nan)), scene.tray_top)
-    tr = track(tr, 2, task, x, scene.tray_top)  # nothing after the failure counts
-    o = outcome(tr)
+    tr = task.track(task.tracker(), 0, x)
+    tr = task.track(tr, 1, x.replace(q_o=x.q_o.at[0].set(jnp.nan)))
+    tr = task.track(tr, 2, x)  # nothing after the failure counts
+    o = tr.outcome()
     assert not o["success"] and o["reason"] == "non-finite state at step 1"
 
 
 def test_knot_sampling_is_piecewise_linear_and_tray_basis_inverts_the_jacobian(cube):
-    from cfjax.mpc import tray_space_basis
+    from cfjax.core.mpc import tray_space_basis
 
     # with knots the sampled plan moves in straight segments: second differences vanish within them
     opt = optimizers.mppi(n_samples=8, n_iters=1, knots=3, temperature=1e9)
@@ -206,46 +208,46 @@ def test_knot_sampling_is_piecewise_linear_and_tray_basis_inverts_the_jacobian(c
 
 
 def test_a_180_degree_flip_runs_as_two_tips_switching_as_the_first_lands(cube):
-    from cfjax.rotations import axis_angle, quat_distance, quat_mul
+    from cfjax.core.rotations import axis_angle, quat_distance, quat_mul
 
     quat = lambda deg: quat_mul(axis_angle((1.0, 0, 0), np.deg2rad(deg)), jnp.asarray(cube.q_up))
-    task = presets.get("reorient", cube).task(cube, "x180")
-    ref = lambda deg: task.toward(quat(deg)).quat_ref
-    tip = [tasks.target_quaternion(cube, t) for t in ("x+90", "x-90")]
+    task = reorient.get("reorient", cube).task(cube, "x180")
+    ref = lambda deg: reorient.route_policy(task.route, quat(deg))
+    tip = [reorient.target_quaternion(cube, t) for t in ("x+90", "x-90")]
     first = next(v for v in tip if float(quat_distance(ref(0), v)) < 1e-6)  # upright: one 90° tip first
     sign = 1 if first is tip[0] else -1
     assert float(quat_distance(ref(sign * 60), first)) < 1e-6  # on the way to it
     np.testing.assert_allclose(np.abs(ref(sign * 85)), np.abs(task.quat_ref), atol=1e-6)  # landing: on to the target
     np.testing.assert_allclose(np.abs(ref(180)), np.abs(task.quat_ref), atol=1e-6)
-    direct = presets.get("reorient", cube).task(cube, "x+90")  # one move: the target throughout
+    direct = reorient.get("reorient", cube).task(cube, "x+90")  # one move: the target throughout
     for deg in (0, 45, 90):
-        np.testing.assert_allclose(direct.toward(quat(deg)).quat_ref, direct.quat_ref)
+        np.testing.assert_allclose(reorient.route_policy(direct.route, quat(deg)), direct.quat_ref)
     # the same target given as a quaternion gets the same route
-    as_quat = presets.get("reorient", cube).task(cube, ",".join(str(v) for v in tasks.target_quaternion(cube, "x180")))
+    as_quat = reorient.get("reorient", cube).task(cube, ",".join(str(v) for v in reorient.target_quaternion(cube, "x180")))
     np.testing.assert_allclose(np.abs(np.asarray(as_quat.route)), np.abs(np.asarray(task.route)), atol=1e-6)
 
 
 def test_a_180_degree_slide_turns_through_90_degrees_first(cube):
-    from cfjax.rotations import quat_distance
+    from cfjax.core.rotations import quat_distance
 
-    task = presets.get("sliding", cube).task(cube, "z180")
-    via = [tasks.target_quaternion(cube, t) for t in ("z+90", "z-90")]
-    start = task.toward(jnp.asarray(cube.q_up))
-    half = next(v for v in via if float(quat_distance(start.quat_ref, v)) < 1e-6)
-    np.testing.assert_allclose(np.abs(task.toward(jnp.asarray(half)).quat_ref), np.abs(task.quat_ref), atol=1e-6)  # half way: on
-    plain = presets.get("sliding", cube).task(cube, "z+90")
-    np.testing.assert_allclose(plain.toward(jnp.asarray(cube.q_up)).quat_ref, plain.quat_ref)
+    task = reorient.get("sliding", cube).task(cube, "z180")
+    via = [reorient.target_quaternion(cube, t) for t in ("z+90", "z-90")]
+    start = reorient.route_policy(task.route, jnp.asarray(cube.q_up))
+    half = next(v for v in via if float(quat_distance(start, v)) < 1e-6)
+    np.testing.assert_allclose(np.abs(reorient.route_policy(task.route, jnp.asarray(half))), np.abs(task.quat_ref), atol=1e-6)  # half way: on
+    plain = reorient.get("sliding", cube).task(cube, "z+90")
+    np.testing.assert_allclose(reorient.route_policy(plain.route, jnp.asarray(cube.q_up)), plain.quat_ref)
 
 
 def test_a_route_is_checked_and_padded_with_its_target(cube):
-    route = [cube.q_up, tasks.target_quaternion(cube, "x+90")]
-    task = tasks.make_task(cube, "x+90", np.ones(6), route)
-    assert task.route.shape == (tasks.ROUTE_LENGTH, 4)
-    np.testing.assert_allclose(task.route[2:], np.broadcast_to(task.quat_ref, (tasks.ROUTE_LENGTH - 2, 4)))
+    route = [cube.q_up, reorient.target_quaternion(cube, "x+90")]
+    task = reorient.make_task(cube, "x+90", np.ones(6), route)
+    assert task.route.shape == (reorient.ROUTE_LENGTH, 4)
+    np.testing.assert_allclose(task.route[2:], np.broadcast_to(task.quat_ref, (reorient.ROUTE_LENGTH - 2, 4)))
     with pytest.raises(InvalidInput, match="ending at the target"):
-        tasks.make_task(cube, "x180", np.ones(6), route)
+        reorient.make_task(cube, "x180", np.ones(6), route)
     with pytest.raises(InvalidInput, match="at most 8"):
-        tasks.make_task(cube, "x+90", np.ones(6), [cube.q_up] * 8 + route[1:])
+        reorient.make_task(cube, "x+90", np.ones(6), [cube.q_up] * 8 + route[1:])
 
 
 def test_multistart_escapes_the_local_minimum_a_single_descent_stops_in():
@@ -300,43 +302,43 @@ def test_a_gauss_newton_step_is_exact_for_a_linear_rollout_and_needs_the_rollout
 def test_one_preset_for_every_target_and_the_sliding_one_refuses_a_flip(cube):
     """The reorienting preset gives every target of the cube the same weights and planner; the
     sliding preset turns about the vertical only and says so for a target that needs a flip."""
-    preset = presets.get("reorient", cube)
-    for target in (*presets.PROTOCOL_TARGETS["sliding"], *presets.PROTOCOL_TARGETS["flipping"]):
-        np.testing.assert_allclose(preset.task(cube, target).weights, preset.weights.as_tuple())
+    preset = reorient.get("reorient", cube)
+    for target in (*reorient.PROTOCOL_TARGETS["sliding"], *reorient.PROTOCOL_TARGETS["flipping"]):
+        np.testing.assert_allclose(preset.task(cube, target).weights, dataclasses.astuple(preset.weights))
     np.testing.assert_allclose(preset.task(cube, "x+90", weights=(1, 1, 1, 1, 1, 1)).weights, np.ones(6))
     with pytest.raises(InvalidInput, match="about the vertical only; target 'x\\+90' puts another face down"):
-        presets.get("sliding", cube).task(cube, "x+90")
-    assert [presets.move(cube, t) for t in ("z180", "x+90", "0,0,0,1", "0,1,0,0")] == ["sliding", "flipping", "sliding", "flipping"]
+        reorient.get("sliding", cube).task(cube, "x+90")
+    assert [reorient.move(cube, t) for t in ("z180", "x+90", "0,0,0,1", "0,1,0,0")] == ["sliding", "flipping", "sliding", "flipping"]
 
 
 def test_objects_nobody_tuned_get_the_reorienting_planner_scaled_to_their_size(cube, tmp_path, box_stl):
     """Froude similarity: a box of a quarter of the cube's size tips in half the time, so its plan
     is half as long, its sampled tray-point speeds halved and its sampled rates doubled."""
-    from cfjax.scene import CUBE_SIDE, build_scene
+    from cfjax.sim.scene import CUBE_SIDE, build_scene
 
     box_stl(tmp_path / "small.stl", (CUBE_SIDE / 4,) * 3)
     small = build_scene(str(tmp_path / "small.stl"), mass=0.02)
-    assert presets.pendulum_length(cube) == pytest.approx(presets.TUNED_LENGTH, rel=1e-4)
-    assert presets.get("reorient", cube).planner == presets.REORIENT_PLANNER  # tuned at the cube's size
-    p, ref = presets.get("reorient", small).planner, presets.REORIENT_PLANNER
+    assert reorient.pendulum_length(cube) == pytest.approx(reorient.TUNED_LENGTH, rel=1e-4)
+    assert reorient.get("reorient", cube).planner == reorient.REORIENT_PLANNER  # tuned at the cube's size
+    p, ref = reorient.get("reorient", small).planner, reorient.REORIENT_PLANNER
     assert p.horizon == ref.horizon // 2
     noise = lambda planner: planner.optimizer.sampler.noise
     np.testing.assert_allclose(noise(p), [v * (0.5 if i < 3 else 2.0) for i, v in enumerate(noise(ref))], rtol=1e-3)
-    for name in presets.PRESETS:
-        assert presets.get(name, small).weights == presets.FALLBACK[name].weights
-    assert presets.get("sliding", small).planner.horizon_contacts == "first_order"
+    for name in reorient.PRESETS:
+        assert reorient.get(name, small).weights == reorient.FALLBACK[name].weights
+    assert reorient.get("sliding", small).planner.horizon_contacts == "first_order"
 
 
 @pytest.mark.parametrize("name", optimizers.OPTIMIZERS)
 def test_every_optimizer_is_picked_by_name_from_the_command_line(name, capsys):
-    from cfjax import cli
+    from cfjax.faces import cli
 
     assert cli.main(["run", "--preset", "sliding", "--steps", "2", "--optimizer", name]) == 0
     assert "success" in capsys.readouterr().out
 
 
 def test_a_preset_is_a_config_tree_and_its_optimizer_is_its_hybrid(cube):
-    planner = presets.get("sliding", cube).planner
+    planner = reorient.get("sliding", cube).planner
     assert isinstance(planner.optimizer, optimizers.HybridConfig)
     assert planner.optimizer_config("mppi") == planner.optimizer.sampler
     assert planner.optimizer_config("newton") == optimizers.NewtonConfig()

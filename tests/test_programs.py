@@ -9,15 +9,15 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from cfjax import programs
+from cfjax.loops import programs
 
 # A function over a pytree whose static data holds an object that prints as its address, as MJX's
 # trees do: the digest must not depend on where it sits in memory.
 _PROGRAM = """
 import json, sys
 import cfjax, jax, jax.numpy as jnp
-from cfjax import programs
-from cfjax._pytree import pytree_dataclass, static
+from cfjax.loops import programs
+from cfjax.core._pytree import pytree_dataclass, static
 
 class Tag:
     __slots__ = ("values",)

@@ -12,10 +12,12 @@ from pathlib import Path
 
 import pytest
 
-from cfjax import checks, cli, ray_sweep, sweep
-from cfjax.checks import InvalidInput
+from cfjax.core import checks
+from cfjax.faces import cli
+from cfjax.loops import ray_sweep, sweep
+from cfjax.core.checks import InvalidInput
 
-SMALL = dict(task="sliding", objects=["cube"], targets=["z+90"], trials=4, steps=40, backend="mujoco", preset="sliding")
+SMALL = dict(move="sliding", objects=["cube"], targets=["z+90"], trials=4, steps=40, backend="mujoco", preset="sliding")
 SHARD = 2
 
 
@@ -148,7 +150,7 @@ def test_resume_refuses_a_folder_without_a_sweep_or_of_other_source(tmp_path, mo
 def test_a_sweep_interrupted_on_the_command_line_resumes_with_what_it_wrote(tmp_path):
     pytest.importorskip("ray")
     out, shards = tmp_path / "sweep.json", tmp_path / "sweep.shards"
-    flags = [sys.executable, "-m", "cfjax.cli", "sweep", "--objects", "cube", "--targets", "z+90", "--trials", "6",
+    flags = [sys.executable, "-m", "cfjax", "sweep", "--objects", "cube", "--targets", "z+90", "--trials", "6",
              "--steps", "40", "--backend", "mujoco", "--preset", "sliding", "--executor", "ray", "--shard-size", "1",
              "--json", str(out)]
     proc = subprocess.Popen(flags, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -1,9 +1,10 @@
 import numpy as np
 import pytest
 
-from cfjax import resting
-from cfjax.checks import InvalidInput
-from cfjax.rotations import axis_angle, quat_mul
+from cfjax.core import resting
+from cfjax.tasks import reorient
+from cfjax.core.checks import InvalidInput
+from cfjax.core.rotations import axis_angle, quat_mul
 from conftest import needs_assets
 
 
@@ -56,7 +57,7 @@ def test_objects_without_a_stable_face_are_refused(vertices):
 @needs_assets
 @pytest.mark.parametrize("name", ["duck", "teapot"])
 def test_the_meshes_rest_upright_and_on_other_faces(name):
-    from cfjax.scene import build_scene
+    from cfjax.sim.scene import build_scene
 
     scene = build_scene(name)
     poses = resting.resting_poses(scene.vertices)
@@ -67,19 +68,19 @@ def test_the_meshes_rest_upright_and_on_other_faces(name):
 
 
 def test_a_task_for_a_target_the_object_cannot_rest_in_is_refused(cube):
-    from cfjax import presets
+
 
     with pytest.raises(InvalidInput, match="cannot rest in target '0.9238795,0.3826834,0,0'.*nearest"):
-        presets.get("reorient", cube).task(cube, "0.9238795,0.3826834,0,0")  # 45° about x: on an edge
-    presets.get("reorient", cube).task(cube, "0.7071068,0.7071068,0,0")  # 90° about x: on a face
+        reorient.get("reorient", cube).task(cube, "0.9238795,0.3826834,0,0")  # 45° about x: on an edge
+    reorient.get("reorient", cube).task(cube, "0.7071068,0.7071068,0,0")  # 90° about x: on a face
 
 
 def test_routes_tip_face_to_face_and_halve_long_yaws(cube):
-    from cfjax import tasks
-    from cfjax.rotations import quat_angle
+
+    from cfjax.core.rotations import quat_angle
 
     poses = resting.resting_poses(cube.vertices)
-    q = lambda t: tasks.target_quaternion(cube, t)
+    q = lambda t: reorient.target_quaternion(cube, t)
     angles = lambda r: [round(float(np.degrees(quat_angle(a, b)))) for a, b in zip(r, r[1:])]
     assert angles(resting.route(poses, cube.q_up, q("z+90"))) == [90]  # one yaw
     assert angles(resting.route(poses, cube.q_up, q("z180"))) == [90, 90]  # through its midpoint

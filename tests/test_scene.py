@@ -3,9 +3,10 @@ import mujoco
 import numpy as np
 import pytest
 
-from cfjax import robot
-from cfjax.checks import InvalidInput
-from cfjax.scene import CUBE_SIDE, P_REF, build_scene, get_object, hull_vertices
+from cfjax.core import robot
+from cfjax.tasks import reorient
+from cfjax.core.checks import InvalidInput
+from cfjax.sim.scene import CUBE_SIDE, P_REF, build_scene, get_object, hull_vertices
 from conftest import needs_assets
 
 
@@ -106,7 +107,7 @@ def _triangles(stl: bytes):
 
 
 def test_an_open_mesh_warns_and_takes_its_hull_for_the_mass(tmp_path, box_stl):
-    from cfjax import resting
+    from cfjax.core import resting
 
     tris = _triangles(box_stl(tmp_path / "box.stl", (0.06, 0.06, 0.06)).read_bytes())
     open_top = tris[~np.all(tris["v"][:, :, 2] > 0, axis=1)]  # the two triangles of the top face gone
@@ -132,17 +133,15 @@ def test_an_ascii_stl_is_read_as_its_binary_twin(tmp_path, box_stl):
 
 
 def test_a_user_mesh_named_like_a_built_in_object_is_not_taken_for_it(tmp_path, box_stl):
-    from cfjax import presets
-
     scene = build_scene(str(box_stl(tmp_path / "duck.stl", (0.077, 0.077, 0.077))), mass=0.1)
     assert scene.obj.name == "duck.stl"
-    assert presets.get("sliding", scene) is presets.FALLBACK["sliding"]
+    assert reorient.get("sliding", scene) is reorient.FALLBACK["sliding"]
 
 
 def test_changing_friction_changes_the_model_and_the_plant_alike(cube):
     import dataclasses
 
-    from cfjax.queries import MujocoContacts
+    from cfjax.sim.queries import MujocoContacts
 
     slick = cube.with_physics(friction=0.3)
     g, tray = slick.object_geom, slick.plant.geom("tray").id
@@ -155,8 +154,8 @@ def test_changing_friction_changes_the_model_and_the_plant_alike(cube):
 
 
 def test_physics_changed_once_serves_the_mismatch_study_and_calibration_alike(cube):
-    from cfjax import identify
-    from cfjax.robustness import mismatched
+    from cfjax.core import identify
+    from cfjax.loops.robustness import mismatched
 
     plant = mismatched(cube, friction=1.5, mass=1.3, inertia=0.8, com=(0.003, 0.0, 0.0))
     fitted = identify.apply(cube, identify.Physical(0.9, 1.3 * cube.mass, tuple(0.8 * cube.inertia), (0.003, 0.0, 0.0),
@@ -171,7 +170,7 @@ def test_physics_changed_once_serves_the_mismatch_study_and_calibration_alike(cu
 
 
 def test_every_object_rests_on_the_same_tray(cube, box_stl, tmp_path):
-    from cfjax.scene import TRAY_TOP
+    from cfjax.sim.scene import TRAY_TOP
 
     brick = build_scene(str(box_stl(tmp_path / "brick.stl", (0.08, 0.05, 0.03))), mass=0.1)
     assert cube.tray_top == brick.tray_top == TRAY_TOP
@@ -183,9 +182,10 @@ def test_the_robot_is_data_and_the_models_dimension_follows_it(tmp_path):
     a plan and the controller all take their sizes from it."""
     import dataclasses
 
-    from cfjax import optimizers, presets
-    from cfjax.controller import Controller, Observation
-    from cfjax.queries import MujocoContacts
+    from cfjax.core import optimizers
+    from cfjax import tasks
+    from cfjax.loops.controller import Controller, Observation
+    from cfjax.sim.queries import MujocoContacts
 
     six = dataclasses.replace(robot.FR3, name="six", dh=robot.FR3.dh[:6], q_min=robot.FR3.q_min[:6],
                               q_max=robot.FR3.q_max[:6], dq_max=robot.FR3.dq_max[:6], tau_max=robot.FR3.tau_max[:6],
@@ -195,7 +195,7 @@ def test_the_robot_is_data_and_the_models_dimension_follows_it(tmp_path):
     contacts = MujocoContacts(scene)(scene.initial_qpos())
     assert contacts.J.shape[1] == 12 and int(contacts.n_found) == 4  # the cube on the level tray
     sampler = optimizers.MPPIConfig(64, n_iters=1, noise=(0.1,) * 6)
-    planner = presets.make_planner(scene, "z+90", "sliding", optimizer=optimizers.HybridConfig(sampler, n_starts=1))
+    planner = tasks.make_planner(scene, "z+90", "sliding", optimizer=optimizers.HybridConfig(sampler, n_starts=1))
     assert planner.mpc.init(jax.random.PRNGKey(0)).plan.shape == (6, 6)
     ctrl = Controller(scene, "z+90", preset="sliding", optimizer=optimizers.HybridConfig(sampler, n_starts=1))
     q = scene.initial_qpos()

@@ -6,10 +6,12 @@ import sys
 import numpy as np
 import pytest
 
-from cfjax import sweep
-from cfjax.checks import InvalidInput
+from cfjax.loops import sweep
+from cfjax import tasks
+from cfjax.tasks import reorient
+from cfjax.core.checks import InvalidInput
 
-SMALL = dict(preset="sliding", task="sliding", objects=["cube"], targets=["z+90", "z-90"], trials=2, steps=60, progress=False)
+SMALL = dict(preset="sliding", move="sliding", objects=["cube"], targets=["z+90", "z-90"], trials=2, steps=60, progress=False)
 
 
 @pytest.mark.timeout(900)
@@ -52,8 +54,9 @@ def test_batches_stepped_at_once_give_the_outcomes_of_batches_one_at_a_time():
 _SHARDED = """
 import json, sys
 import cfjax
-from cfjax import sweep
-out = sweep.run(task="sliding", objects=["cube"], targets=["z+90", "z180"], trials=2, steps=30, backend="mjx", progress=False)
+from cfjax.loops import sweep
+from cfjax import tasks
+out = sweep.run(move="sliding", objects=["cube"], targets=["z+90", "z180"], trials=2, steps=30, backend="mjx", progress=False)
 print(json.dumps({"devices": out["devices"], "outcomes": [o for r in out["rows"] for o in r["outcomes"]]}))
 """
 
@@ -83,7 +86,7 @@ def test_sharded_sweep_gives_the_same_outcomes_on_4_virtual_devices():
         (dict(targets=["z+45"]), "accepted: z\\+90"),
         (dict(trials=0), "must be > 0"),
         (dict(backend="gpu"), "accepted: mjx, mujoco"),
-        (dict(task="juggle"), "accepted: sliding, flipping, all, auto"),
+        (dict(move="juggle"), "accepted: sliding, flipping, all, auto"),
         (dict(backend="mjx", solver_caps=(10, 0)), "two positive iteration counts, got \\(10, 0\\)"),
         (dict(backend="mujoco", solver_caps=(10, 10)), "mjx backend only"),
         (dict(backend="mujoco", concurrent=True), "need the mjx backend"),
@@ -113,7 +116,7 @@ def test_batches_cut_each_group_and_collect_gives_the_rows_back():
     fake = [[{"success": s % 2 == 0, "success_strict": False, "steps": s, "pos_err": 0.0, "pos_err_std": 0.0, "quat_err": 0.0,
               "quat_err_std": 0.0} for _, _, s in b.jobs] for b in batches]
     out = sweep.collect(batches, fake)
-    assert [(r["task"], r["target"]) for r in out] == [(t, g) for t, _, g in rows]
+    assert [(r["task"], r["move"], r["target"]) for r in out] == [("reorient", t, g) for t, _, g in rows]
     assert [[o["seed"] for o in r["outcomes"]] for r in out] == [[10, 11, 12]] * 4
     assert [r["success_rate"] for r in out] == [2 / 3, 2 / 3, 2 / 3, 2 / 3]
 
@@ -126,8 +129,8 @@ def test_capped_mjx_solver_follows_the_default_plant():
     import numpy as np
     from mujoco import mjx
 
-    from cfjax.plant import mjx_plant
-    from cfjax.scene import build_scene
+    from cfjax.sim.plant import mjx_plant
+    from cfjax.sim.scene import build_scene
 
     scene = build_scene("cube")
     q0 = jnp.asarray(np.stack([scene.start_qpos(i) for i in range(2)]))
@@ -150,7 +153,7 @@ def test_the_mjx_start_needs_no_forward_pass(cube):
     import jax.numpy as jnp
     from mujoco import mjx
 
-    from cfjax.plant import mjx_control_step, mjx_plant
+    from cfjax.sim.plant import mjx_control_step, mjx_plant
 
     m = mjx_plant(cube, sweep.MJX_SOLVER_CAPS)
     step = jax.jit(lambda d, u: jax.lax.scan(lambda d, _: (mjx_control_step(cube, m)(d, u), d.qpos), d, None, length=3)[1])
@@ -162,18 +165,19 @@ def test_the_mjx_start_needs_no_forward_pass(cube):
 
 
 def test_the_resting_word_sweeps_every_resting_pose_at_four_yaws(cube):
-    from cfjax import resting, tasks
+    from cfjax.core import resting
 
     rows = sweep.expand_resting(sweep.selection("flipping", ["cube"], [sweep.RESTING]), {"cube": cube})
     assert len(rows) == 24
-    quats = np.array([tasks.target_quaternion(cube, t) for _, _, t in rows])
+    quats = np.array([reorient.target_quaternion(cube, t) for _, _, t in rows])
     canonical = [tuple(np.round(q * np.sign(q[np.flatnonzero(np.abs(q) > 1e-6)[0]]), 4)) for q in quats]  # q ~ -q
     assert len(set(canonical)) == 24  # 24 distinct orientations
     poses = resting.resting_poses(cube.vertices)
     for q in quats:  # each puts a face down
         resting.match(poses, q, tol_deg=1e-3)
     np.testing.assert_allclose(np.abs(quats[0]), np.abs(cube.q_up), atol=1e-6)  # upright, yaw 0: the start
-    auto = sweep.pick_moves(sweep.expand_resting(sweep.selection("auto"), {"cube": cube}), {"cube": cube})
+    auto = sweep.pick_moves(sweep.expand_resting(sweep.selection("auto"), {"cube": cube}), {"cube": cube},
+                            tasks.get("reorient"))
     assert [n for n, _, _ in auto] == ["sliding"] * 4 + ["flipping"] * 20  # the upright face's four yaws slide
 
 
@@ -192,7 +196,7 @@ def test_the_public_api_runs_a_planner_and_gives_the_sweeps_result_shape(tmp_pat
     one = cfjax.run(scene, planner, trials=2, steps=3)
     many = cfjax.run_sweep(objects=["cube"], targets=["z+90"], trials=2, steps=3, backend="mujoco", preset="sliding",
                            optimizer="newton", progress=False)
-    assert set(one) - set(many) == {"plan_ms"} and set(many) <= set(one)  # one shape, and the plans' times
+    assert set(one) - set(many) == {"plan_ms", "late_plans", "cost"} and set(many) <= set(one)  # one shape, and the plans' times
     assert [o["seed"] for o in one["rows"][0]["outcomes"]] == [0, 1]
-    assert [(r["task"], r["object"], r["target"]) for r in one["rows"]] == [("sliding", "cube", "z+90")]
+    assert [(r["task"], r["move"], r["object"], r["target"]) for r in one["rows"]] == [("reorient", "sliding", "cube", "z+90")]
     assert one["rows"][0]["outcomes"] == many["rows"][0]["outcomes"]  # the same batch of the same trials

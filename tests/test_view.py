@@ -7,7 +7,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from cfjax import cli
+from cfjax.faces import cli
 
 GREEN = lambda img: (img[..., 1] > 150) & (img[..., 0] < 90) & (img[..., 2] < 90)  # the predicted path
 MAGENTA = lambda img: (img[..., 0] > img[..., 1] + 40) & (img[..., 2] > img[..., 1] + 40)  # the ghost's tint
@@ -34,8 +34,8 @@ def display():
 STEPS, KNOCK = 6, 3
 SESSION = f"""
 import json, sys
-from cfjax import view
-from cfjax.scene import build_scene
+from cfjax.faces import view
+from cfjax.sim.scene import build_scene
 keys = {{int(k): v for k, v in json.loads(sys.argv[2]).items()}}
 stats = view.view(build_scene("cube"), ["0.9238795,0,0,0.3826834"], preset="sliding", steps={STEPS}, screenshot=sys.argv[1], keys=keys)
 print(json.dumps({{"steps": stats.steps, "knocks": stats.knocks, "sim_s": stats.sim_s, "rtf": stats.realtime_factor,

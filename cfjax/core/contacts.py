@@ -34,9 +34,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cfjax._pytree import pytree_dataclass
-from cfjax.model import PAD_DIST, Contacts
-from cfjax.rotations import quat_to_mat, rodrigues, skew, small_matmul
+from cfjax.core._pytree import pytree_dataclass
+from cfjax.core.model import PAD_DIST, Contacts
+from cfjax.core.rotations import quat_to_mat, rodrigues, skew, small_matmul
 
 MARGIN = 0.03
 #: Detector contacts with a normal this close to the tray's are face contacts (found from vertices).

@@ -23,13 +23,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cfjax import model
-from cfjax.mpc import MPC
-from cfjax.plant import Plant
-from cfjax.queries import MujocoContacts
-from cfjax.scene import Scene
-from cfjax.success import Tracker, outcome, track
-from cfjax.tasks import Task
+from cfjax.core import model
+from cfjax.core.mpc import MPC
+from cfjax.sim.plant import Plant
+from cfjax.sim.queries import MujocoContacts
+from cfjax.sim.scene import Scene
 
 
 def stack(trees):
@@ -38,10 +36,22 @@ def stack(trees):
 
 
 @jax.jit
-def _observe(tr, t, tasks, x, tray_top):
-    """The trackers after observing the batch ``x`` at step ``t``, and its to-goal costs."""
-    tr = jax.vmap(track, in_axes=(0, None, 0, 0, None))(tr, t, tasks, x, tray_top)
-    return tr, jax.vmap(lambda task, x: task.running_cost(x, jnp.zeros_like(x.v_r)))(tasks, x)
+def _observe(tr, t, tasks, x):
+    """The trackers after observing the batch ``x`` at step ``t``, and its running costs with a
+    zero command (what is left to do)."""
+    tr = jax.vmap(lambda task, tr, x: task.track(tr, t, x))(tasks, tr, x)
+    return tr, jax.vmap(lambda task, x: task.running_cost(x, jnp.zeros_like(x.v_r), t))(tasks, x)
+
+
+def trackers(tasks):
+    """Fresh success trackers of a batch of ``tasks``, one per trial."""
+    return jax.vmap(lambda task: task.tracker())(tasks)
+
+
+def outcomes(tr) -> list[dict]:
+    """Each trial's outcome from a batch of trackers (``cfjax.tasks``)."""
+    tr = jax.device_get(tr)
+    return [jax.tree.map(lambda a: a[i], tr).outcome() for i in range(len(jax.tree.leaves(tr)[0]))]
 
 
 @dataclasses.dataclass
@@ -49,8 +59,8 @@ class Run:
     """What :func:`run` returns.
 
     Attributes:
-      outcomes: one :func:`cfjax.success.outcome` dict per trial.
-      cost: (k, n) to-goal cost (eq. 11 without the command term) at each observed step.
+      outcomes: one outcome dict per trial (its task's tracker's, ``cfjax.tasks``).
+      cost: (k, n) the running cost with a zero command (what is left to do) at each observed step.
       policy_ms: (calls,) wall time of each policy call (ms), the first with its compilation.
       steps: control steps run. first_s: wall time of the first step (s); run_s: of the others.
       late: realtime: calls that took longer than a control period (also in each outcome).
@@ -65,20 +75,20 @@ class Run:
     late: int = 0
 
 
-def run(scene: Scene, plants: list[Plant], policy, tasks: Task, steps: int, hooks=(), until_done=True,
+def run(scene: Scene, plants: list[Plant], policy, tasks, steps: int, hooks=(), until_done=True,
         realtime=False) -> Run:
     """Step ``plants`` under ``policy`` for at most ``steps`` control periods.
 
-    ``tasks`` is a batched Task (one per plant) for the success bookkeeping, which sees the true
-    state before each step. With ``until_done`` (trials) a trial that is done (both criteria met,
-    or the object lost) gets zero commands and the loop ends when every trial is done; without,
+    ``tasks`` is a batch of tasks (``cfjax.tasks``, one per plant) for the success bookkeeping,
+    which sees the true state before each step. With ``until_done`` (trials) a trial that is done
+    (its tracker says so: succeeded or lost) gets zero commands and the loop ends when every trial is done; without,
     every step runs with the policy's commands (a long run with perturbations). ``realtime``: the
     plants do not wait for the policy (see the module docstring; one plant).
     """
     n = len(plants)
     if realtime and n != 1:
         raise ValueError(f"realtime runs one plant at a time (each trial plans alone), got {n}")
-    tr = jax.vmap(lambda _: Tracker.new())(jnp.arange(n))
+    tr = trackers(tasks)
     costs, ms, t_start, first_s = [], [], time.perf_counter(), 0.0
     dt = plants[0].model.opt.timestep
     per_period = round(scene.period / dt)
@@ -86,7 +96,7 @@ def run(scene: Scene, plants: list[Plant], policy, tasks: Task, steps: int, hook
     ran = 0
     for k in range(steps):
         qpos, qvel = np.stack([p.qpos for p in plants]), np.stack([p.qvel for p in plants])
-        tr, c = _observe(tr, k, tasks, model.State.from_mujoco(jnp.asarray(qpos), jnp.asarray(qvel)), scene.tray_top)
+        tr, c = _observe(tr, k, tasks, model.State.from_mujoco(jnp.asarray(qpos), jnp.asarray(qvel)))
         costs.append(np.asarray(c))
         done = np.asarray(tr.done) if until_done else np.zeros(n, bool)
         if done.all():
@@ -119,19 +129,18 @@ def run(scene: Scene, plants: list[Plant], policy, tasks: Task, steps: int, hook
         ran += 1
         if k == 0:
             first_s = time.perf_counter() - t_start
-    trackers = jax.device_get(tr)
-    outcomes = [outcome(jax.tree.map(lambda a: a[i], trackers)) for i in range(n)]
+    out = outcomes(tr)
     if realtime:
-        outcomes = [o | {"late": late} for o in outcomes]
-    return Run(outcomes, np.array(costs), np.array(ms), ran, first_s, time.perf_counter() - t_start - first_s, late)
+        out = [o | {"late": late} for o in out]
+    return Run(out, np.array(costs), np.array(ms), ran, first_s, time.perf_counter() - t_start - first_s, late)
 
 
 class MPCPolicy:
     """The MPC as a policy for a batch of trials: a MuJoCo contact query per plant, then one
     vmapped plan call for all, or the plan itself for one trial (on a CPU a vmap of one plans
-    ~1.5× slower). ``tasks``: a batched Task; ``seeds``: the sampler's, one per trial."""
+    ~1.5× slower). ``tasks``: a batch of tasks; ``seeds``: the sampler's, one per trial."""
 
-    def __init__(self, scene: Scene, mpc: MPC, tasks: Task, seeds):
+    def __init__(self, scene: Scene, mpc: MPC, tasks, seeds):
         self.query = MujocoContacts(scene)
         self.one = len(seeds) == 1
         keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
@@ -145,23 +154,32 @@ class MPCPolicy:
         """(n, H, n_r) each trial's last plan (rad/s)."""
         return self.state.plan[None] if self.one else self.state.plan
 
-    def _plan(self, qpos, qvel):
+    def _plan(self, k, qpos, qvel):
+        k = np.int32(k)
         if self.one:
-            u, state, info = self.plan(self.state, model.State.from_mujoco(qpos[0], qvel[0]), self.query(qpos[0]), self.tasks)
+            u, state, info = self.plan(self.state, model.State.from_mujoco(qpos[0], qvel[0]), self.query(qpos[0]), self.tasks, k)
             return u[None], state, info
         x = model.State.from_mujoco(jnp.asarray(qpos), jnp.asarray(qvel))
-        return self.plan(self.state, x, stack([self.query(q) for q in qpos]), self.tasks)
+        return self.plan(self.state, x, stack([self.query(q) for q in qpos]), self.tasks, k)
 
     def __call__(self, k, qpos, qvel):
-        u, self.state, _ = self._plan(qpos, qvel)
+        u, self.state, _ = self._plan(k, qpos, qvel)
         return u
 
     def warm_up(self, qpos, qvel):
         """Compile the plan on these states without keeping what it plans (before a realtime run)."""
-        jax.block_until_ready(self._plan(qpos, qvel))
+        jax.block_until_ready(self._plan(0, qpos, qvel))
 
 
-def run_trials(scene: Scene, mpc: MPC, tasks: list[Task], seeds, steps: int, hooks=(), realtime=False) -> Run:
+def start(scene: Scene, seeds) -> list[Plant]:
+    """A MuJoCo plant per seed, each at the paper's start of its trial (``scene.start_qpos``)."""
+    plants = [Plant(scene) for _ in seeds]
+    for p, s in zip(plants, seeds):
+        p.reset(scene.start_qpos(s))
+    return plants
+
+
+def run_trials(scene: Scene, mpc: MPC, tasks: list, seeds, steps: int, hooks=(), realtime=False) -> Run:
     """Trials of the paper's protocol, one per (task, seed), from ``scene.start_qpos(seed)``:
     together (one batched plan a step), or with ``realtime`` one after another, each planning
     alone with its plan compiled first (see :func:`run`)."""
@@ -173,9 +191,7 @@ def run_trials(scene: Scene, mpc: MPC, tasks: list[Task], seeds, steps: int, hoo
         return Run([o for r in runs for o in r.outcomes], cost, np.concatenate([r.policy_ms for r in runs]),
                    max(r.steps for r in runs), runs[0].first_s, sum(r.first_s + r.run_s for r in runs) - runs[0].first_s,
                    sum(r.late for r in runs))
-    plants = [Plant(scene) for _ in seeds]
-    for p, s in zip(plants, seeds):
-        p.reset(scene.start_qpos(s))
+    plants = start(scene, seeds)
     batch = stack(tasks)
     policy = MPCPolicy(scene, mpc, batch, seeds)
     if not realtime:
@@ -188,36 +204,32 @@ def run_trials(scene: Scene, mpc: MPC, tasks: list[Task], seeds, steps: int, hoo
 
 @dataclasses.dataclass
 class Trial:
-    """One trial's outcome. Errors are over the first 15-step success window (Table I's columns)."""
+    """One trial: its outcome (its task's tracker's fields, read as attributes: ``trial.success``,
+    ``trial.reason``, ...), each plan's time (ms: the contact query and the plan, the first with
+    its compilation) and the running cost with a zero command at each step."""
 
-    success: bool
-    success_strict: bool
-    steps: int | None  # control steps until the success window completed
-    steps_strict: int | None
-    pos_err: float | None  # mean ‖p_o − p_ref‖ over the window (m)
-    pos_err_std: float | None
-    quat_err: float | None  # mean 1 − (q·q_ref)² over the window
-    quat_err_std: float | None
-    final_pos_err: float  # c_pos and c_quat at the trial's end (or when it was lost)
-    final_quat_err: float
-    reason: str
-    plan_ms: list  # per plan: the contact query and the plan (ms)
-    cost: list  # to-goal cost (eq. 11 without the command term) per step
-    late: int = 0  # realtime: plans longer than a control period
+    outcome: dict
+    plan_ms: list
+    cost: list
+
+    def __getattr__(self, key):
+        if key == "outcome":  # not set yet (a copy being made)
+            raise AttributeError(key)
+        try:
+            return self.outcome[key]
+        except KeyError:
+            raise AttributeError(f"a trial has no {key!r}; its outcome has {', '.join(self.outcome)}") from None
 
     def summary(self) -> dict:
-        d = dataclasses.asdict(self)
-        d.pop("plan_ms"), d.pop("cost")
-        d["plan_ms_median"] = float(np.median(self.plan_ms)) if self.plan_ms else None
-        return d
+        return self.outcome | {"plan_ms_median": float(np.median(self.plan_ms)) if self.plan_ms else None}
 
 
-def run_trial(scene: Scene, task: Task, mpc: MPC, seed: int = 0, steps: int = 500, hooks=(), realtime=False) -> Trial:
-    """One trial of ``steps`` control steps; it ends early once both criteria are met or the
-    object is lost. ``hooks``: see :func:`run` (e.g. ``cfjax.render.Recorder``); ``realtime``:
-    the plant does not wait for the plans (see :func:`run`)."""
+def run_trial(scene: Scene, task, mpc: MPC, seed: int = 0, steps: int = 500, hooks=(), realtime=False) -> Trial:
+    """One trial of ``steps`` control steps; it ends early once its task's tracker is done.
+    ``hooks``: see :func:`run` (e.g. ``cfjax.render.Recorder``); ``realtime``: the plant does not
+    wait for the plans (see :func:`run`)."""
     r = run_trials(scene, mpc, [task], [seed], steps, hooks, realtime)
-    return Trial(**r.outcomes[0], plan_ms=r.policy_ms.tolist(), cost=r.cost[:, 0].tolist())
+    return Trial(r.outcomes[0], r.policy_ms.tolist(), r.cost[:, 0].tolist())
 
 
 def simulate_model(scene: Scene, params: model.Params, body: model.Body, state: model.State, policy, steps: int):

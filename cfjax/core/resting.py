@@ -13,9 +13,15 @@ import dataclasses
 
 import numpy as np
 
-from cfjax.checks import InvalidInput
-from cfjax.rotations import axis_angle, quat_conj, quat_mul, quat_to_mat
-from cfjax.tasks import TARGETS
+from cfjax.core.checks import InvalidInput
+from cfjax.core.rotations import axis_angle, quat_conj, quat_mul, quat_to_mat
+
+#: Named targets: a rotation of the initial orientation about a base-frame axis (axis, degrees).
+TARGETS = {
+    "z+90": ((0, 0, 1), 90.0), "z-90": ((0, 0, 1), -90.0), "z180": ((0, 0, 1), 180.0),
+    "x+90": ((1, 0, 0), 90.0), "x-90": ((1, 0, 0), -90.0), "x180": ((1, 0, 0), 180.0),
+    "y+90": ((0, 1, 0), 90.0), "y-90": ((0, 1, 0), -90.0), "y180": ((0, 1, 0), 180.0),
+}
 
 #: The least distance (m) from the projected centre of mass to the face's edges.
 MIN_MARGIN = 0.002
@@ -144,7 +150,7 @@ def targets(poses: list[RestingPose], q_up, yaws_deg=(0.0, 90.0, 180.0, 270.0)) 
 
 
 def target_name(q, q_up) -> str:
-    """The target word for orientation ``q`` (4,): the name in ``cfjax.tasks.TARGETS`` that turns
+    """The target word for orientation ``q`` (4,): the name in :data:`TARGETS` that turns
     ``q_up`` there, where one does; else ``"w,x,y,z"`` rounded to 7 decimals (no ``-0``, no
     ``-4.4e-08``)."""
     for name, (axis, deg) in TARGETS.items():

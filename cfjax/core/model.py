@@ -27,9 +27,9 @@ implementation's units; here the gains are built from the rows' coupling A = J̃
 import jax
 import jax.numpy as jnp
 
-from cfjax import checks
-from cfjax._pytree import pytree_dataclass, static
-from cfjax.rotations import quat_integrate
+from cfjax.core import checks
+from cfjax.core._pytree import pytree_dataclass, static
+from cfjax.core.rotations import quat_integrate
 
 GRAVITY = (0.0, 0.0, -9.81)
 SCALINGS = ("rowsum", "contact", "diagonal", "literal")

@@ -1,8 +1,9 @@
 """Batched success-rate sweeps: many trials (targets × seeds) of one object advance together.
 
-A sweep is four stages: :func:`selection` (the rows: move, object, target) → :func:`make_batches`
-(the trials of each object, cut to ``batch_size``) → execute each batch on a backend, with one
-planner preset (``cfjax.presets``) for every row → :func:`collect` (per-row summaries). Backends:
+A sweep runs one task (``cfjax.tasks``: reorient by default, carry) in four stages:
+:func:`selection` (the rows: the task's move word, object, target) → :func:`make_batches` (the
+trials of each object, cut to ``batch_size``) → execute each batch on a backend, with one planner
+preset (``cfjax.presets``) for every row → :func:`collect` (per-row summaries). Backends:
 
 * ``mjx``: the MJX plant (``mjx.step``), the MJX contact query, the MPC plan and the success
   bookkeeping, one pure control step (:func:`mjx_trials`) vmapped over the batch and scanned over
@@ -30,19 +31,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cfjax import checks, identify, loop, model, optimizers, presets, programs, report, resting, tasks
-from cfjax.mpc import MPC
-from cfjax.plant import mjx_control_step, mjx_plant
-from cfjax.queries import mjx_contacts
-from cfjax.scene import OBJECTS, Scene, build_scene
-from cfjax.success import Tracker, outcome, summarize, track
+from cfjax.core import checks, identify, model, optimizers, report, resting
+from cfjax.loops import loop, programs
+from cfjax import tasks
+from cfjax.core.mpc import MPC
+from cfjax.sim.plant import mjx_control_step, mjx_plant
+from cfjax.sim.queries import mjx_contacts
+from cfjax.sim.scene import OBJECTS, Scene, build_scene
 
 BACKENDS = ("mjx", "mujoco")
 #: Where a sweep's batches run: in this process, or as Ray tasks (``cfjax.ray_sweep``).
 EXECUTORS = ("local", "ray")
 #: The target word for every resting pose of the object at four yaws (``cfjax.resting.targets``).
 RESTING = "resting"
-#: The move word for "the one each target needs" (``cfjax.presets.move``).
+#: The move word for "the one each target needs" (its task's ``move``).
 AUTO = "auto"
 #: The mjx backend's caps on MJX's Newton and line-search iterations (``benchmarks/mjx_solver.py``).
 MJX_SOLVER_CAPS = (10, 10)
@@ -64,21 +66,25 @@ def default_backend() -> str:
     return "mujoco" if jax.default_backend() == "cpu" else "mjx"
 
 
-def selection(task: str, objects=None, targets=None) -> list[tuple[str, str, str]]:
-    """The (move, object, target) rows of a sweep; ``task`` picks the paper's protocol (a move of
-    ``cfjax.presets.MOVES`` or ``"all"``) and its defaults. The target :data:`RESTING` stands for
-    every resting pose × four yaws of each object (see :func:`expand_resting`). Task :data:`AUTO`
-    leaves each row's move to its target (the cube's resting poses by default; see
-    :func:`pick_moves`)."""
-    checks.one_of("task", task, (*presets.MOVES, "all", AUTO))
+def selection(move: str | None = None, objects=None, targets=None, task: str = tasks.DEFAULT) -> list[tuple[str, str, str]]:
+    """The (move, object, target) rows of a sweep of ``task``; ``move`` picks rows of the task's
+    protocol (one of its moves or ``"all"``; None: its first) and their default targets and
+    objects (the task's ``objects``). For the
+    reorient task, the target :data:`RESTING` stands for every resting pose × four yaws of each
+    object (see :func:`expand_resting`), and the move :data:`AUTO` leaves each row's move to its
+    target (the cube's resting poses by default; see :func:`pick_moves`)."""
+    kind = tasks.get(task)
+    protocol = kind.protocol
+    move = next(iter(protocol)) if move is None else move
+    checks.one_of("move", move, (*protocol, "all", *((AUTO,) if task == "reorient" else ())))
     objects, targets = (None if v is None else _distinct(what, v) for what, v in (("object", objects), ("target", targets)))
     rows = []
-    for name in presets.MOVES if task == "all" else (task,):
-        objs = objects if objects is not None else (list(OBJECTS) if name == "sliding" else ["cube"])
-        tgts = targets if targets is not None else [RESTING] if name == AUTO else list(presets.PROTOCOL_TARGETS[name])
+    for name in protocol if move == "all" else (move,):
+        objs = objects if objects is not None else list(kind.objects[name] or OBJECTS)
+        tgts = targets if targets is not None else [RESTING] if name == AUTO else list(protocol[name])
         for t in tgts:
-            if t != RESTING:
-                tasks.parse_target(t)
+            if t != RESTING or task != "reorient":
+                kind.parse(t)
         rows += [(name, o, t) for o in objs for t in tgts]
     if not rows:
         raise checks.InvalidInput("the selection is empty: give at least one object and one target")
@@ -101,9 +107,9 @@ def expand_resting(rows, scenes) -> list[tuple[str, str, str]]:
             for t2 in (resting.targets(resting.resting_poses(scenes[o].vertices), scenes[o].q_up) if t == RESTING else [t])]
 
 
-def pick_moves(rows, scenes) -> list[tuple[str, str, str]]:
+def pick_moves(rows, scenes, kind: tasks.Definition) -> list[tuple[str, str, str]]:
     """``rows`` with each :data:`AUTO` move replaced by the one its target needs."""
-    return [(presets.move(scenes[o], t) if n == AUTO else n, o, t) for n, o, t in rows]
+    return [(kind.move(scenes[o], t) if n == AUTO else n, o, t) for n, o, t in rows]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -127,9 +133,9 @@ def make_batches(rows, trials: int, batch_size: int | None = None, seed: int = 0
 def mjx_trials(scene: Scene, mpc: MPC, solver_caps=MJX_SOLVER_CAPS):
     """Pure ``(init, step)`` of one trial on MJX, to vmap over a batch.
 
-    ``init(qpos (n + 7,), seed) -> carry`` (the MJX data, the optimizer's state, the tracker);
-    ``step(carry, task, t) -> carry``: observe, plan, and one control period of the plant
-    (zero commands once the trial is done).
+    ``init(qpos (n + 7,), seed, task) -> carry`` (the MJX data, the optimizer's state, the task's
+    tracker); ``step(carry, task, t) -> carry``: observe, plan, and one control period of the
+    plant (zero commands once the trial is done).
     """
     from mujoco import mjx
 
@@ -137,17 +143,17 @@ def mjx_trials(scene: Scene, mpc: MPC, solver_caps=MJX_SOLVER_CAPS):
     query = mjx_contacts(scene)
     plant_step = mjx_control_step(scene, m)
 
-    def init(qpos, seed):
+    def init(qpos, seed, task):
         # no mjx.forward: mjx.step recomputes everything from the state (qpos, qvel, the solver's
         # warm start), so it would only make the start program larger
         d = mjx.make_data(m).replace(qpos=qpos)
-        return d, mpc.init(jax.random.PRNGKey(seed)), Tracker.new()
+        return d, mpc.init(jax.random.PRNGKey(seed)), task.tracker()
 
     def step(carry, task, t):
         d, ps, tr = carry
         x = model.State.from_mujoco(d.qpos, d.qvel)
-        tr = track(tr, t, task, x, scene.tray_top)
-        u, ps, _ = mpc.plan_fn(ps, x, query(d.qpos), task)
+        tr = task.track(tr, t, x)
+        u, ps, _ = mpc.plan_fn(ps, x, query(d.qpos), task, t)
         return plant_step(d, jnp.where(tr.done, 0.0, u)), ps, tr
 
     return init, step
@@ -170,7 +176,7 @@ class CompiledBatch:
 
     advance: object
     carry: tuple
-    tasks: tasks.Task
+    tasks: object
     n: int
     steps: int
     chunk: int
@@ -199,7 +205,7 @@ def compile_batch(scene: Scene, mpc: MPC, task_batch, seeds, steps: int, chunk: 
         parts = None if recipe is None else (name, scene, recipe, chunk, solver_caps)
         return programs.compile(fn, args, parts, lowering=_LOWERING, compiler_options=COMPILER_OPTIONS, **jit_kwargs)
 
-    start = jnp.asarray(np.stack([scene.start_qpos(s) for s in seeds])), jnp.asarray(seeds)
+    start = jnp.asarray(np.stack([scene.start_qpos(s) for s in seeds])), jnp.asarray(seeds), task_batch
     carry = compiled(jax.vmap(init), start, "start")(*start)
     carry, task_batch = _shard(carry, len(idx)), _shard(task_batch, len(idx))
     same = jax.tree.map(lambda a: a.sharding, carry)  # the carry keeps its sharding from chunk to chunk
@@ -224,8 +230,7 @@ def step_batch(b: CompiledBatch, progress=None, stop=None):
     if progress and done < b.steps:  # every trial finished early
         progress(b.steps - done)
     run_s = time.perf_counter() - t0
-    trackers = jax.device_get(carry[2])
-    return [outcome(jax.tree.map(lambda a: a[i], trackers)) for i in range(b.n)], {"run_s": run_s, "steps": done}
+    return loop.outcomes(carry[2])[: b.n], {"run_s": run_s, "steps": done}
 
 
 @contextlib.contextmanager
@@ -319,13 +324,15 @@ def _in_turn(batches, one):
     return list(outs), list(timings), sum(t["compile_s"] for t in timings), sum(t["run_s"] for t in timings)
 
 
-def collect(batches: list[Batch], outcomes: list[list[dict]]) -> list[dict]:
-    """Per-row summaries (``cfjax.success.summarize``) with each trial's outcome and seed."""
+def collect(batches: list[Batch], outcomes: list[list[dict]], task: str = tasks.DEFAULT) -> list[dict]:
+    """Per-row summaries (the task's ``summarize``) with each trial's outcome and seed."""
     results = {}
     for b, outs in zip(batches, outcomes):
         for (n, t, s), o in zip(b.jobs, outs):
             results.setdefault((n, b.object_name, t), []).append(o | {"seed": s})
-    return [{"task": n, "object": o, "target": t, **summarize(v), "outcomes": v} for (n, o, t), v in results.items()]
+    summarize = tasks.get(task).summarize
+    return [{"task": task, "move": n, "object": o, "target": t, **summarize(v), "outcomes": v}
+            for (n, o, t), v in results.items()]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -333,8 +340,9 @@ class Settings:
     """How every trial of a sweep runs, besides its row and seed.
 
     Attributes:
-      steps: control steps per trial. backend: one of :data:`BACKENDS`. optimizer: one of
-      ``cfjax.optimizers.OPTIMIZERS``. preset: the planner of every row (``cfjax.presets.PRESETS``).
+      task: the task every row runs (``cfjax.tasks.REGISTRY``). steps: control steps per trial.
+      backend: one of :data:`BACKENDS`. optimizer: one of ``cfjax.optimizers.OPTIMIZERS``.
+      preset: the planner of every row (one of the task's ``presets``; None: its first).
       chunk: ``mjx``: control steps per compiled call. solver_caps: ``mjx``: MJX's iteration caps
       (None for ``mujoco``). masses: ((mesh path, kg), ...). assets: the meshes' folder (None:
       ``CFJAX_ASSETS``). realtime: ``mujoco``: the plants do not wait for the plans (each trial
@@ -343,10 +351,11 @@ class Settings:
       their own.
     """
 
+    task: str = tasks.DEFAULT
     steps: int = 500
     backend: str = "mjx"
     optimizer: str = optimizers.DEFAULT
-    preset: str = presets.DEFAULT_PRESET
+    preset: str | None = None
     chunk: int = 25
     solver_caps: tuple | None = None
     masses: tuple = ()
@@ -375,9 +384,9 @@ class Sweep:
         return make_batches(self.rows, self.trials, batch_size, self.seed)
 
 
-def prepare(task="sliding", objects=None, targets=None, trials=20, steps=500, backend=None, optimizer=optimizers.DEFAULT,
-            chunk=25, assets=None, solver_caps=None, seed=0, preset=presets.DEFAULT_PRESET,
-            realtime=False, fitted=None) -> tuple[Sweep, dict]:
+def prepare(move=None, objects=None, targets=None, trials=20, steps=500, backend=None, optimizer=optimizers.DEFAULT,
+            chunk=25, assets=None, solver_caps=None, seed=0, preset=None, realtime=False, fitted=None,
+            task=tasks.DEFAULT) -> tuple[Sweep, dict]:
     """Check a sweep before any trial runs (see :func:`run` for the arguments): every setting,
     object and target, that the preset reaches every target and that ``fitted`` was fitted to
     each object. Returns the :class:`Sweep` (its
@@ -385,21 +394,23 @@ def prepare(task="sliding", objects=None, targets=None, trials=20, steps=500, ba
     object."""
     backend = default_backend() if backend is None else backend
     solver_caps = _check(backend, trials, steps, seed, solver_caps, realtime)
-    checks.one_of("preset", preset, presets.PRESETS)
+    kind = tasks.get(task)
+    preset = kind.presets[0] if preset is None else checks.one_of("preset", preset, kind.presets)
     checks.one_of("optimizer", optimizer, optimizers.OPTIMIZERS)
     objects = None if objects is None else _distinct("object", [o if isinstance(o, str) else tuple(o) for o in objects])
     masses = dict((o, None) if isinstance(o, str) else o for o in objects or ())  # object -> kg or None
-    settings = Settings(steps, backend, optimizer, preset, chunk, solver_caps,
+    settings = Settings(task, steps, backend, optimizer, preset, chunk, solver_caps,
                         tuple((o, m) for o, m in masses.items() if m is not None), assets, realtime)
-    rows = selection(task, None if objects is None else list(masses), targets)
+    rows = selection(move, None if objects is None else list(masses), targets, task)
     scenes = settings.scenes(o for _, o, _ in rows)
     if fitted is not None:  # a file is loaded against each object: it must be theirs
         for s in scenes.values():
             physical = identify.check(fitted) if isinstance(fitted, identify.Physical) else identify.load(fitted, s)
         settings = dataclasses.replace(settings, fitted=physical)
-    rows = pick_moves(expand_resting(rows, scenes), scenes)
+    if task == "reorient":
+        rows = pick_moves(expand_resting(rows, scenes), scenes, kind)
     for _, o, t in rows:
-        presets.get(preset, scenes[o]).task(scenes[o], t)  # refuses what the preset cannot reach
+        kind.preset(preset, scenes[o]).task(scenes[o], t)  # refuses what the preset cannot reach
     return Sweep(tuple(rows), trials, seed, settings), scenes
 
 
@@ -409,7 +420,8 @@ def execute(sweep: Sweep, batches: list[Batch], scenes=None, progress=True, conc
     per batch, timing per batch, compile_s, run_s)."""
     st = sweep.settings
     scenes = scenes or st.scenes(b.object_name for b in batches)
-    planners = {o: presets.make_planner(s, preset=st.preset, optimizer=st.optimizer, fitted=st.fitted) for o, s in scenes.items()}
+    planners = {o: tasks.make_planner(s, preset=st.preset, optimizer=st.optimizer, fitted=st.fitted, task=st.task)
+                for o, s in scenes.items()}
     runs = lambda b: len(b.jobs) if st.realtime else 1  # realtime: a batch's trials run one after another
     shown = _Progress(sum(map(runs, batches)) * st.steps,
                       f"{sum(len(b.jobs) for b in batches)} trials, {len(batches)} batches", progress)
@@ -460,7 +472,7 @@ def summary(sweep: Sweep, batches: list[Batch], outcomes, timings, compile_s, ru
     stats = jax.devices()[0].memory_stats() or {}  # None on CPU
     st = sweep.settings
     n_trials = sum(len(b.jobs) for b in batches)
-    return {"rows": collect(batches, outcomes), "wall_s": wall_s, "compile_s": compile_s, "run_s": run_s,
+    return {"task": st.task, "rows": collect(batches, outcomes, st.task), "wall_s": wall_s, "compile_s": compile_s, "run_s": run_s,
             "batches": [{"object": b.object_name, "trials": len(b.jobs), **tm} for b, tm in zip(batches, timings)],
             "trials_per_s": n_trials / max(run_s, 1e-9), "device": info["device"], "devices": len(jax.devices()),
             "backend": st.backend, "solver_caps": st.solver_caps, "peak_memory_bytes": stats.get("peak_bytes_in_use"),
@@ -470,44 +482,52 @@ def summary(sweep: Sweep, batches: list[Batch], outcomes, timings, compile_s, ru
 
 
 def table(result: dict) -> str:
-    """The rows of a sweep's (or a planner's trials') ``result`` as the paper's table, in text."""
-    from cfjax.success import TABLE_HEADERS, table_row
+    """The rows of a sweep's (or a planner's trials') ``result`` as its task's table, in text."""
+    kind = tasks.get(result["task"])
+    return report.table(["move", "object", "target", *kind.columns],
+                        [(r["move"], r["object"], r["target"], *kind.row(r)) for r in result["rows"]])
 
-    return report.table(["task", "object", "target", *TABLE_HEADERS],
-                        [table_row((r["task"], r["object"], r["target"]), r) for r in result["rows"]])
+
+def outcomes_table(result: dict) -> str:
+    """Each trial of ``result`` in a line: its row, seed, success and reason."""
+    return report.table(["move", "object", "target", "seed", "success", "outcome"],
+                        [(r["move"], r["object"], r["target"], o["seed"], o["success"], o["reason"])
+                         for r in result["rows"] for o in r["outcomes"]])
 
 
-def trials(scene: Scene, planner: presets.Planner, trials: int = 1, seed: int = 0, steps: int = 500,
-           realtime: bool = False) -> dict:
-    """``trials`` closed-loop trials of ``planner`` (``cfjax.presets.make_planner``) on ``scene``'s
+def trials(scene: Scene, planner: tasks.Planner, trials: int = 1, seed: int = 0, steps: int = 500,
+           realtime: bool = False, hooks=(), fitted=None) -> dict:
+    """``trials`` closed-loop trials of ``planner`` (``cfjax.make_planner``) on ``scene``'s
     MuJoCo plant, seeds ``seed``.. from the paper's start, batched as the ``mujoco`` backend
-    batches a row (``realtime``: one after another, the plant not waiting). Returns the result of
-    :func:`run` (one row)."""
+    batches a row (``realtime``: one after another, the plant not waiting; ``hooks``: see
+    ``cfjax.loop.run``). Returns the result of :func:`run` (one row), with each step's running
+    cost per trial (``cost``, (steps, trials)) and the plan times after the first (``plan_ms``);
+    ``fitted``: the fit the planner was made with, recorded."""
     check_batch_size("trials", trials)
     _check("mujoco", trials, steps, seed, None, realtime)
-    move = presets.move(scene, planner.target)
+    move = planner.kind.move(scene, planner.target)
     builtin = scene.obj.name in OBJECTS
     obj = scene.obj.name if builtin else str(scene.obj.mesh)  # what cfjax replay builds it from
-    st = Settings(steps, "mujoco", planner.optimizer, planner.preset.name, realtime=realtime,
-                  masses=() if builtin else ((obj, scene.obj.mass),))
+    st = Settings(planner.kind.name, steps, "mujoco", planner.optimizer, planner.preset.name, realtime=realtime,
+                  masses=() if builtin else ((obj, scene.obj.mass),), fitted=fitted)
     sw = Sweep(((move, obj, planner.target),), trials, seed, st)
     batches, seeds = sw.batches(), list(range(seed, seed + trials))
     t0 = time.perf_counter()
-    r = loop.run_trials(scene, planner.mpc, [planner.task] * trials, seeds, steps, realtime=realtime)
+    r = loop.run_trials(scene, planner.mpc, [planner.task] * trials, seeds, steps, hooks, realtime)
     timing = {"compile_s": r.first_s, "run_s": r.run_s, "steps": r.steps}
     return summary(sw, batches, [r.outcomes], [timing], r.first_s, r.run_s, time.perf_counter() - t0, concurrent=False,
-                   executor="local", plan_ms=report.spread(r.policy_ms[1:]))
+                   executor="local", plan_ms=report.spread(r.policy_ms[1:]), late_plans=r.late, cost=r.cost.tolist())
 
 
-def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backend=None, batch_size=None,
+def run(move=None, objects=None, targets=None, trials=20, steps=500, backend=None, batch_size=None,
         optimizer=optimizers.DEFAULT, chunk=25, assets=None, progress=True, solver_caps=None, concurrent=None, seed=0,
-        preset=presets.DEFAULT_PRESET, realtime=False, fitted=None) -> dict:
-    """Run a sweep in this process; returns the result dict (``rows``, ``wall_s``, ``compile_s``,
-    ``device``, ...).
+        preset=None, realtime=False, fitted=None, task=tasks.DEFAULT) -> dict:
+    """Run a sweep of ``task`` (``cfjax.tasks.REGISTRY``) in this process; returns the result dict
+    (``task``, ``rows``, ``wall_s``, ``compile_s``, ``device``, ...).
 
-    ``objects``: names, mesh paths, or (mesh path, mass in kg) pairs. ``backend``: one of
-    :data:`BACKENDS` (None: :func:`default_backend`). ``preset``: the planner
-    for every row (``cfjax.presets.PRESETS``). Trials of one object run as one batch (at most
+    ``move``: the rows (see :func:`selection`). ``objects``: names, mesh paths, or (mesh path, mass
+    in kg) pairs. ``backend``: one of :data:`BACKENDS` (None: :func:`default_backend`). ``preset``:
+    the planner for every row (one of the task's presets; None: its first). Trials of one object run as one batch (at most
     ``batch_size`` trials at a time); trial i of a row uses seed ``seed + i``. A trial's outcome
     depends on its batch as well as its seed (a vmapped plan's floating-point rounding differs with
     the batch's size), so the same ``batch_size`` gives the same outcomes (``cfjax.ray_sweep``'s
@@ -522,8 +542,8 @@ def run(task="sliding", objects=None, targets=None, trials=20, steps=500, backen
     object, trials, ``compile_s``, ``run_s`` and ``steps`` run.
     """
     check_batch_size("batch size", batch_size)
-    sw, scenes = prepare(task, objects, targets, trials, steps, backend, optimizer, chunk, assets, solver_caps, seed,
-                         preset, realtime, fitted)
+    sw, scenes = prepare(move, objects, targets, trials, steps, backend, optimizer, chunk, assets, solver_caps, seed,
+                         preset, realtime, fitted, task)
     backend = sw.settings.backend
     if concurrent and backend != "mjx":
         raise checks.InvalidInput(f"concurrent batches need the mjx backend, not {backend!r}")

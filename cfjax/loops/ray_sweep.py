@@ -20,7 +20,6 @@ under ``CFJAX_ASSETS`` (passed on to the workers) and any mesh path the sweep na
 """
 
 import dataclasses
-import functools
 import hashlib
 import json
 import logging
@@ -33,9 +32,9 @@ from pathlib import Path
 
 import jax
 
-import cfjax
-from cfjax import checks, report
-from cfjax import sweep as engine
+from cfjax.core import checks, report
+from cfjax.loops import programs
+from cfjax.loops import sweep as engine
 
 #: Trials per shard by default.
 SHARD_SIZE = 20
@@ -72,21 +71,11 @@ def check(shard_size=SHARD_SIZE, address=None):
                                   f"start one with `ray start --head`, or leave --address out for a local one") from None
 
 
-@functools.cache
-def source_digest() -> str:
-    """A digest of cfjax's Python source here: shards from other source are not mixed."""
-    root = Path(cfjax.__file__).parent
-    h = hashlib.sha256()
-    for p in sorted(root.rglob("*.py")):
-        h.update(p.relative_to(root).as_posix().encode() + b"\0" + p.read_bytes() + b"\0")
-    return h.hexdigest()[:16]
-
-
 def fingerprint(sw: engine.Sweep, shard_size: int) -> dict:
     """What decides a sweep's shards and their outcomes, as JSON data (JAX's precision here too:
     the workers take it from the driver)."""
     fp = {"rows": sw.rows, "trials": sw.trials, "seed": sw.seed, "settings": dataclasses.asdict(sw.settings),
-          "shard_size": shard_size, "x64": bool(jax.config.jax_enable_x64), "cfjax_source": source_digest()}
+          "shard_size": shard_size, "x64": bool(jax.config.jax_enable_x64), "cfjax_source": programs.source_digest()[:16]}
     return json.loads(json.dumps(fp))
 
 
@@ -204,7 +193,7 @@ def run_shard(sw: engine.Sweep, batch: engine.Batch, x64: bool) -> dict:
     outs, timings, _, _ = engine.execute(sw, [batch], progress=False)
     return {"outcomes": outs[0], "timing": timings[0], "started": started, "wall_s": time.perf_counter() - t0,
             "host": socket.gethostname(), "pid": os.getpid(), "device": report.machine()["device"],
-            "cfjax_source": source_digest()}
+            "cfjax_source": programs.source_digest()[:16]}
 
 
 def merge(sw: engine.Sweep, batches: list, records: dict, wall_s: float, **extra) -> dict:
@@ -264,9 +253,9 @@ def _dispatch(sw, batches, todo, store, records, address, num_cpus, say):
                 rec = ray.get(ref)
             except ray.exceptions.RayError as e:
                 rec = {"error": f"{type(e).__name__}: {str(e).strip().splitlines()[-1]}"}
-            if "error" not in rec and rec["cfjax_source"] != source_digest():
+            if "error" not in rec and rec["cfjax_source"] != programs.source_digest()[:16]:
                 rec = {"error": f"the worker on {rec['host']} runs other cfjax source ({rec['cfjax_source']}, "
-                                f"here {source_digest()}): install the same cfjax on every node"}
+                                f"here {programs.source_digest()[:16]}): install the same cfjax on every node"}
             store.write(i, b, rec)
             records[i] = rec
             trials_done += len(b.jobs)

@@ -16,9 +16,9 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from cfjax import checks, model
-from cfjax.plant import Plant
-from cfjax.scene import Scene
+from cfjax.core import checks, model
+from cfjax.sim.plant import Plant
+from cfjax.sim.scene import Scene
 
 PREDICTORS = ("mujoco", "cf")
 #: Estimates (and the contact frames and commands of their calls) kept for replaying late poses.

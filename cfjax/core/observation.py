@@ -10,9 +10,9 @@ import dataclasses
 
 import numpy as np
 
-from cfjax import checks
-from cfjax.robot import Robot
-from cfjax.rotations import quat_to_mat
+from cfjax.core import checks
+from cfjax.core.robot import Robot
+from cfjax.core.rotations import quat_to_mat
 
 #: Joint velocity readings beyond this multiple of the robot's limits are refused.
 DQ_MARGIN = 1.5

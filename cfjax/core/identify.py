@@ -46,10 +46,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from cfjax import checks, model, report
-from cfjax.contacts import face_contacts
-from cfjax.logs import Log
-from cfjax.rotations import axis_angle, quat_conj, quat_mul, quat_to_mat
+from cfjax.core import checks, model, report
+from cfjax.core.contacts import face_contacts
+from cfjax.core.logs import Log
+from cfjax.core.rotations import axis_angle, quat_conj, quat_mul, quat_to_mat
 
 #: The fitted parameters, in the order of every table.
 PARAMETERS = ("friction", "mass", "inertia", "com", "kappa")

@@ -1,7 +1,7 @@
 """The contact-implicit MPC: a receding-horizon plan over the CF model, one pure call per control step.
 
 :class:`MPC` holds the planning model, the optimizer and how the contacts evolve along the
-horizon; ``cfjax.presets`` builds it for a scene together with the task it is tuned for.
+horizon; a plan optimises any task of ``cfjax.tasks``. ``cfjax.presets`` builds it for a scene.
 """
 
 import dataclasses
@@ -12,30 +12,31 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from cfjax import model
-from cfjax.model import Contacts
-from cfjax.optimizers import Optimizer, Problem, hybrid
-from cfjax.robot import FR3
-from cfjax.rotations import skew
-from cfjax.tasks import Task
+from cfjax.core import model
+from cfjax.core.model import Contacts
+from cfjax.core.optimizers import Optimizer, Problem, hybrid
+from cfjax.core.robot import FR3
+from cfjax.core.rotations import skew
 
 #: Softplus sharpness of the smooth model used for gradients (in units of 1/β).
 GRADIENT_SMOOTHING = 1e4
 
 
-def horizon_cost(params, body, task: Task, state: model.State, contacts: Contacts, plan, update_phi=False,
+def horizon_cost(params, body, task, state: model.State, contacts: Contacts, plan, t=0, update_phi=False,
                  requery=None):
-    """Σ_t c(x_t, u_t) + V_T(x_H) of eq. (10) for ``plan`` (H, n) from ``state`` (see model.rollout)."""
+    """Σ_t c(x_t, u_t) + V_T(x_H) of eq. (10) for ``plan`` (H, n) from ``state`` at control step
+    ``t`` (see model.rollout); ``task``: see ``cfjax.tasks``."""
     traj = model.rollout(params, body, state, plan, contacts, update_phi=update_phi, requery=requery)
-    return trajectory_cost(task, state, traj, plan)
+    return trajectory_cost(task, state, t, traj, plan)
 
 
-def trajectory_cost(task: Task, state: model.State, traj: model.State, plan):
-    """Eq. (10) for the states ``traj`` (stacked, H) reached from ``state`` under ``plan`` (H, n)."""
+def trajectory_cost(task, state: model.State, t, traj: model.State, plan):
+    """Eq. (10) for the states ``traj`` (stacked, H) reached from ``state`` at step ``t`` under ``plan`` (H, n)."""
     prev = jax.tree.map(lambda s0, tr: jnp.concatenate([s0[None], tr[:-1]]), state, traj)
-    running = jax.vmap(task.running_cost)(prev, plan).sum()
+    steps = t + jnp.arange(len(plan))
+    running = jax.vmap(task.running_cost)(prev, plan, steps).sum()
     last = jax.tree.map(lambda a: a[-1], traj)
-    return running + task.terminal_cost(last, plan[-1])
+    return running + task.terminal_cost(last, plan[-1], t + len(plan))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,8 +76,9 @@ class MPC:
 
     @functools.cached_property
     def batched_plan(self):
-        """jit-compiled :attr:`plan_fn` vmapped over a batch of trials (every argument batched)."""
-        return jax.jit(jax.vmap(self.plan_fn))
+        """jit-compiled :attr:`plan_fn` vmapped over a batch of trials (every argument batched but
+        the control step, which they share)."""
+        return jax.jit(jax.vmap(self.plan_fn, in_axes=(0, 0, 0, 0, None)))
 
     @functools.cached_property
     def predict(self):
@@ -89,32 +91,34 @@ class MPC:
 
         return jax.jit(predict)
 
-    def problem(self, state: model.State, contacts: Contacts, task: Task) -> Problem:
-        """The optimizer's problem at ``state`` (pure): the horizon's cost toward the end of the
-        route's current move, exact and smooth, the command bound and the sampling basis."""
+    def problem(self, state: model.State, contacts: Contacts, task, t=0) -> Problem:
+        """The optimizer's problem at ``state`` and control step ``t`` (pure): the horizon's cost of
+        the task's heading from there (``cfjax.tasks``), exact and smooth, the command bound and the
+        sampling basis."""
         limit = jnp.asarray(self.limit)  # made here: under a trace, one made outside would be kept as a leaked tracer
-        task = task.toward(state.q_o[3:])  # the end of the route's current move
+        task = task.heading(state, t)
         requery = None if self.requery is None else self.requery(state.qpos())
         opts = {"update_phi": self.update_phi, "requery": requery}
         smooth = self.params.replace(smoothing=GRADIENT_SMOOTHING)
-        cost = functools.partial(horizon_cost, self.params, self.body, task, state, contacts, **opts)
+        cost = functools.partial(horizon_cost, self.params, self.body, task, state, contacts, t=t, **opts)
         smooth_rollout = lambda plan: model.rollout(smooth, self.body, state, plan, contacts, **opts)
-        traj_cost = functools.partial(trajectory_cost, task, state)
+        traj_cost = functools.partial(trajectory_cost, task, state, t)
         smooth_cost = lambda plan: traj_cost(smooth_rollout(plan), plan)
         basis = None if self.noise_basis is None else self.noise_basis(state)
         return Problem(cost, smooth_cost, limit, basis, smooth_rollout, traj_cost)
 
     @functools.cached_property
     def plan_fn(self):
-        """``plan_fn(opt_state, state, contacts, task) -> (u, opt_state, info)``, pure.
+        """``plan_fn(opt_state, state, contacts, task, t=0) -> (u, opt_state, info)``, pure: the plan
+        at control step ``t`` (an int32; the task's clock).
 
         ``u`` (n,) is the first command (zero if the optimizer failed), within ``limit`` as the
         optimizers keep every plan; ``info`` holds the plan's predicted cost and ``ok``.
         """
 
-        def plan(ps, state: model.State, contacts: Contacts, task: Task):
+        def plan(ps, state: model.State, contacts: Contacts, task, t=0):
             warm = jnp.concatenate([ps.plan[1:], ps.plan[-1:]])  # shift the last solution by one step
-            ps, c = self.optimizer.update(ps.with_plan(warm), self.problem(state, contacts, task))
+            ps, c = self.optimizer.update(ps.with_plan(warm), self.problem(state, contacts, task, jnp.asarray(t, jnp.int32)))
             ok = jnp.isfinite(c) & jnp.all(jnp.isfinite(ps.plan))
             ps = ps.with_plan(jnp.where(ok, ps.plan, 0.0))
             return ps.plan[0], ps, {"cost": c, "ok": ok}

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cfjax import checks
+from cfjax.core import checks
 
 #: Poses captured closer than this (s) after the one before are the same pose logged twice: the
 #: first is kept (a camera of 1 kHz is faster than any cfjax fits to).

@@ -33,8 +33,8 @@ import numpy as np
 import optax
 from jax.flatten_util import ravel_pytree
 
-from cfjax import checks
-from cfjax._pytree import pytree_dataclass
+from cfjax.core import checks
+from cfjax.core._pytree import pytree_dataclass
 
 #: The hybrid by default: one iteration of 16 samples, then 30 Adam steps at rate 0.1 from 4
 #: starts (the sampled plan and 3 copies perturbed by 0.6 rad/s), the best kept. One descent stops

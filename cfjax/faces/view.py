@@ -23,12 +23,14 @@ import time
 
 import numpy as np
 
-from cfjax import checks, presets, resting, robustness
-from cfjax.controller import Controller, Observation
-from cfjax.plant import Plant
-from cfjax.rotations import quat_angle
-from cfjax.scene import Scene
-from cfjax.success import STRICT_DEG, STRICT_POS
+from cfjax.core import checks, resting
+from cfjax.loops import robustness
+from cfjax.tasks import reorient
+from cfjax.loops.controller import Controller, Observation
+from cfjax.sim.plant import Plant
+from cfjax.core.rotations import quat_angle
+from cfjax.sim.scene import Scene
+from cfjax.tasks.reorient import STRICT_DEG, STRICT_POS
 
 #: The keys (GLFW codes) and what they do.
 KEYS = {ord("K"): "knock", ord("N"): "next target", ord("R"): "reset", ord(" "): "pause", ord("G"): "ghost", ord("O"): "path"}
@@ -147,7 +149,7 @@ class Live:
         ok = c_pos <= STRICT_POS and deg <= STRICT_DEG
         labels = "target\nto goal\nplan\nlate plans\nstate"
         plan = f"{cmd.plan_ms:.1f} ms, predicted cost {cmd.cost:.3g}" if cmd is not None and cmd.ok else "-"
-        values = (f"{target} ({presets.move(self.scene, target)})\n{100 * c_pos:.1f} cm, {deg:.0f} deg{' (reached)' if ok else ''}\n"
+        values = (f"{target} ({reorient.move(self.scene, target)})\n{100 * c_pos:.1f} cm, {deg:.0f} deg{' (reached)' if ok else ''}\n"
                   f"{plan}\n{self.stats.late}\n{state}")
         return labels, values
 
@@ -180,7 +182,7 @@ def _object_geom(m) -> int:
     return int(np.flatnonzero(m.geom_bodyid == body)[0])
 
 
-def view(scene: Scene, targets=None, preset: str = presets.DEFAULT_PRESET, steps: int | None = None,
+def view(scene: Scene, targets=None, preset: str = reorient.PRESETS[0], steps: int | None = None,
          screenshot: str | None = None, keys=None, seed: int = 0, controller: Controller | None = None,
          fitted=None) -> Stats:
     """Open MuJoCo's viewer on ``scene`` and run the controller in it until the window closes (or

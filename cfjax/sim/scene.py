@@ -18,10 +18,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from cfjax.robot import FR3, Robot, fmt
-from cfjax.model import KAPPA
-from cfjax.checks import InvalidInput, finite, positive
-from cfjax.rotations import axis_angle, quat_mul
+from cfjax.core.robot import FR3, Robot, fmt
+from cfjax.core.model import KAPPA
+from cfjax.core.checks import InvalidInput, finite, positive
+from cfjax.core.rotations import axis_angle, quat_mul
 
 #: The paper's reference object position (m): the cube's centre when resting at the tray's centre.
 P_REF = np.array([0.1, 0.55, 0.623])
@@ -55,7 +55,7 @@ def asset_dir(path: str | os.PathLike | None = None) -> Path:
         return Path(path)
     if os.environ.get("CFJAX_ASSETS"):
         return Path(os.environ["CFJAX_ASSETS"])
-    for root in (Path(__file__).resolve().parents[1], Path.cwd()):
+    for root in (Path(__file__).resolve().parents[2], Path.cwd()):
         cand = root.parent / "shared" / "assets"
         if cand.is_dir():
             return cand

@@ -10,10 +10,10 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from cfjax.contacts import MARGIN, Frames, assemble
-from cfjax.model import Contacts
-from cfjax.rotations import quat_to_mat
-from cfjax.scene import Scene
+from cfjax.core.contacts import MARGIN, Frames, assemble
+from cfjax.core.model import Contacts
+from cfjax.core.rotations import quat_to_mat
+from cfjax.sim.scene import Scene
 
 
 def kinematics_fields(n: int) -> dict:

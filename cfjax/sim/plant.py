@@ -14,8 +14,8 @@ import jax
 import mujoco
 import numpy as np
 
-from cfjax.model import State
-from cfjax.scene import Scene
+from cfjax.core.model import State
+from cfjax.sim.scene import Scene
 
 
 class UnstableSimulation(RuntimeWarning):

@@ -36,21 +36,25 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cfjax import checks, model, observation, optimizers, presets
-from cfjax.observation import Command, Observation
-from cfjax.observer import Observer
-from cfjax.queries import MujocoContacts
-from cfjax.scene import Scene
+from cfjax.core import checks, model, observation, optimizers
+from cfjax import tasks
+from cfjax.core.observation import Command, Observation
+from cfjax.loops.observer import Observer
+from cfjax.sim.queries import MujocoContacts
+from cfjax.sim.scene import Scene
 
 
 class Controller:
     """Contact-implicit MPC for a real loop. See the module docstring for how to drive it.
 
     Args:
-      scene: the scene (object, tray, arm). target: a resting orientation (a name in
-        ``cfjax.tasks.TARGETS`` or a quaternion; default z+90).
-      preset: the planner's (``cfjax.presets.PRESETS``): ``"reorient"`` reaches any target;
-        ``"sliding"``, faster, only turns about the vertical.
+      scene: the scene (object, tray, arm). target: the task's goal: for ``"reorient"`` a resting
+        orientation (a name in ``cfjax.resting.TARGETS`` or a quaternion; default z+90), for
+        ``"carry"`` a path (``cfjax.tasks.carry``).
+      preset: the planner's (one of the task's presets; None: its first): reorient's
+        ``"reorient"`` reaches any target; ``"sliding"``, faster, only turns about the vertical.
+      task: a name of ``cfjax.tasks.REGISTRY``; its clock (control steps) starts at the first
+        observation after a reset.
       optimizer: one of ``cfjax.optimizers.OPTIMIZERS`` (``"mppi"``: the preset's sampler alone). seed: the sampler's PRNG seed.
       predictor, gain, velocity_gain, jump: the observer's (:class:`cfjax.observer.Observer`).
       pose_timeout: stop when the pose is older than this (s, > 0). quat_tol: the largest
@@ -60,10 +64,10 @@ class Controller:
       planner: overrides of the preset's planner (``cfjax.presets.PlannerPreset`` fields).
     """
 
-    def __init__(self, scene: Scene, target=None, preset: str = presets.DEFAULT_PRESET, optimizer: str = optimizers.DEFAULT, seed: int = 0,
+    def __init__(self, scene: Scene, target=None, preset: str | None = None, optimizer: str = optimizers.DEFAULT, seed: int = 0,
                  predictor: str = "mujoco", pose_timeout: float = 0.25, gain: float = 1.0, velocity_gain: float = 0.5,
-                 jump=(0.03, 0.5), quat_tol: float = 0.05, fitted=None, **planner):
-        self.planner = presets.make_planner(scene, target, preset, optimizer, fitted, **planner)
+                 jump=(0.03, 0.5), quat_tol: float = 0.05, fitted=None, task: str = tasks.DEFAULT, **planner):
+        self.planner = tasks.make_planner(scene, target, preset, optimizer, fitted, task=task, **planner)
         scene = self.planner.scene  # the model's: the fit applied
         self.pose_timeout = checks.positive("pose_timeout", pose_timeout)
         self.quat_tol = checks.positive("quat_tol", quat_tol)
@@ -77,7 +81,7 @@ class Controller:
             raise checks.InvalidInput(f"jump must be two distances > 0 (m, rad), got {jump.tolist()}")
         self.scene, self.preset, self.mpc = scene, self.planner.preset, self.planner.mpc
         self._query = MujocoContacts(scene)
-        self._plan = jax.jit(lambda ps, x, frames, task: _packed(*self.mpc.plan_fn(ps, x, self._query.from_frames(frames), task)))
+        self._plan = jax.jit(lambda ps, x, frames, task, k: _packed(*self.mpc.plan_fn(ps, x, self._query.from_frames(frames), task, k)))
         self.period = scene.period
         self.observer = Observer(scene, self.mpc.params, self.mpc.body, self._query.from_frames, predictor, gain,
                                  velocity_gain, tuple(jump))
@@ -92,7 +96,7 @@ class Controller:
         with self._lock:
             self.task = self.planner.retarget(target).task
             self._plan_state = self.mpc.init(jax.random.PRNGKey(seed))
-            self._t = -np.inf
+            self._t = self._t0 = -np.inf  # the last observation's time, and the first's (the task's clock)
             self._lost = None  # why the object is lost, until a pose near the tray comes back
             self.observer.reset()
 
@@ -145,6 +149,7 @@ class Controller:
         except (ValueError, TypeError, IndexError, KeyError, OverflowError) as e:
             return Command(self._zero.copy(), False, f"observation refused: {e}")
         self._t = t
+        self._t0 = t if self._t0 == -np.inf else self._t0
         self.renormalised += renormalised
         if pose is not None:
             self._lost = observation.off_tray(self._query.tray_pose(q), self.scene.tray_half, pose[1])
@@ -173,7 +178,8 @@ class Controller:
             return Command(self._zero.copy(), False, "no object pose yet")
         age = t - self.observer.pose_t
         frames = self._query.frames(np.concatenate([x.q_r, x.q_o]))  # the estimate is on the host (NumPy)
-        ps, out = self._plan(self._plan_state, x, frames, self.task)
+        step = np.int32(round((t - self._t0) / self.period))  # the task's clock
+        ps, out = self._plan(self._plan_state, x, frames, self.task, step)
         out = np.asarray(out)
         n = len(self._zero)
         u, cost, ok = out[:n], float(out[n]), bool(out[n + 1])

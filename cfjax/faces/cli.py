@@ -17,8 +17,6 @@ import sys
 import time
 import warnings
 
-import numpy as np
-
 
 PLOT_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg")
 EXAMPLES_RUN = """examples:
@@ -54,8 +52,11 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescrip
 
 def _parser():
     import cfjax
-    from cfjax import identify, presets, ray_sweep
-    from cfjax.optimizers import DEFAULT as DEFAULT_OPTIMIZER, OPTIMIZERS
+    from cfjax.core import identify
+    from cfjax.loops import ray_sweep
+    from cfjax import tasks
+    from cfjax.tasks import reorient
+    from cfjax.core.optimizers import DEFAULT as DEFAULT_OPTIMIZER, OPTIMIZERS
 
     ap = argparse.ArgumentParser(prog="cfjax", description="Contact-implicit MPC with the dynamic CF model.")
     ap.add_argument("--version", action="version", version=f"cfjax {cfjax.__version__}")
@@ -64,10 +65,12 @@ def _parser():
                          formatter_class=_HelpFormatter)
     run.add_argument("--object", default="cube", help="cube | duck | teapot | PATH.stl (with --mass)")
     run.add_argument("--mass", type=float, default=None, help="object mass (kg); required for a mesh path")
-    run.add_argument("--target", default="z+90", help="z+90 | z-90 | z180 | x+90 | ... | w,x,y,z: any resting orientation "
-                                                         "(one that starts with '-' as --target=-0.5,...)")
-    run.add_argument("--preset", default=presets.DEFAULT_PRESET,
-                     help="reorient (any target) | sliding (faster, turns about the vertical only)")
+    run.add_argument("--task", default=tasks.DEFAULT, help=" | ".join(tasks.REGISTRY))
+    run.add_argument("--target", default=None, help="reorient: z+90 | z-90 | z180 | x+90 | ... | w,x,y,z, any resting "
+                                                    "orientation (one that starts with '-' as --target=-0.5,...); carry: "
+                                                    "line@SECONDS | circle@SECONDS (default: the task's, z+90 and line@1.5)")
+    run.add_argument("--preset", default=None, help="reorient: reorient (any target) | sliding (faster, turns about the "
+                                                    "vertical only); carry: carry (default: the task's first)")
     run.add_argument("--trials", type=int, default=1)
     run.add_argument("--seed", type=int, default=0, help="seed of the first trial (trial i uses seed + i)")
     run.add_argument("--steps", type=int, default=500, help="control steps per trial")
@@ -81,21 +84,23 @@ def _parser():
 
     sw = sub.add_parser("sweep", help="the paper's protocol, many trials at once (MJX or MuJoCo plant)", epilog=EXAMPLES_SWEEP,
                         formatter_class=_HelpFormatter)
-    sw.add_argument("--task", default="sliding", help="the paper's rows: sliding | flipping | all; or auto (each target's "
-                                                      "own move; default targets: every resting pose x 4 yaws)")
+    sw.add_argument("--task", default=tasks.DEFAULT, help=" | ".join(tasks.REGISTRY))
+    sw.add_argument("--move", default=None, help="the rows: reorient: sliding | flipping | all (the paper's), or auto (each "
+                                                 "target's own move; default targets: every resting pose x 4 yaws); "
+                                                 "carry: carry (default: the task's first)")
     sw.add_argument("--objects", default=None,
                     help="comma-separated cube | duck | teapot | PATH.stl:KG (default: cube,duck,teapot; flipping: cube)")
     sw.add_argument("--targets", default=None,
                     help="comma-separated names; with quaternions, ';'-separated (z+90;0.7071,0.7071,0,0; "
                          "--targets=-0.5,... when the first starts with '-'); or "
-                         "'resting': every resting pose x 4 yaws (default: the task's targets)")
+                         "'resting': every resting pose x 4 yaws (default: the move's targets)")
     sw.add_argument("--trials", type=int, default=20, help="trials per row (seeds S..S+N-1)")
     sw.add_argument("--seed", type=int, default=0, help="seed S of each row's first trial")
     sw.add_argument("--steps", type=int, default=500)
     sw.add_argument("--backend", default=None, help="mjx | mujoco (default: mjx with an accelerator, mujoco on a CPU)")
     sw.add_argument("--batch-size", type=int, default=None, help="most trials advanced at once (default: a whole row group)")
     sw.add_argument("--optimizer", default=DEFAULT_OPTIMIZER, help=" | ".join(OPTIMIZERS))
-    sw.add_argument("--preset", default=presets.DEFAULT_PRESET, help=" | ".join(presets.PRESETS) + " (the planner of every row)")
+    sw.add_argument("--preset", default=None, help="the planner of every row, one of the task's (default: its first)")
     sw.add_argument("--mjx-solver", default=None, metavar="ITER:LS",
                     help="caps on the MJX plant's Newton and line-search iterations (default: 10:10; the model's own: 100:50)")
     sw.add_argument("--realtime", action="store_true", help="mujoco: the plants do not wait for the plans; each trial "
@@ -125,7 +130,7 @@ def _parser():
     vw.add_argument("--mass", type=float, default=None, help="object mass (kg); required for a mesh path")
     vw.add_argument("--target", default=None, help="the target, or several ';'-separated that N cycles through (default: "
                                                   "z+90, then every other resting pose)")
-    vw.add_argument("--preset", default=presets.DEFAULT_PRESET, help=" | ".join(presets.PRESETS))
+    vw.add_argument("--preset", default=reorient.PRESETS[0], help=" | ".join(reorient.PRESETS))
     vw.add_argument("--steps", type=int, default=None, help="close after this many control steps (default: when the window closes)")
     vw.add_argument("--screenshot", default=None, help="save the window as a PNG when it closes")
     _fitted_option(vw)
@@ -143,7 +148,7 @@ def _parser():
     rp = sub.add_parser("replay", help="one trial of a sweep again, on the CPU loop (e.g. to render a failure)",
                         epilog=EXAMPLES_REPLAY, formatter_class=_HelpFormatter)
     rp.add_argument("sweep_json", help="the JSON that cfjax sweep --json wrote")
-    rp.add_argument("--row", default=None, metavar="TASK/OBJECT/TARGET", help="the trial's row (default: the first failed trial's)")
+    rp.add_argument("--row", default=None, metavar="MOVE/OBJECT/TARGET", help="the trial's row (default: the first failed trial's)")
     rp.add_argument("--seed", type=int, default=None, help="the trial's seed (default: the first failed trial's in the row)")
     rp.add_argument("--json", default=None, help="write the replayed trial's results here")
     rp.add_argument("--plot", default=None, help="save its to-goal cost over time")
@@ -158,7 +163,8 @@ def _fitted_option(parser):
 
 def _check_outputs(args, video=False):
     """Refuse, before any work, an output path that cannot be written or has the wrong suffix."""
-    from cfjax import checks, render
+    from cfjax.core import checks
+    from cfjax.sim import render
 
     if args.json:
         _output("--json", args.json, (".json",))
@@ -174,7 +180,7 @@ def _check_outputs(args, video=False):
 def _output(flag, path, suffixes):
     """Refuse an output ``path`` that cannot be written (``cfjax.checks.writable``); say on stderr
     when it will replace a file."""
-    from cfjax import checks
+    from cfjax.core import checks
 
     if checks.writable(flag, path, suffixes).exists():
         print(f"cfjax: {flag} {path} exists; it will be overwritten", file=sys.stderr)
@@ -182,9 +188,9 @@ def _output(flag, path, suffixes):
 
 def _check_executor(args):
     """Refuse the sweep's options that do not apply to its executor."""
-    from cfjax import checks
-    from cfjax.ray_sweep import SHARD_SIZE
-    from cfjax.sweep import EXECUTORS
+    from cfjax.core import checks
+    from cfjax.loops.ray_sweep import SHARD_SIZE
+    from cfjax.loops.sweep import EXECUTORS
 
     checks.one_of("--executor", args.executor, EXECUTORS)
     ray_only = {"--address": args.address, "--shard-dir": args.shard_dir, "--resume": args.resume,
@@ -200,7 +206,7 @@ def _save(out, json_path, later=()):
     """Write the results JSON first (atomically), then each ``(flag, path, write)`` of ``later``;
     a failure is reported, names where the results are, and the other outputs are still written.
     Returns whether everything was written."""
-    from cfjax import report
+    from cfjax.core import report
 
     ok, where = True, "the table above"
     if json_path:
@@ -225,100 +231,62 @@ def _save(out, json_path, later=()):
 
 
 def run(args, extra=None, after=None) -> dict:
-    """``cfjax run``; ``extra`` joins the results, and ``after(results)`` runs after the table."""
+    """``cfjax run``: ``cfjax.run`` from the command line; ``extra`` joins the results, and
+    ``after(results)`` runs after the table."""
     from tqdm import tqdm
 
-    from cfjax import checks, identify, optimizers, presets, render, report
-    from cfjax.loop import run_trial
-    from cfjax.scene import build_scene
+    from cfjax.core import checks, identify, optimizers, report
+    from cfjax.faces import plots
+    from cfjax.sim import render
+    from cfjax import tasks
+    from cfjax.loops import sweep as engine
+    from cfjax.sim.scene import build_scene
 
-    checks.one_of("preset", args.preset, presets.PRESETS)
+    kind = tasks.get(args.task)
+    preset = kind.presets[0] if args.preset is None else checks.one_of("preset", args.preset, kind.presets)
     checks.one_of("optimizer", args.optimizer, optimizers.OPTIMIZERS)
     if args.trials <= 0 or args.steps <= 0:
         raise checks.InvalidInput(f"--trials and --steps must be > 0, got {args.trials} and {args.steps}")
     checks.seeds("--seed", args.seed, args.trials)
     _check_outputs(args, video=True)
     scene = build_scene(args.object, mass=args.mass)
-    target = args.target
     fitted = (None if args.fitted is None else identify.check(args.fitted, "the sweep's fitted values")
               if isinstance(args.fitted, dict) else identify.load(args.fitted, scene))
-    planner = presets.make_planner(scene, target, args.preset, args.optimizer, fitted)
-    task, mpc = planner.task, planner.mpc
-    name = f"{presets.move(scene, target)} {scene.obj.name} {target}"
-    info = report.machine()
-    print(report.describe(info))
-
-    results, t0 = [], time.time()
+    planner = tasks.make_planner(scene, args.target, preset, args.optimizer, fitted, task=args.task)
+    print(report.describe(report.machine()))
+    name = f"{kind.move(scene, planner.target)} {scene.obj.name} {planner.target}"
     recorder = render.Recorder(scene) if args.video else None
-    bar = tqdm(range(args.trials), desc=name, unit="trial")
-    for i in bar:
-        trial = run_trial(scene, task, mpc, seed=args.seed + i, steps=args.steps, hooks=[recorder] if recorder and i == 0 else (),
-                          realtime=args.realtime)
-        results.append(trial)
-        bar.set_postfix(success=f"{sum(r.success for r in results)}/{len(results)}")
-
-    compile_ms = results[0].plan_ms[0]  # the first plan call compiles; the MPC keeps it for the other trials
-    plan_ms = np.concatenate([results[0].plan_ms[1:]] + [r.plan_ms for r in results[1:]])
-    ok = [r for r in results if r.success]
-    spread = report.spread(plan_ms)
-    out = {
-        "task": presets.move(scene, target), "object": scene.obj.name, "target": target, "preset": args.preset,
-        "optimizer": args.optimizer,
-        "trials": [r.summary() | {"seed": args.seed + i} for i, r in enumerate(results)],
-        "success_rate": sum(r.success for r in results) / len(results),
-        "success_rate_strict": sum(r.success_strict for r in results) / len(results),
-        "pos_err_mean": float(np.mean([r.pos_err for r in ok])) if ok else None,
-        "quat_err_mean": float(np.mean([r.quat_err for r in ok])) if ok else None,
-        "first_plan_s": compile_ms / 1000, "mpc_ms": spread, "mpc_ms_median": spread["median"], "realtime": args.realtime,
-        "late_plans": sum(r.late for r in results),
-        "wall_s": time.time() - t0, "fitted": None if fitted is None else fitted.as_dict(), "machine": info, **(extra or {}),
-    }
-    trial_ms = lambda i, r: r.plan_ms[1:] if i == 0 else r.plan_ms
-    print(report.table(
-        ["trial", "seed", "success", "strict", "steps", "‖p−p_ref‖", "1−(q·q_ref)²", "plan ms", "outcome"],
-        [(i, args.seed + i, r.success, r.success_strict, r.steps or "-",
-          "-" if r.pos_err is None else f"{r.pos_err:.3f}", "-" if r.quat_err is None else f"{r.quat_err:.3f}",
-          f"{np.median(trial_ms(i, r)):.2f}" if len(trial_ms(i, r)) else "-", r.reason) for i, r in enumerate(results)],
-    ))
-    timing = (f"plan {spread['median']:.2f} ms median [p10 {spread['p10']:.2f}, p90 {spread['p90']:.2f}]" if spread["n"]
-              else "no plan after the first")
-    print(f"success {100 * out['success_rate']:.1f} % (strict {100 * out['success_rate_strict']:.1f} %), {timing}; "
-          f"the first plan, with its compilation, {compile_ms / 1000:.1f} s")
+    runs = args.trials if args.realtime else 1  # realtime: the trials run one after another
+    bar = tqdm(total=runs * args.steps, desc=f"{name}, {args.trials} trial(s) (the first step compiles)", unit="step")
+    hooks = [lambda plants: bar.update(1)] + ([recorder] if recorder else [])
+    try:
+        out = engine.trials(scene, planner, args.trials, args.seed, args.steps, args.realtime, hooks, fitted)
+    finally:
+        bar.close()
+    out |= extra or {}
+    print(engine.table(out))
+    print(engine.outcomes_table(out))
+    ms = out["plan_ms"]
+    timing = f"plan {ms['median']:.2f} ms median [p10 {ms['p10']:.2f}, p90 {ms['p90']:.2f}]" if ms["n"] else "no plan after the first"
+    print(f"{timing}; the first step, with the plan's compilation, {out['compile_s']:.1f} s")
     if args.realtime:
-        print(f"realtime: the plant ran on while each plan was computed; {out['late_plans']} of {len(plan_ms)} plans "
-              f"took longer than the {1000 * scene.period:.0f} ms period")
+        print(f"realtime: the plant ran on while each plan was computed; {out['late_plans']} plans took longer than "
+              f"the {1000 * scene.period:.0f} ms period")
     if after is not None:
         after(out)
     later = []
     if args.plot:
-        later.append(("--plot", args.plot, lambda p: _plot(results, p, name, scene.period)))
+        later.append(("--plot", args.plot, lambda p: plots.cost(out, p, scene.period)))
     if recorder:
         later.append(("--video", args.video, recorder.save))
     out["written"] = _save(out, args.json, later)
     return out
 
 
-def _plot(results, path, title, h):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    for i, r in enumerate(results):
-        ax.plot(h * np.arange(len(r.cost)), r.cost, lw=1, label=f"trial {i}" if len(results) <= 8 else None)
-    ax.set(xlabel="time (s)", ylabel="to-goal cost (eq. 11)", title=title, yscale="log")
-    if len(results) <= 8:
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    print(f"wrote {path}")
-
-
 def sweep(args) -> dict:
-    from cfjax import report
-    from cfjax import sweep as engine
+    from cfjax.faces import plots
+    from cfjax.core import report
+    from cfjax.loops import sweep as engine
 
     split = lambda v: None if v is None else [x for x in v.split(",") if x]
     _check_outputs(args)
@@ -326,11 +294,11 @@ def sweep(args) -> dict:
     info = report.machine()
     print(report.describe(info) + f" | {len(__import__('jax').devices())} device(s)")
     targets = _targets(args.targets)
-    selected = dict(task=args.task, objects=_objects(split(args.objects)), targets=targets, trials=args.trials,
+    selected = dict(move=args.move, task=args.task, objects=_objects(split(args.objects)), targets=targets, trials=args.trials,
                     steps=args.steps, backend=args.backend, optimizer=args.optimizer, solver_caps=_caps(args.mjx_solver),
                     seed=args.seed, preset=args.preset, realtime=args.realtime, fitted=args.fitted)
     if args.executor == "ray":
-        from cfjax import ray_sweep
+        from cfjax.loops import ray_sweep
 
         ray_sweep.check(args.shard_size, args.address)
         shard_dir = args.shard_dir or (f"{args.json.removesuffix('.json')}.shards" if args.json else "sweep.shards")
@@ -356,14 +324,16 @@ def sweep(args) -> dict:
         print(f"  shard {f['shard']} ({f['object']}, {f['trials']} trials) FAILED: {f['error']}")
     if out["peak_memory_bytes"] is not None:
         print(f"peak device memory: {out['peak_memory_bytes'] / 2**30:.2f} GiB")
-    out["written"] = _save(out, args.json, [("--plot", args.plot, lambda p: _plot_sweep(out, p))] if args.plot else [])
+    out["written"] = _save(out, args.json, [("--plot", args.plot, lambda p: plots.sweep(out, p))] if args.plot else [])
     return out
 
 
 def poses(args) -> dict:
     """Print the object's resting poses (``cfjax.resting``), each with the target that puts it down."""
-    from cfjax import checks, render, report, resting, tasks
-    from cfjax.scene import build_scene
+    from cfjax.core import checks, report, resting
+    from cfjax.sim import render
+    from cfjax.sim.scene import build_scene
+    from cfjax.tasks import reorient
 
     if args.image:
         checks.writable("--image", args.image, (".png", ".jpg", ".jpeg"))
@@ -373,7 +343,7 @@ def poses(args) -> dict:
     found = resting.resting_poses(scene.vertices)
     up = resting.match(found, scene.q_up)
     targets = resting.targets(found, scene.q_up, yaws_deg=(0.0,))
-    quats = [tasks.target_quaternion(scene, t) for t in targets]
+    quats = [reorient.target_quaternion(scene, t) for t in targets]
     tips = [len(resting.route(found, scene.q_up, q)) - 1 for q in quats]
     print(f"{scene.obj.name}: {len(found)} resting poses on a flat tray, the most stable first (yaw free)")
     print(report.table(
@@ -388,11 +358,11 @@ def poses(args) -> dict:
 def replay(args) -> dict:
     """One trial of a sweep's JSON again, through :func:`run` (``cfjax run``'s outputs), alone on
     the CPU loop: exact only where the sweep ran it so (see :func:`_replay_note`)."""
-    from cfjax import checks, optimizers, presets
+    from cfjax.core import checks, optimizers
 
     sw = _sweep_record(args.sweep_json)
     rows = sw["rows"]
-    names = [f"{r['task']}/{r['object']}/{r['target']}" for r in rows]
+    names = [f"{r['move']}/{r['object']}/{r['target']}" for r in rows]
     if args.row is not None:
         checks.one_of("--row", args.row, names)
     chosen = [(n, o) for n, r in zip(names, rows) for o in r["outcomes"]
@@ -406,13 +376,12 @@ def replay(args) -> dict:
     exact, note = _replay_note(sw, obj)
     print(f"replaying {name}, seed {recorded['seed']}: the sweep ({sw.get('backend')}) recorded "
           f"{recorded.get('reason', 'no reason')!r}. {note}")
-    preset = sw.get("preset", "sliding" if all(r["task"] == "sliding" for r in rows) else presets.DEFAULT_PRESET)
-    ns = argparse.Namespace(preset=preset, object=obj, mass=sw.get("masses", {}).get(obj), target=target, trials=1,
+    ns = argparse.Namespace(task=sw["task"], preset=sw["preset"], object=obj, mass=sw.get("masses", {}).get(obj), target=target, trials=1,
                             seed=recorded["seed"], steps=sw["steps"], optimizer=sw.get("optimizer", optimizers.DEFAULT), json=args.json,
                             plot=args.plot, video=args.video, realtime=sw.get("realtime", False), fitted=sw.get("fitted"))
     errors = lambda o: f"{o.get('final_pos_err', float('nan')):.4f} m / {o.get('final_quat_err', float('nan')):.4f}"
     out = run(ns, extra={"replay": {"sweep": args.sweep_json, "row": name, "exact": exact, "recorded": recorded}},
-              after=lambda out: print(f"final errors: recorded {errors(recorded)}, replayed {errors(out['trials'][0])}"
+              after=lambda out: print(f"final errors: recorded {errors(recorded)}, replayed {errors(out['rows'][0]['outcomes'][0])}"
                                       + ("" if exact else " (not an exact replay: see above)")))
     return out
 
@@ -441,7 +410,8 @@ def _sweep_record(path) -> dict:
     the field."""
     import json
 
-    from cfjax import checks
+    from cfjax.core import checks
+    from cfjax import tasks
 
     try:
         with open(path) as f:
@@ -459,7 +429,7 @@ def _sweep_record(path) -> dict:
     need(whole(sw.get("steps")) and sw["steps"] > 0, "'steps'", f"must be a whole number > 0, not {sw.get('steps')!r}")
     for i, r in enumerate(sw["rows"]):
         need(isinstance(r, dict), f"rows[{i}]", "is not an object")
-        for k in ("task", "object", "target"):
+        for k in ("move", "object", "target"):
             need(isinstance(r.get(k), str), f"rows[{i}].{k}", f"must be a string, not {r.get(k)!r}")
         need(isinstance(r.get("outcomes"), list), f"rows[{i}].outcomes", "is missing")
         for j, o in enumerate(r["outcomes"]):
@@ -467,16 +437,19 @@ def _sweep_record(path) -> dict:
             need(isinstance(o, dict), where, "is not an object")
             need(whole(o.get("seed")), f"{where}.seed", f"must be a whole number, not {o.get('seed')!r}")
             need(isinstance(o.get("success"), bool), f"{where}.success", f"must be true or false, not {o.get('success')!r}")
+    need(sw.get("task") in tasks.REGISTRY, "'task'", f"must be one of {', '.join(tasks.REGISTRY)}, not {sw.get('task')!r}")
+    need(isinstance(sw.get("preset"), str), "'preset'", f"must be a preset's name, not {sw.get('preset')!r}")
     return sw
 
 
 def view(args) -> dict:
     """``cfjax.view.view`` on the object, from the command line."""
-    from cfjax import checks, presets
-    from cfjax import view as live
-    from cfjax.scene import build_scene
+    from cfjax.core import checks
+    from cfjax.faces import view as live
+    from cfjax.sim.scene import build_scene
+    from cfjax.tasks import reorient
 
-    checks.one_of("preset", args.preset, presets.PRESETS)
+    checks.one_of("preset", args.preset, reorient.PRESETS)
     if live.display_problem():
         raise checks.InvalidInput(live.display_problem())
     scene = build_scene(args.object, mass=args.mass)
@@ -488,7 +461,7 @@ def view(args) -> dict:
 def _targets(text):
     """``--targets``: ';'-separated, or comma-separated names and quaternions (each quaternion
     four numbers in a row: ``z+90,0.7071068,0,0,0.7071068`` is two targets); None stays None."""
-    from cfjax import checks
+    from cfjax.core import checks
 
     if text is None:
         return None
@@ -519,7 +492,7 @@ def _is_number(text: str) -> bool:
 
 def _objects(names):
     """``--objects`` entries: a name, or ``PATH:KG`` (a mesh and its mass) as (path, mass)."""
-    from cfjax import checks
+    from cfjax.core import checks
 
     if names is None:
         return None
@@ -538,7 +511,7 @@ def _objects(names):
 
 def _caps(text):
     """``"10:10"`` -> (10, 10); None stays None (the sweep checks the values)."""
-    from cfjax import checks
+    from cfjax.core import checks
 
     if text is None:
         return None
@@ -549,8 +522,8 @@ def _caps(text):
 
 
 def identify_(args) -> dict:
-    from cfjax import checks, identify, logs
-    from cfjax.scene import build_scene
+    from cfjax.core import checks, identify, logs
+    from cfjax.sim.scene import build_scene
 
     parameters = [p for p in args.parameters.split(",") if p]
     for p in parameters:
@@ -594,33 +567,6 @@ def _distinct_logs(paths) -> list[str]:
     return out
 
 
-def _plot_sweep(out, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rows = out["rows"]
-    labels = [f"{r['object']} {r['target']}" for r in rows]
-    fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
-    x = np.arange(len(rows))
-    ax[0].bar(x - 0.2, [100 * r["success_rate"] for r in rows], 0.4, label="paper criterion")
-    ax[0].bar(x + 0.2, [100 * r["success_rate_strict"] for r in rows], 0.4, label="strict")
-    ax[0].set_xticks(x, labels, rotation=60, ha="right", fontsize=7)
-    ax[0].set(ylabel="success %", ylim=(0, 105))
-    ax[0].legend(fontsize=7)
-    for r in rows:
-        ax[1].scatter([o["final_pos_err"] for o in r["outcomes"]], [o["final_quat_err"] for o in r["outcomes"]], s=8,
-                      label=f"{r['object']} {r['target']}")
-    ax[1].axvline(0.1, ls=":", c="k"), ax[1].axhline(0.05, ls=":", c="k")
-    ax[1].set(xlabel="final ‖p − p_ref‖ (m)", ylabel="final 1 − (q·q_ref)²", xscale="log", yscale="log")
-    ax[1].legend(fontsize=6, ncol=2)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    print(f"wrote {path}")
-
-
 def _warning(message, category, filename, lineno, file=None, line=None):
     """A warning as one line on stderr, as the CLI's errors are (no source line)."""
     print(f"cfjax: warning: {message}", file=sys.stderr)
@@ -628,12 +574,12 @@ def _warning(message, category, filename, lineno, file=None, line=None):
 
 def main(argv=None):
     import cfjax  # noqa: F401  (XLA CPU flags before JAX starts)
-    from cfjax.checks import InvalidInput
+    from cfjax.core.checks import InvalidInput
 
     try:
         import mujoco  # noqa: F401  (it reads MUJOCO_GL as it loads)
     except RuntimeError as e:
-        from cfjax.render import GL_BACKENDS
+        from cfjax.sim.render import GL_BACKENDS
 
         print(f"cfjax: error: {e}; on this system it takes {', '.join(GL_BACKENDS)}, or leave it unset", file=sys.stderr)
         return 2

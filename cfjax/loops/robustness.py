@@ -10,11 +10,11 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-from cfjax import loop
-from cfjax.controller import Controller, Observation
-from cfjax.plant import Plant
-from cfjax.rotations import axis_angle, quat_mul, quat_to_mat
-from cfjax.scene import Scene
+from cfjax.loops import loop
+from cfjax.loops.controller import Controller, Observation
+from cfjax.sim.plant import Plant
+from cfjax.core.rotations import axis_angle, quat_mul, quat_to_mat
+from cfjax.sim.scene import Scene
 
 
 @dataclasses.dataclass

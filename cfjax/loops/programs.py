@@ -20,6 +20,7 @@ import functools
 import hashlib
 import os
 import pickle
+import types
 import warnings
 from collections.abc import Callable
 from pathlib import Path
@@ -33,18 +34,21 @@ FOLDER = "programs"
 
 
 @functools.cache
-def _source_digest() -> str:
-    """sha256 of cfjax's Python files: a program exported by other code is not read back."""
+def source_digest() -> str:
+    """sha256 of cfjax's Python files: a program exported by other code is not read back, and a
+    sweep's shards from other code are not mixed (``cfjax.loops.ray_sweep``)."""
+    root = Path(__file__).parents[1]
     h = hashlib.sha256()
-    for f in sorted(Path(__file__).parent.glob("*.py")):
-        h.update(f.name.encode() + f.read_bytes())
+    for f in sorted(root.rglob("*.py")):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes() + b"\0")
     return h.hexdigest()
 
 
 def digest(*parts) -> str:
     """sha256 of ``parts``: bytes as they are, arrays by dtype, shape and bytes, MuJoCo models by
-    their binary (``mj_saveModel``), dataclasses field by field, objects whose repr is their
-    address by their attributes, anything else by ``repr``."""
+    their binary (``mj_saveModel``), dataclasses field by field, functions by their qualified name
+    (partials with their arguments), objects whose repr is their address by their attributes,
+    anything else by ``repr``."""
     h = hashlib.sha256()
 
     def add(x):
@@ -62,6 +66,10 @@ def digest(*parts) -> str:
             for f in dataclasses.fields(x):
                 h.update(f.name.encode())
                 add(getattr(x, f.name))
+        elif isinstance(x, functools.partial):
+            add((x.func, x.args, sorted(x.keywords.items())))
+        elif isinstance(x, types.FunctionType):
+            h.update(f"{x.__module__}.{x.__qualname__}".encode())
         elif isinstance(x, (tuple, list)):
             h.update(f"{type(x).__name__}{len(x)}".encode())
             for v in x:
@@ -106,7 +114,7 @@ def compile(fn: Callable, args: tuple, parts: tuple | None, lowering=contextlib.
             leaves, in_tree = jax.tree.flatten(args)
             avals = [str(jax.typeof(a)) for a in leaves]  # shape, dtype and weak type
             versions = (jax.__version__, jax.lib.__version__, mujoco.__version__, jax.devices()[0].device_kind)
-            path = folder / f"{digest(_source_digest(), versions, _nodes(in_tree), avals, *parts)}.jaxexport"
+            path = folder / f"{digest(source_digest(), versions, _nodes(in_tree), avals, *parts)}.jaxexport"
             kept = _read(path) or _export(fn, leaves, in_tree, jit_kwargs, path)
         lowered = jax.jit(fn, **jit_kwargs).lower(*args) if kept is None else jax.jit(kept[0].call).lower(*leaves)
     compiled = lowered.compile(compiler_options)

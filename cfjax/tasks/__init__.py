@@ -1,0 +1,120 @@
+"""Tasks: what a plan optimises and what counts as success, one file per task.
+
+A task is a pytree (a batch of trials' tasks is a batch of arrays) with, all pure and traceable:
+
+* ``running_cost(x, u, t) -> ()``: the cost of state ``x`` (``cfjax.model.State``) under command
+  ``u`` (n,) at control step ``t`` (an int32: the trial's clock, for tasks that follow a schedule);
+* ``terminal_cost(x, u, t) -> ()``: the cost of a horizon's last state ``x`` (``u`` its last command);
+* ``heading(x, t) -> task``: the task a plan from ``x`` at step ``t`` optimises (a route policy's
+  pick of the next waypoint; a task without one returns itself);
+* ``tracker() -> tracker`` and ``track(tracker, t, x) -> tracker``: the success measure, updated
+  with the true state before each control step. A tracker is a pytree with ``done`` (a trial that
+  is done gets zero commands) and, on the host, ``outcome() -> dict`` (at least ``success`` and
+  ``reason``).
+
+The planner (``cfjax.core.mpc``), both loops (``cfjax.loops.loop``, ``cfjax.loops.sweep``), the
+controller and the CLI use only that protocol and the task's :class:`Definition`, found by name in
+:data:`REGISTRY`. A new task is a new file with a ``DEFINITION`` and one line here.
+:func:`make_planner` builds what every loop runs for a task and a scene::
+
+    planner = cfjax.make_planner(scene, "x180")                      # reorient, its first preset
+    planner = cfjax.make_planner(scene, "line@0.6", task="carry")    # planner.task, planner.mpc
+"""
+
+import dataclasses
+import importlib
+from collections.abc import Callable
+
+from cfjax.core import checks, identify, optimizers
+from cfjax.core.presets import Preset
+
+#: The tasks by name: the module that defines each.
+REGISTRY = {
+    "reorient": "cfjax.tasks.reorient",
+    "carry": "cfjax.tasks.carry",
+}
+DEFAULT = "reorient"
+
+
+@dataclasses.dataclass(frozen=True)
+class Definition:
+    """A task as the planner, the sweep and the CLI find it.
+
+    Attributes:
+      name: its key in :data:`REGISTRY`.
+      preset: ``preset(name, scene) -> cfjax.presets.Preset``: the weights and planner of the
+        preset ``name`` (one of ``presets``) for the scene's object.
+      presets: the preset names, the default first.
+      protocol: the sweep's rows: each move word and its goal words.
+      objects: each move's objects by default (None: every built-in object).
+      goal: the goal when none is given (a target, a path).
+      move: ``move(scene, goal) -> str``: the protocol's move word of a goal.
+      parse: ``parse(goal)``: refuses a goal word that is not one, before any work.
+      summarize: ``summarize(outcomes) -> dict``: one row of the task's table (``trials`` and
+        ``success_rate`` at least) from trial outcomes.
+      columns, row: the table's headers after (move, object, goal), and ``row(summary) -> tuple``.
+    """
+
+    name: str
+    preset: Callable
+    presets: tuple
+    protocol: dict
+    objects: dict
+    goal: str
+    move: Callable
+    parse: Callable
+    summarize: Callable
+    columns: tuple
+    row: Callable
+
+
+def get(name: str) -> Definition:
+    """The task ``name`` (one of :data:`REGISTRY`)."""
+    checks.one_of("task", name, REGISTRY)
+    return importlib.import_module(REGISTRY[name]).DEFINITION
+
+
+@dataclasses.dataclass(frozen=True)
+class Planner:
+    """What every loop runs for one scene (``cfjax run``, sweeps, the controller, the viewer).
+
+    Attributes:
+      kind: the task's :class:`Definition`. preset: the :class:`Preset` it came from.
+      scene: the planning model's scene (the fit applied, if any; the plant keeps its own).
+      mpc: the MPC. target: the goal's word (a target orientation, a path). task: the goal's task.
+      optimizer: the name of its optimizer (``cfjax.optimizers.CONFIGS``).
+      weights: the cost's weights where they override the preset's.
+    """
+
+    kind: Definition
+    preset: Preset
+    scene: object
+    mpc: object
+    target: object
+    task: object
+    optimizer: str = optimizers.DEFAULT
+    weights: tuple | None = None
+
+    def retarget(self, target) -> "Planner":
+        """The planner of another goal: its task, the same MPC (nothing compiles again)."""
+        target = self.kind.goal if target is None else target
+        return dataclasses.replace(self, target=target, task=self.preset.task(self.scene, target, self.weights))
+
+
+def make_planner(scene, target=None, preset: str | None = None, optimizer=None, fitted=None, weights=None,
+                 task: str = DEFAULT, **planner) -> Planner:
+    """The one way a :class:`Planner` is built: ``task`` (a name of ``cfjax.tasks.REGISTRY``) toward
+    ``target`` (its goal word; None: the task's default) with the task's preset ``preset`` (None:
+    its first) for ``scene``, with ``optimizer`` (a name of ``cfjax.optimizers.OPTIMIZERS`` or a
+    config; None: the preset's), ``planner`` overriding :class:`PlannerPreset` fields and
+    ``weights`` the preset's; ``fitted``: the model's parameters from ``cfjax.identify`` (a
+    :class:`cfjax.identify.Physical` or the file ``cfjax identify --out`` wrote, checked against
+    the scene's object)."""
+    kind = get(task)
+    model_scene = identify.fitted_scene(scene, fitted)
+    p = kind.preset(kind.presets[0] if preset is None else preset, model_scene)
+    weights = None if weights is None else tuple(weights)
+    target = kind.goal if target is None else target
+    name = optimizers.name_of(p.planner.optimizer_config(optimizer))
+    return Planner(kind, p, model_scene, p.mpc(model_scene, optimizer, **planner), target,
+                   p.task(model_scene, target, weights), name, weights)
