@@ -98,7 +98,7 @@ def main():
                     outcomes = r.outcomes[k * args.trials:(k + 1) * args.trials]
                     row = summarize(outcomes) | {"object": scene.obj.name, "target": t, "budget": budget, "weights": label}
                     out.append(row | {"outcomes": outcomes})
-                    rows.append(table_row((scene.obj.name, t, budget, label), row))
+                    rows.append((scene.obj.name, t, budget, label, *table_row(row)))
                 print(f"{scene.obj.name} {budget} w={label}: {r.run_s:.0f} s", flush=True)
     if args.json:
         report.write_json(args.json, {"rows": out, "machine": info, "seed": args.seed, "trials": args.trials,

@@ -57,7 +57,7 @@ def main():
                 outcomes = r.outcomes[k * args.trials:(k + 1) * args.trials]
                 row = summarize(outcomes) | {"object": scene.obj.name, "target": t, "planner": label, "horizon": planner.horizon}
                 out.append(row | {"outcomes": outcomes})
-                rows.append(table_row((scene.obj.name, "tip" if t == tip else t, label, planner.horizon), row))
+                rows.append((scene.obj.name, "tip" if t == tip else t, label, planner.horizon, *table_row(row)))
             print(f"{scene.obj.name} {label}: {r.run_s:.0f} s", flush=True)
     print(report.table(["object", "target", "planner", "H", *TABLE_HEADERS], rows))
     for label in ("scaled", "as tuned"):

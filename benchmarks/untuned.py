@@ -95,7 +95,7 @@ def main():
     print(f"wrote {args.json}")
     name = lambda r: Path(r["object"]).stem  # a sweep's rows name a mesh object by its path
     print(report.table(["object", "kg", "target", *TABLE_HEADERS],
-                       [table_row((name(r), SHAPES[name(r)][1], r["target"]), r) for r in out["rows"]]))
+                       [(name(r), SHAPES[name(r)][1], r["target"], *table_row(r)) for r in out["rows"]]))
     strict = [o["success_strict"] for r in out["rows"] for o in r["outcomes"]]
     paper = [o["success"] for r in out["rows"] for o in r["outcomes"]]
     print(f"{len(paper)} trials, seeds {args.seed}-{args.seed + args.trials - 1}, preset {args.preset}: success "

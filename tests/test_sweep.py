@@ -200,3 +200,16 @@ def test_the_public_api_runs_a_planner_and_gives_the_sweeps_result_shape(tmp_pat
     assert [o["seed"] for o in one["rows"][0]["outcomes"]] == [0, 1]
     assert [(r["task"], r["move"], r["object"], r["target"]) for r in one["rows"]] == [("reorient", "sliding", "cube", "z+90")]
     assert one["rows"][0]["outcomes"] == many["rows"][0]["outcomes"]  # the same batch of the same trials
+
+
+def test_the_public_run_runs_a_planner_on_the_mjx_plant_as_a_sweep_batch_does(cube):
+    import cfjax
+
+    planner = cfjax.make_planner(cube, "z+90", preset="sliding", optimizer="mppi")
+    one = cfjax.run(cube, planner, trials=2, steps=3, backend="mjx")
+    many = cfjax.run_sweep(objects=["cube"], targets=["z+90"], trials=2, steps=3, backend="mjx", preset="sliding",
+                           optimizer="mppi", progress=False, concurrent=False)
+    assert set(one) == set(many) and (one["backend"], one["solver_caps"]) == ("mjx", sweep.MJX_SOLVER_CAPS)
+    assert one["rows"][0]["outcomes"] == many["rows"][0]["outcomes"]  # the same batch on the same plant
+    with pytest.raises(InvalidInput, match="hooks see MuJoCo's plants"):
+        cfjax.run(cube, planner, trials=1, steps=1, backend="mjx", hooks=[print])

@@ -5,7 +5,8 @@ view`` shows the controller live in MuJoCo's viewer; ``cfjax identify`` fits the
 
     cfjax run                                   # cube, z+90, one trial
     cfjax run --target x180 --trials 5 --json out.json --plot cost.png
-    cfjax sweep --task all --trials 20 --json sweep.json --plot sweep.png
+    cfjax run --task carry --target line@0.6    # carry the cube 40 cm in 0.6 s
+    cfjax sweep --move all --trials 20 --json sweep.json --plot sweep.png
     cfjax replay sweep.json --video failed.gif
 
 Every argument is checked before any work; a bad one exits with status 2 and a message that names
@@ -23,11 +24,13 @@ EXAMPLES_RUN = """examples:
   cfjax run                                          turn the cube by +90 deg about z, one trial
   cfjax run --target x180 --trials 5 --json out.json --plot cost.png
   cfjax run --target 0,0,0.7071,0.7071               any resting orientation (w,x,y,z; see cfjax poses)
-  cfjax run --object my.stl --mass 0.15 --target z180"""
+  cfjax run --object my.stl --mass 0.15 --target z180
+  cfjax run --task carry --target circle@3 --trials 5   the tray round a 10 cm circle in 3 s"""
 EXAMPLES_SWEEP = """examples:
-  cfjax sweep --task all --trials 20 --json sweep.json --plot sweep.png
+  cfjax sweep --move all --trials 20 --json sweep.json --plot sweep.png
   cfjax sweep --objects cube,my.stl:0.15 --targets z+90,z180 --backend mujoco
-  cfjax sweep --task auto --trials 10        every resting orientation of the cube (6 faces x 4 yaws)"""
+  cfjax sweep --move auto --trials 10        every resting orientation of the cube (6 faces x 4 yaws)
+  cfjax sweep --task carry --trials 20       carry's two speeds"""
 EXAMPLES_VIEW = """keys: K knock, N next target, R reset, Space pause, G ghost, O predicted path (C, F: the viewer's contacts)
 examples:
   cfjax view --object duck

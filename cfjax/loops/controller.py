@@ -73,23 +73,17 @@ class Controller:
         self.quat_tol = checks.positive("quat_tol", quat_tol)
         if self.quat_tol >= 0.5:
             raise checks.InvalidInput(f"quat_tol must be < 0.5, got {quat_tol}")
-        gain, velocity_gain = checks.positive("gain", gain), float(checks.finite("velocity_gain", velocity_gain, ()))
-        if gain > 1 or not 0 <= velocity_gain <= 1:
-            raise checks.InvalidInput(f"gain must be in (0, 1] and velocity_gain in [0, 1], got {gain} and {velocity_gain}")
-        jump = checks.finite("jump", jump, (2,))
-        if np.any(jump <= 0):
-            raise checks.InvalidInput(f"jump must be two distances > 0 (m, rad), got {jump.tolist()}")
         self.scene, self.preset, self.mpc = scene, self.planner.preset, self.planner.mpc
         self._query = MujocoContacts(scene)
         self._plan = jax.jit(lambda ps, x, frames, task, k: _packed(*self.mpc.plan_fn(ps, x, self._query.from_frames(frames), task, k)))
         self.period = scene.period
         self.observer = Observer(scene, self.mpc.params, self.mpc.body, self._query.from_frames, predictor, gain,
-                                 velocity_gain, tuple(jump))
+                                 velocity_gain, jump)
         self.limit = np.asarray(self.mpc.limit)
         self._zero = np.zeros(len(self.limit))  # the command that stops the arm
         self.renormalised = 0
         self._lock = threading.RLock()  # one call at a time: MuJoCo's data is not for two threads
-        self._warm_up(target, seed)
+        warm_up(self, target, seed)
 
     def reset(self, target=None, seed: int = 0):
         """Start over (a new target, a fresh warm start); forgets the poses and the clock."""
@@ -118,21 +112,6 @@ class Controller:
     def estimate(self) -> model.State | None:
         """The state the last plan started from (the observer's estimate), or None."""
         return self.observer.estimate
-
-    def _warm_up(self, target, seed):
-        """Run every path of a call once (the first pose, a period without one, a late pose, a
-        repeated time, a jump, a refused and a lost pose) so that nothing compiles in the loop;
-        then start afresh."""
-        q, p, quat = self.scene.q_ref, self.scene.p_ref, self.scene.q_up
-        h = self.period
-        for t, pose in ((0.0, (0.0, p, quat)), (h, None), (2 * h, (1.5 * h, p + 0.001, quat)), (2 * h, None),
-                        (3 * h, (3 * h, p + 0.1, quat)), (4 * h, (4 * h, p - 1.0, quat)), (5 * h, (5 * h, p, 2 * quat))):
-            self.reset(target, seed)  # each from a fresh start, so that every path runs
-            for k in range(int(round(t / h)) + 1):
-                self(Observation(t=k * h, q=q, dq=self._zero, pose=(k * h, p, quat)))
-            self(Observation(t=t, q=q, dq=self._zero, pose=pose))
-        self.reset(target, seed)
-        self.renormalised = 0
 
     def __call__(self, obs: Observation) -> Command:
         """The command for ``obs``; calls from several threads take turns."""
@@ -191,6 +170,23 @@ class Controller:
         u = np.clip(u, -self.limit, self.limit)  # the robot's boundary: never a command past the limits
         self.observer.remember(t, x, frames, u)
         return Command(u, True, "", cost, ms, age)
+
+
+def warm_up(ctrl: Controller, target=None, seed: int = 0):
+    """Run every path of ``ctrl``'s call once (the first pose, a period without one, a late pose, a
+    repeated time, a jump, a refused and a lost pose) so that nothing compiles in the loop;
+    then start afresh."""
+    q, p, quat = ctrl.scene.q_ref, ctrl.scene.p_ref, ctrl.scene.q_up
+    h = ctrl.period
+    for t, pose in ((0.0, (0.0, p, quat)), (h, None), (2 * h, (1.5 * h, p + 0.001, quat)), (2 * h, None),
+                    (3 * h, (3 * h, p + 0.1, quat)), (4 * h, (4 * h, p - 1.0, quat)), (5 * h, (5 * h, p, 2 * quat))):
+        ctrl.reset(target, seed)  # each from a fresh start, so that every path runs
+        for k in range(int(round(t / h)) + 1):
+            ctrl(Observation(t=k * h, q=q, dq=ctrl._zero, pose=(k * h, p, quat)))
+        ctrl(Observation(t=t, q=q, dq=ctrl._zero, pose=pose))
+    ctrl.reset(target, seed)
+    ctrl.renormalised = 0
+
 
 def _packed(u, plan_state, info):
     """The plan's outputs with the host's part in one array, [u (n,), cost, ok]: read back in one

@@ -38,8 +38,14 @@ class Observer:
     def __init__(self, scene: Scene, params: model.Params, body: model.Body, contacts, predictor="mujoco", gain=1.0,
                  velocity_gain=0.5, jump=(0.03, 0.5)):
         self.predictor = checks.one_of("predictor", predictor, PREDICTORS)
+        gain, velocity_gain = checks.positive("gain", gain), float(checks.finite("velocity_gain", velocity_gain, ()))
+        if gain > 1 or not 0 <= velocity_gain <= 1:
+            raise checks.InvalidInput(f"gain must be in (0, 1] and velocity_gain in [0, 1], got {gain} and {velocity_gain}")
+        jump = checks.finite("jump", jump, (2,))
+        if np.any(jump <= 0):
+            raise checks.InvalidInput(f"jump must be two distances > 0 (m, rad), got {jump.tolist()}")
         self.params, self.body, self.period = params, body, scene.period
-        self.gain, self.velocity_gain, self.jump = gain, velocity_gain, jump
+        self.gain, self.velocity_gain, self.jump = gain, velocity_gain, tuple(jump)
         self._cf_step = jax.jit(lambda p, b, x, u, frames: model.step(p, b, x, u, contacts(frames)))
         self._sim = Plant(scene, torques=False)
         self.reset()

@@ -1,6 +1,6 @@
 """Sweeps on Ray: a sweep's batches as Ray tasks (shards), each written to a folder as it ends.
 
-    cfjax sweep --task all --executor ray --shard-size 20 --shard-dir protocol.shards [--address HOST:PORT] [--resume]
+    cfjax sweep --move all --executor ray --shard-size 20 --shard-dir protocol.shards [--address HOST:PORT] [--resume]
 
 A shard is one batch of :func:`cfjax.sweep.make_batches`: at most ``shard_size`` trials of one
 object (rows × a seed range), run in a Ray worker by :func:`cfjax.sweep.execute`, asking for one

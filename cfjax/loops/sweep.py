@@ -496,23 +496,34 @@ def outcomes_table(result: dict) -> str:
 
 
 def trials(scene: Scene, planner: tasks.Planner, trials: int = 1, seed: int = 0, steps: int = 500,
-           realtime: bool = False, hooks=(), fitted=None) -> dict:
-    """``trials`` closed-loop trials of ``planner`` (``cfjax.make_planner``) on ``scene``'s
-    MuJoCo plant, seeds ``seed``.. from the paper's start, batched as the ``mujoco`` backend
-    batches a row (``realtime``: one after another, the plant not waiting; ``hooks``: see
-    ``cfjax.loop.run``). Returns the result of :func:`run` (one row), with each step's running
-    cost per trial (``cost``, (steps, trials)) and the plan times after the first (``plan_ms``);
-    ``fitted``: the fit the planner was made with, recorded."""
+           realtime: bool = False, hooks=(), fitted=None, backend: str = "mujoco") -> dict:
+    """``trials`` closed-loop trials of ``planner`` (``cfjax.make_planner``) on ``scene``, seeds
+    ``seed``.. from the paper's start, batched as a sweep batches a row: on MuJoCo's plant
+    (``backend="mujoco"``; ``realtime``: one after another, the plant not waiting; ``hooks``: see
+    ``cfjax.loop.run``) or on MJX's, compiled as one program (``"mjx"``). Returns the result of
+    :func:`run` (one row); on ``mujoco`` with each step's running cost per trial (``cost``,
+    (steps, trials)) and the plan times after the first (``plan_ms``). ``fitted``: the fit the
+    planner was made with, recorded."""
     check_batch_size("trials", trials)
-    _check("mujoco", trials, steps, seed, None, realtime)
+    solver_caps = _check(backend, trials, steps, seed, None, realtime)
+    if hooks and backend != "mujoco":
+        raise checks.InvalidInput(f"hooks see MuJoCo's plants: the mujoco backend, not {backend!r}")
     move = planner.kind.move(scene, planner.target)
     builtin = scene.obj.name in OBJECTS
     obj = scene.obj.name if builtin else str(scene.obj.mesh)  # what cfjax replay builds it from
-    st = Settings(planner.kind.name, steps, "mujoco", planner.optimizer, planner.preset.name, realtime=realtime,
-                  masses=() if builtin else ((obj, scene.obj.mass),), fitted=fitted)
+    st = Settings(planner.kind.name, steps, backend, planner.optimizer, planner.preset.name, solver_caps=solver_caps,
+                  realtime=realtime, masses=() if builtin else ((obj, scene.obj.mass),), fitted=fitted)
     sw = Sweep(((move, obj, planner.target),), trials, seed, st)
     batches, seeds = sw.batches(), list(range(seed, seed + trials))
     t0 = time.perf_counter()
+    if backend == "mjx":
+        with _memory_errors(trials):
+            compiled = compile_batch(scene, planner.mpc, loop.stack([planner.task] * trials), seeds, steps,
+                                     solver_caps=solver_caps)
+            compile_s = time.perf_counter() - t0
+            outs, timing = step_batch(compiled)
+        return summary(sw, batches, [outs], [timing | {"compile_s": compile_s}], compile_s, timing["run_s"],
+                       time.perf_counter() - t0, concurrent=False, executor="local")
     r = loop.run_trials(scene, planner.mpc, [planner.task] * trials, seeds, steps, hooks, realtime)
     timing = {"compile_s": r.first_s, "run_s": r.run_s, "steps": r.steps}
     return summary(sw, batches, [r.outcomes], [timing], r.first_s, r.run_s, time.perf_counter() - t0, concurrent=False,

@@ -40,7 +40,7 @@ SHAPES = ("line", "circle")
 PATH_POINTS = 64
 #: The goal when none is given, and the protocol's two speeds: a level tray holds the object on
 #: the slow line; on the fast one (peak acceleration 6.4 m/s², above μ g = 5.9 m/s² at μ = 0.6) a
-#: tray kept level lets it slip (``benchmarks/carry.py``, seeds 0–19).
+#: tray kept level lets it slip (``benchmarks/carry_vs_tracker.py``, seeds 0–19).
 DEFAULT_GOAL = "line@1.5"
 PROTOCOL = {"carry": ("line@1.5", "line@0.6")}
 #: Success: within END_TOL (m) of the path's end by its time plus GRACE (s), a slip of at most
@@ -55,6 +55,11 @@ TERMINAL_SCALE = 5.0
 def min_jerk(s):
     """The minimum-jerk timing 10 s³ − 15 s⁴ + 6 s⁵ of ``s`` in [0, 1]: at rest at both ends."""
     return s**3 * (10 - 15 * s + 6 * s**2)
+
+
+def line_peak_acceleration(seconds: float) -> float:
+    """The line's peak acceleration (m/s²) when run in ``seconds``: 10/√3 · LINE_LENGTH / seconds²."""
+    return 10 / np.sqrt(3) * LINE_LENGTH / seconds**2
 
 
 def shape(name: str) -> np.ndarray:
@@ -260,7 +265,7 @@ def make(scene, goal, weights) -> Carry:
                  jnp.asarray(scene.tray_top), scene.robot)
 
 
-#: Tuning seeds 0–3, both protocol speeds (``benchmarks/carry.py``): with the change of joint speed
+#: Tuning seeds 0–3, both protocol speeds (``benchmarks/carry_vs_tracker.py``): with the change of joint speed
 #: weighted 1e-3 the plans shake the object loose (0 of 4 on the slow line, slipping 10 mm); at 3
 #: it stays within 5 mm, and a tilt weight of 30 (against 10) keeps the tray within 4° of level.
 WEIGHTS = Weights(path=20.0, slip=50.0, spin=0.5, tilt=30.0, smooth=3.0)
