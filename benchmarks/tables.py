@@ -1,9 +1,9 @@
-"""The tables of ``benchmarks/RESULTS.md`` that restate a data file, rendered from it.
+"""The tables of ``benchmarks/RESULTS.md`` (and the README) that restate a data file, rendered from it.
 
 A rendered table sits between ``<!-- table NAME -->`` and ``<!-- end -->``; this script replaces
 each with the table :data:`TABLES` makes from its data file, so no figure is copied by hand::
 
-    python benchmarks/tables.py            # rewrite RESULTS.md's rendered tables
+    python benchmarks/tables.py            # rewrite the rendered tables
     python benchmarks/tables.py --check    # exit 1, naming them, where one is stale
 """
 
@@ -15,6 +15,8 @@ from pathlib import Path
 
 HERE = Path(__file__).parent
 RESULTS = HERE / "RESULTS.md"
+#: The documents whose rendered tables this script keeps.
+DOCUMENTS = (RESULTS, HERE.parent / "README.md")
 #: The paper's success per (move, object) row and flip (Tables I–II).
 PAPER = {("sliding", "cube"): "98.3 %", ("sliding", "duck"): "90.0 %", ("sliding", "teapot"): "78.3 %",
          "x+90": "90 %", "x-90": "65 %", "x180": "75 %", "y+90": "85 %", "y-90": "75 %", "y180": "70 %"}
@@ -70,14 +72,26 @@ def carry(name: str) -> str:
                      rows)
 
 
+def carry_speeds(name: str) -> str:
+    """The tracker alone along the line at each duration: where a level tray lets the cube slip."""
+    d = _load(name)
+    from cfjax.tasks.carry import line_peak_acceleration
+
+    peak = lambda goal: line_peak_acceleration(float(goal.split("@")[1]))
+    rows = [(r["target"], f"{peak(r['target']):.1f}", r["trials"], _pct(r["success_rate"]), f"{1000 * r['slip_mean']:.1f}",
+             f"{1000 * r['slip_max']:.1f}") for r in d["tracker"]]
+    return _markdown(["path", "peak acceleration (m/s²)", "trials", "success %", "slip mean (mm)", "slip max (mm)"], rows)
+
+
 #: Each rendered table: (how, its data file).
 TABLES = {
     "protocol": (reorient_rows, "protocol_reorient_cpu_mujoco_seeds100.json"),
     "cube24": (reorient_rows, "cube24_cpu_mujoco_seeds100.json"),
     "untuned": (untuned, "untuned_cpu_mujoco_seeds100.json"),
     "carry": (carry, "carry_cpu_seeds100.json"),
+    "carry_speeds": (carry_speeds, "carry_speeds_cpu_seeds0.json"),
 }
-BLOCK = re.compile(r"(<!-- table (\w+) -->\n)(.*?)(\n<!-- end -->)", re.S)
+BLOCK = re.compile(r"^(<!-- table (\w+) -->\n)(.*?)^(<!-- end -->)$", re.S | re.M)
 
 
 def render(text: str) -> tuple[str, list[str]]:
@@ -89,7 +103,7 @@ def render(text: str) -> tuple[str, list[str]]:
         if name not in TABLES:
             raise SystemExit(f"RESULTS.md names a table {name!r} that tables.py does not make ({', '.join(TABLES)})")
         how, data = TABLES[name]
-        new = f"Rendered from `benchmarks/data/{data}` by `benchmarks/tables.py`.\n\n{how(data)}"
+        new = f"Rendered from `benchmarks/data/{data}` by `benchmarks/tables.py`.\n\n{how(data)}\n"
         if new != m.group(3):
             changed.append(name)
         return m.group(1) + new + m.group(4)
@@ -101,16 +115,18 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--check", action="store_true", help="only say whether a rendered table is stale")
     args = ap.parse_args()
-    text = RESULTS.read_text()
-    new, changed = render(text)
-    if args.check:
-        if changed:
-            print(f"stale tables in {RESULTS}: {', '.join(changed)} (run python benchmarks/tables.py)")
-            sys.exit(1)
-        print("every rendered table matches its data file")
-        return
-    RESULTS.write_text(new)
-    print(f"rendered {', '.join(changed) or 'nothing new'} in {RESULTS}")
+    stale = False
+    for doc in DOCUMENTS:
+        new, changed = render(doc.read_text())
+        stale |= bool(changed)
+        if args.check:
+            print(f"stale tables in {doc}: {', '.join(changed)} (run python benchmarks/tables.py)" if changed
+                  else f"{doc}: every rendered table matches its data file")
+        else:
+            doc.write_text(new)
+            print(f"rendered {', '.join(changed) or 'nothing new'} in {doc}")
+    if args.check and stale:
+        sys.exit(1)
 
 
 if __name__ == "__main__":
