@@ -233,7 +233,7 @@ def test_an_osmesa_backend_that_cannot_start_is_refused_with_the_fix(monkeypatch
 def test_poses_lists_the_cubes_six_faces_with_their_targets(capsys):
     assert cli.main(["poses"]) == 0
     out = capsys.readouterr().out
-    assert "cube: 6 resting poses" in out and out.count("45.0°") == 6 and "0 (upright)" in out
+    assert "6 resting poses" in out and out.count("45.0°") == 6 and "0 (start)" in out and "mass 0.1 kg" in out
 
 
 def test_poses_draws_each_resting_pose(tmp_path, box_stl, capsys):

@@ -92,14 +92,11 @@ def test_mesh_needs_a_mass(tmp_path):
 
 
 def test_unreadable_mesh_is_refused(tmp_path):
-    f = tmp_path / "broken.stl"
-    f.write_bytes(b"\x00garbage")
-    with pytest.raises(InvalidInput, match="is not an STL file"):
-        build_scene(str(f), mass=0.1)
-    g = tmp_path / "broken.obj"
-    g.write_bytes(b"\x00garbage")
-    with pytest.raises(InvalidInput, match="could not build"):
-        build_scene(str(g), mass=0.1)
+    for suffix in ("stl", "obj", "ply"):
+        f = tmp_path / f"broken.{suffix}"
+        f.write_bytes(b"\x00garbage")
+        with pytest.raises(InvalidInput, match=f"broken.{suffix}' (holds no surface|is not a {suffix.upper()} mesh)"):
+            build_scene(str(f), mass=0.1)
 
 
 def _triangles(stl: bytes):

@@ -34,6 +34,14 @@ MIN_AREA_FRACTION = 0.04
 COPLANAR_DEG = 5.0
 #: Hull vertices within this distance (m) of the face's plane touch the tray when it rests on it.
 SUPPORT_TOL = 0.002
+#: A rounded side (a pebble's bottom, a scan's) is many small facets of which none is a face by the
+#: rules above, yet the object rocks on them and comes back. A support region is the facets whose
+#: normals lie within this angle (deg) of a facet the object balances on; it holds the object when
+#: tilting it by that whole angle, in every direction, still raises the centre of mass (the
+#: region's ``tip_deg``, :func:`_tip_deg`). Measured: a flattened ellipsoid's flat sides (axes
+#: 9 × 7 × 3 cm, 300 hull points) hold it to 30–42°, a 32-vertex sphere's facets to 21° and a
+#: 400-point sphere's to 14°: neutral, refused. A cube's faces (90° apart) stay its only poses.
+REGION_DEG = 25.0
 #: The largest tip (deg) from one resting face to another that a route takes as one move (a
 #: cube's tip over an edge is 90°).
 MAX_TIP_DEG = 120.0
@@ -89,6 +97,7 @@ def resting_poses(vertices) -> list[RestingPose]:
         seen.add(tuple(support))
         if (p := _pose(v[support], n, height)) is not None and p.area >= MIN_AREA_FRACTION * hull.area:
             poses.append(p)
+    poses = _distinct(poses + _regions(v, hull, normals, areas, poses))
     if not poses:
         raise InvalidInput(f"the object has no stable resting face on a flat tray (none is {100 * MIN_AREA_FRACTION:g} % of "
                            f"its surface, holds its centre of mass {MIN_MARGIN * 1000:g} mm inside its edges and needs "
@@ -96,13 +105,66 @@ def resting_poses(vertices) -> list[RestingPose]:
     return sorted(poses, key=lambda p: -p.tip_deg)
 
 
+#: Resting poses whose normals are this close (deg) are one pose, the most stable kept: each of a
+#: nearly flat side's facet groups holds the object on its own.
+SAME_POSE_DEG = 20.0
+
+
+def _distinct(poses: list[RestingPose]) -> list[RestingPose]:
+    """``poses`` without any within :data:`SAME_POSE_DEG` of a more stable one."""
+    kept = []
+    for p in sorted(poses, key=lambda p: -p.tip_deg):
+        if all(p.normal @ k.normal < np.cos(np.radians(SAME_POSE_DEG)) for k in kept):
+            kept.append(p)
+    return kept
+
+
+def _regions(v, hull, normals, areas, faces) -> list[RestingPose]:
+    """The resting poses on rounded support regions (:data:`REGION_DEG`) that no face of ``faces``
+    already holds. A region is seeded by a facet the object balances on (the centre of mass
+    projects inside it along its normal n); it holds the object where tilting it off n in any
+    direction raises the centre of mass (:func:`_tip_deg`) through REGION_DEG, the largest first."""
+    found = []
+    for i in np.argsort(-areas):
+        n = normals[i]
+        if any(p.normal @ n > np.cos(np.radians(REGION_DEG)) for p in faces + found):
+            continue
+        tri = v[hull.simplices[i]]
+        if _pose(tri, n, float(tri[0] @ n), limits=False) is None:
+            continue  # it does not balance on this facet
+        members = np.flatnonzero(normals @ n > np.cos(np.radians(REGION_DEG)))
+        if areas[members].sum() < MIN_AREA_FRACTION * hull.area or (tip := _tip_deg(v, n)) < REGION_DEG:
+            continue
+        height = float(np.max(v @ n))
+        margin = height * np.tan(np.radians(tip))  # where a face's edge would be, to tip at that tilt
+        if margin >= MIN_MARGIN:
+            found.append(RestingPose(n, _face_down(n), height, margin, tip, float(areas[members].sum())))
+    return found
+
+
+def _tip_deg(v, n, azimuths=16) -> float:
+    """The least tilt (deg, to 1°) off ``n`` in any of ``azimuths`` directions at which the centre
+    of mass stops rising: the height of the origin over the tray, max(v · n), is its potential."""
+    u = np.cross(n, [1.0, 0, 0] if abs(n[0]) < 0.9 else [0, 1.0, 0])
+    u /= np.linalg.norm(u)
+    w = np.cross(n, u)
+    a = np.linspace(0, 2 * np.pi, azimuths, endpoint=False)
+    t = np.radians(np.arange(1, 91))[:, None, None]
+    dirs = np.cos(t) * n + np.sin(t) * (np.cos(a)[:, None] * u + np.sin(a)[:, None] * w)  # (90, azimuths, 3)
+    h = np.max(dirs @ v.T, axis=-1)  # (90, azimuths): the centre's height at each tilt
+    h = np.concatenate([np.full((1, azimuths), np.max(v @ n)), h])
+    falls = np.diff(h, axis=0) <= 0  # the tilt past which it rolls on by itself
+    return float(np.min(np.where(falls.any(0), falls.argmax(0), 90)))
+
+
 def _area(tri) -> float:
     return 0.5 * float(np.linalg.norm(np.cross(tri[1] - tri[0], tri[2] - tri[0])))
 
 
-def _pose(points, n, height) -> RestingPose | None:
+def _pose(points, n, height, limits=True) -> RestingPose | None:
     """The face with outward normal ``n`` through ``points`` at distance ``height`` from the
-    centre of mass, or None when it cannot hold the object."""
+    centre of mass, or None when it cannot hold the object (``limits``: with MIN_MARGIN and
+    MIN_TIP_DEG; else with the centre of mass anywhere inside)."""
     if height <= 0:
         return None
     u = np.cross(n, [1.0, 0, 0] if abs(n[0]) < 0.9 else [0, 1.0, 0])
@@ -119,7 +181,7 @@ def _pose(points, n, height) -> RestingPose | None:
     inward = np.c_[-edges[:, 1], edges[:, 0]] / np.linalg.norm(edges, axis=1)[:, None]
     margin = float(np.min(np.sum(inward * (0.0 - poly), axis=1)))  # signed distance of the origin to each edge
     tip = float(np.degrees(np.arctan2(margin, height)))
-    if margin < MIN_MARGIN or tip < MIN_TIP_DEG:
+    if margin < (MIN_MARGIN if limits else 0.0) or (limits and tip < MIN_TIP_DEG):
         return None
     area = 0.5 * float(np.abs(np.sum(poly[:, 0] * np.roll(poly[:, 1], -1) - np.roll(poly[:, 0], -1) * poly[:, 1])))
     return RestingPose(n, _face_down(n), float(height), margin, tip, area)

@@ -66,8 +66,7 @@ def _parser():
     sub = ap.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="closed-loop trials against the MuJoCo plant", epilog=EXAMPLES_RUN,
                          formatter_class=_HelpFormatter)
-    run.add_argument("--object", default="cube", help="cube | duck | teapot | PATH.stl (with --mass)")
-    run.add_argument("--mass", type=float, default=None, help="object mass (kg); required for a mesh path")
+    _object_options(run)
     run.add_argument("--task", default=tasks.DEFAULT, help=" | ".join(tasks.REGISTRY))
     run.add_argument("--target", default=None, help="reorient: z+90 | z-90 | z180 | x+90 | ... | w,x,y,z, any resting "
                                                     "orientation (one that starts with '-' as --target=-0.5,...); carry: "
@@ -123,14 +122,12 @@ def _parser():
 
     ps = sub.add_parser("poses", help="the object's resting poses on the tray, from its hull and centre of mass",
                         formatter_class=_HelpFormatter)
-    ps.add_argument("--object", default="cube", help="cube | duck | teapot | PATH.stl (with --mass)")
-    ps.add_argument("--mass", type=float, default=None, help="object mass (kg); required for a mesh path")
+    _object_options(ps)
     ps.add_argument("--image", default=None, help="draw each pose resting on the tray, side by side (.png, .jpg)")
 
     vw = sub.add_parser("view", help="the controller live in MuJoCo's viewer, its plan drawn; knock the object by hand",
                         epilog=EXAMPLES_VIEW, formatter_class=_HelpFormatter)
-    vw.add_argument("--object", default="cube", help="cube | duck | teapot | PATH.stl (with --mass)")
-    vw.add_argument("--mass", type=float, default=None, help="object mass (kg); required for a mesh path")
+    _object_options(vw)
     vw.add_argument("--target", default=None, help="the target, or several ';'-separated that N cycles through (default: "
                                                   "z+90, then every other resting pose)")
     vw.add_argument("--preset", default=reorient.PRESETS[0], help=" | ".join(reorient.PRESETS))
@@ -141,8 +138,7 @@ def _parser():
     idf = sub.add_parser("identify", help="fit the model's friction, mass, inertia, centre of mass and kappa to logged motion",
                          epilog=EXAMPLES_IDENTIFY, formatter_class=_HelpFormatter)
     idf.add_argument("logs", nargs="+", help="logged runs (.npz, the format of cfjax.logs)")
-    idf.add_argument("--object", default="cube", help="cube | duck | teapot | PATH.stl (with --mass): the nominal model")
-    idf.add_argument("--mass", type=float, default=None, help="object mass (kg); required for a mesh path")
+    _object_options(idf, start=False)
     idf.add_argument("--parameters", default=",".join(identify.PARAMETERS), help="which to fit")
     idf.add_argument("--horizon", type=int, default=identify.HORIZON, help="steps predicted per segment")
     idf.add_argument("--iterations", type=int, default=300, help="Adam iterations")
@@ -157,6 +153,27 @@ def _parser():
     rp.add_argument("--plot", default=None, help="save its to-goal cost over time")
     rp.add_argument("--video", default=None, help="render it offscreen (.gif)")
     return ap
+
+
+def _object_options(parser, start=True):
+    """The object's options: which, its mass or density, the mesh's unit and (``start``) its start pose."""
+    parser.add_argument("--object", default="cube", help="cube | duck | teapot | PATH.stl|.obj|.ply (with --mass or --density)")
+    parser.add_argument("--mass", type=float, default=None, help="object mass (kg); a mesh path needs it or --density")
+    parser.add_argument("--density", type=float, default=None, help="object density (kg/m³): the mass from the mesh's volume")
+    parser.add_argument("--scale", type=float, default=1.0, help="the mesh's unit in metres (0.001 for millimetres)")
+    if start:
+        parser.add_argument("--start", default=None, help="the start pose: an index of cfjax poses, or w,x,y,z (default: "
+                                                          "a mesh's most stable pose; the built-in objects' own)")
+
+
+def _scene(args):
+    """The scene of the object options (:func:`_object_options`)."""
+    from cfjax.sim.scene import build_scene
+
+    start = getattr(args, "start", None)
+    start = int(start) if isinstance(start, str) and start.isdigit() else start
+    return build_scene(args.object, mass=args.mass, density=getattr(args, "density", None), scale=getattr(args, "scale", 1.0),
+                       start=start)
 
 
 def _fitted_option(parser):
@@ -243,7 +260,6 @@ def run(args, extra=None, after=None) -> dict:
     from cfjax.sim import render
     from cfjax import tasks
     from cfjax.loops import sweep as engine
-    from cfjax.sim.scene import build_scene
 
     kind = tasks.get(args.task)
     preset = kind.presets[0] if args.preset is None else checks.one_of("preset", args.preset, kind.presets)
@@ -252,7 +268,7 @@ def run(args, extra=None, after=None) -> dict:
         raise checks.InvalidInput(f"--trials and --steps must be > 0, got {args.trials} and {args.steps}")
     checks.seeds("--seed", args.seed, args.trials)
     _check_outputs(args, video=True)
-    scene = build_scene(args.object, mass=args.mass)
+    scene = _scene(args)
     fitted = (None if args.fitted is None else identify.check(args.fitted, "the sweep's fitted values")
               if isinstance(args.fitted, dict) else identify.load(args.fitted, scene))
     planner = tasks.make_planner(scene, args.target, preset, args.optimizer, fitted, task=args.task)
@@ -332,26 +348,29 @@ def sweep(args) -> dict:
 
 
 def poses(args) -> dict:
-    """Print the object's resting poses (``cfjax.resting``), each with the target that puts it down."""
+    """Print the object's mass properties and resting poses (``cfjax.resting``), each with the
+    target that puts it down from the start."""
     from cfjax.core import checks, report, resting
     from cfjax.sim import render
-    from cfjax.sim.scene import build_scene
     from cfjax.tasks import reorient
 
     if args.image:
         checks.writable("--image", args.image, (".png", ".jpg", ".jpeg"))
         if render.problem():
             raise checks.InvalidInput(f"--image: {render.problem()}")
-    scene = build_scene(args.object, mass=args.mass)
+    scene = _scene(args)
     found = resting.resting_poses(scene.vertices)
     up = resting.match(found, scene.q_up)
     targets = resting.targets(found, scene.q_up, yaws_deg=(0.0,))
     quats = [reorient.target_quaternion(scene, t) for t in targets]
     tips = [len(resting.route(found, scene.q_up, q)) - 1 for q in quats]
-    print(f"{scene.obj.name}: {len(found)} resting poses on a flat tray, the most stable first (yaw free)")
+    print(f"{scene.obj.name}: mass {scene.mass:.4g} kg, principal inertia {', '.join(f'{v:.3g}' for v in scene.inertia)} "
+          f"kg m², centre of mass ({', '.join(f'{1000 * v:.1f}' for v in scene.file_com)}) mm in the file's frame")
+    print(f"{len(found)} resting poses on a flat tray, the most stable first (yaw free); the trials start in the one "
+          f"marked (--start picks another)")
     print(report.table(
-        ["face", "down (body frame)", "tips at", "margin mm", "height mm", "area cm²", "moves from upright", "--target (w,x,y,z)"],
-        [(f"{i}{' (upright)' if p is up else ''}", ", ".join(f"{c:+.2f}" for c in p.normal), f"{p.tip_deg:.1f}°",
+        ["face", "down (body frame)", "tips at", "margin mm", "height mm", "area cm²", "moves from the start", "--target (w,x,y,z)"],
+        [(f"{i}{' (start)' if p is up else ''}", ", ".join(f"{c:+.2f}" for c in p.normal), f"{p.tip_deg:.1f}°",
           f"{1000 * p.margin:.1f}", f"{1000 * p.height:.1f}", f"{1e4 * p.area:.1f}", 0 if p is up else n, t)
          for i, (p, t, n) in enumerate(zip(found, targets, tips))]))
     draw = lambda path: render.pose_sheet(scene, found, quats, path)
@@ -449,13 +468,12 @@ def view(args) -> dict:
     """``cfjax.view.view`` on the object, from the command line."""
     from cfjax.core import checks
     from cfjax.faces import view as live
-    from cfjax.sim.scene import build_scene
     from cfjax.tasks import reorient
 
     checks.one_of("preset", args.preset, reorient.PRESETS)
     if live.display_problem():
         raise checks.InvalidInput(live.display_problem())
-    scene = build_scene(args.object, mass=args.mass)
+    scene = _scene(args)
     targets = None if args.target is None else [t for t in args.target.split(";") if t]
     stats = live.view(scene, targets, args.preset, args.steps, args.screenshot, fitted=args.fitted)
     return {"stats": stats, "written": True}
@@ -526,7 +544,6 @@ def _caps(text):
 
 def identify_(args) -> dict:
     from cfjax.core import checks, identify, logs
-    from cfjax.sim.scene import build_scene
 
     parameters = [p for p in args.parameters.split(",") if p]
     for p in parameters:
@@ -534,7 +551,7 @@ def identify_(args) -> dict:
     if args.out:
         _output("--out", args.out, (".json",))
     runs = [logs.load(path) for path in _distinct_logs(args.logs)]
-    scene = build_scene(args.object, mass=args.mass)
+    scene = _scene(args)
     print(f"{len(runs)} log(s), {sum(r.duration for r in runs):.1f} s; fitting {', '.join(parameters)} of "
           f"{scene.obj.name}'s model", flush=True)
     t0 = time.perf_counter()

@@ -11,7 +11,6 @@ arm's gains and mount, the control period): the planner and the contact queries 
 
 import dataclasses
 import os
-import re
 import warnings
 from pathlib import Path
 
@@ -21,7 +20,9 @@ import numpy as np
 from cfjax.core.robot import FR3, Robot, fmt
 from cfjax.core.model import KAPPA
 from cfjax.core.checks import InvalidInput, finite, positive
+from cfjax.core import resting
 from cfjax.core.rotations import axis_angle, quat_mul
+from cfjax.sim import meshes
 
 #: The paper's reference object position (m): the cube's centre when resting at the tray's centre.
 P_REF = np.array([0.1, 0.55, 0.623])
@@ -64,15 +65,17 @@ def asset_dir(path: str | os.PathLike | None = None) -> Path:
 
 @dataclasses.dataclass(frozen=True)
 class ObjectSpec:
-    """An object to manipulate: a box (``half_size``, m) or a mesh file, and its mass (kg).
-    ``hull_inertia``: its mass spread over its convex hull's volume, not its surface's (for a
-    mesh that is not watertight, whose own volume is not a solid's)."""
+    """An object to manipulate: a box (``half_size``, m) or a mesh file (its vertices times
+    ``scale`` are metres), and its mass (kg). ``hull_inertia``: its mass spread over its convex
+    hull's volume, not its surface's (for a mesh that is not watertight, whose own volume is not a
+    solid's)."""
 
     name: str
     mass: float
     half_size: tuple | None = None
     mesh: Path | None = None
     hull_inertia: bool = False
+    scale: float = 1.0
 
     def geom_xml(self) -> str:
         if self.mesh is None:
@@ -87,40 +90,31 @@ class ObjectSpec:
 
     @property
     def _asset_name(self) -> str:
-        return f"object{self.mesh.suffix.lower()}"
+        return "object.stl"
 
     def assets(self) -> dict[str, bytes]:
-        """The mesh file's bytes under the name the MJCF gives it (an ASCII STL as binary STL,
-        the kind MuJoCo reads)."""
+        """The mesh as binary STL, the form MuJoCo is given: a binary STL in metres as it is,
+        any other file through :func:`cfjax.sim.meshes.read`."""
         if self.mesh is None:
             return {}
         data = self.mesh.read_bytes()
-        return {self._asset_name: _binary_stl(data, self.mesh) if self.mesh.suffix.lower() == ".stl" else data}
+        binary_stl = len(data) >= 84 and len(data) == 84 + 50 * int.from_bytes(data[80:84], "little")
+        if self.mesh.suffix.lower() == ".stl" and binary_stl and self.scale == 1.0:
+            return {self._asset_name: data}
+        return {self._asset_name: meshes.stl(meshes.read(self.mesh, self.scale))}
 
 
-def _binary_stl(data: bytes, path) -> bytes:
-    """An STL file's ``data`` as binary STL: itself, or its ASCII form's triangles written so."""
-    if len(data) >= 84 and len(data) == 84 + 50 * int.from_bytes(data[80:84], "little"):
-        return data
-    if not data.lstrip().lower().startswith(b"solid"):
-        raise InvalidInput(f"mesh file {str(path)!r} is not an STL file (neither binary STL nor ASCII STL)")
-    try:
-        corners = np.array(re.findall(rb"vertex\s+(\S+)\s+(\S+)\s+(\S+)", data), dtype=float)
-    except ValueError as e:
-        raise InvalidInput(f"mesh file {str(path)!r}: an ASCII STL vertex is not three numbers ({e})") from None
-    if len(corners) == 0 or len(corners) % 3:
-        raise InvalidInput(f"mesh file {str(path)!r}: an ASCII STL of {len(corners)} vertices, not whole triangles")
-    tris = np.zeros(len(corners) // 3, dtype=[("normal", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")])
-    tris["v"] = corners.reshape(-1, 3, 3)
-    return b"\0" * 80 + np.uint32(len(tris)).tobytes() + tris.tobytes()
-
-
-def get_object(name: str, mass: float | None = None, assets: str | os.PathLike | None = None) -> ObjectSpec:
-    """The object ``name`` (``cube``, ``duck``, ``teapot``) or a mesh at path ``name`` with ``mass`` (kg)."""
-    if mass is not None:
-        mass = positive("mass", mass)
+def get_object(name: str, mass: float | None = None, assets: str | os.PathLike | None = None,
+               density: float | None = None, scale: float = 1.0) -> ObjectSpec:
+    """The object ``name`` (``cube``, ``duck``, ``teapot``) or the mesh at path ``name``
+    (``cfjax.sim.meshes.FORMATS``; its vertices times ``scale`` in metres), with ``mass`` (kg) or
+    ``density`` (kg/m³, times the solid's volume), not both; a mesh of the user's needs one."""
+    if mass is not None and density is not None:
+        raise InvalidInput(f"give a mass or a density, not both (mass {mass}, density {density})")
+    mass = None if mass is None else positive("mass", mass)
+    density = None if density is None else positive("density", density)
     if name == "cube":
-        return ObjectSpec("cube", mass or 0.1, half_size=(CUBE_SIDE / 2,) * 3)
+        return ObjectSpec("cube", mass or (0.1 if density is None else density * CUBE_SIDE**3), half_size=(CUBE_SIDE / 2,) * 3)
     if name in BUILTIN_MESHES:
         rel, default_mass = BUILTIN_MESHES[name]
         path = asset_dir(assets) / rel
@@ -130,15 +124,20 @@ def get_object(name: str, mass: float | None = None, assets: str | os.PathLike |
                 f"part of cfjax: put {Path(rel).name} in a folder named {Path(rel).parent}/ and set CFJAX_ASSETS to the "
                 f"folder above it (from Python: build_scene({name!r}, assets=FOLDER))"
             )
-        return ObjectSpec(name, mass or default_mass, mesh=path)
+        mass = mass or (default_mass if density is None else density * meshes.volume(meshes.read(path)))
+        return ObjectSpec(name, mass, mesh=path)
     path = Path(name)
-    if path.suffix.lower() in (".stl", ".obj", ".msh"):
-        if not path.is_file():
-            raise InvalidInput(f"mesh file {str(path)!r} does not exist")
-        if mass is None:
-            raise InvalidInput(f"a mesh object ({path}) needs a mass in kg (cfjax run --mass KG; cfjax sweep --objects PATH:KG)")
-        return ObjectSpec(path.name, mass, mesh=path.resolve())  # "duck.stl": not the built-in duck, nor its preset
-    raise InvalidInput(f"unknown object {name!r}; accepted: {', '.join(OBJECTS)}, or a mesh PATH.stl|.obj|.msh with --mass")
+    if path.suffix.lower() not in meshes.FORMATS:
+        raise InvalidInput(f"unknown object {name!r}; accepted: {', '.join(OBJECTS)}, or a mesh PATH"
+                           f"{'|'.join(meshes.FORMATS)} with --mass or --density")
+    if not path.is_file():
+        raise InvalidInput(f"mesh file {str(path)!r} does not exist")
+    if mass is None and density is None:
+        raise InvalidInput(f"a mesh object ({path}) needs a mass in kg or a density in kg/m³ (cfjax run --mass KG or "
+                           f"--density KG_M3; cfjax sweep --objects PATH:KG)")
+    mesh = meshes.read(path, scale)  # refuses a file that is not a solid's mesh before anything is built
+    mass = mass if density is None else density * meshes.volume(mesh)
+    return ObjectSpec(path.name, mass, mesh=path.resolve(), scale=scale)  # "duck.stl": not the built-in duck
 
 
 @dataclasses.dataclass(frozen=True)
@@ -241,6 +240,15 @@ class Scene:
         quat = self.q_up if quat is None else quat
         return np.concatenate([self.q_ref, p, quat])
 
+    @property
+    def file_com(self) -> np.ndarray:
+        """(3,) the centre of mass in the mesh file's frame (m): where the geom's pose in the body
+        frame (``geom_pose``, the inertial frame's inverse) puts the body's origin."""
+        from cfjax.core.rotations import quat_to_mat
+
+        pos, quat = (np.array(v.split(), float) for v in self.geom_pose)
+        return -np.asarray(quat_to_mat(quat)).T @ pos
+
     def start_qpos(self, seed: int, pos_noise=0.01, yaw_noise_deg=5.0) -> np.ndarray:
         """(n + 7,) the paper's start of trial ``seed``: upright at ``p_ref`` with uniform noise of
         ``pos_noise`` (m) on the position (x, y) and of ``yaw_noise_deg`` on the yaw."""
@@ -319,16 +327,21 @@ def _compile(xml: str, obj: ObjectSpec) -> mujoco.MjModel:
         raise InvalidInput(f"MuJoCo could not build the scene for {what}: {e}") from e
 
 
-def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, assets=None, tray_size=TRAY_SIZE,
-                tray_top: float = TRAY_TOP, robot: Robot = FR3) -> Scene:
-    """Build the scene for ``obj`` (an :class:`ObjectSpec` or a name/path for :func:`get_object`)
-    on a tray of ``tray_size`` (x, y side lengths, m) whose surface is at ``tray_top`` (m) at the
-    arm's start, carried by ``robot`` (``cfjax.robot.Robot``). Its physics changes through
+def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, density: float | None = None,
+                scale: float = 1.0, start=None, assets=None, tray_size=TRAY_SIZE, tray_top: float = TRAY_TOP,
+                robot: Robot = FR3) -> Scene:
+    """Build the scene for ``obj`` (an :class:`ObjectSpec` or a name/path for :func:`get_object`,
+    with its ``mass`` or ``density`` and ``scale``) on a tray of ``tray_size`` (x, y side lengths,
+    m) whose surface is at ``tray_top`` (m) at the arm's start, carried by ``robot``
+    (``cfjax.robot.Robot``). The object starts resting in ``start``: an index of
+    ``cfjax.resting.resting_poses`` (``cfjax poses``) or an orientation (4,) it rests in; None, a
+    user's mesh its most stable pose (:func:`start_pose`), the cube, the duck and the teapot their
+    file's pose, the one their presets were tuned in. Its physics changes through
     :meth:`Scene.with_physics`."""
     tray_size = tuple(positive("tray side", v) for v in tray_size)
     tray_top = positive("tray_top", tray_top)
     if not isinstance(obj, ObjectSpec):
-        obj = get_object(obj, mass=mass, assets=assets)
+        obj = get_object(obj, mass=mass, assets=assets, density=density, scale=scale)
     # Pass 1: where MuJoCo puts the object's inertial frame in its body; pass 2 moves the
     # geom by the inverse so the body frame is the inertial frame.
     m0 = _compile(_xml(obj, robot=robot), obj)
@@ -350,8 +363,15 @@ def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, as
     if not (mass > 0 and np.all(inertia > 0)):
         raise InvalidInput(f"object {obj.name!r} has degenerate mass {mass} or inertia {inertia}")
 
-    # Resting height of the centre above the surface, upright (q_up = iquat shows the file's pose).
+    extent = float(np.ptp(_object_vertices(m0), axis=0).max())
+    if not MIN_OBJECT_SIZE <= extent <= min(tray_size):
+        unit = " A mesh in millimetres would be 1000 times too big: scale it by 0.001." if extent > min(tray_size) else ""
+        raise InvalidInput(f"object {obj.name!r} is {extent:.3g} m across, where the tray is {min(tray_size):g} m and cfjax "
+                           f"takes {MIN_OBJECT_SIZE:g}–{min(tray_size):g} m (mesh files are read in metres; --scale changes the unit).{unit}")
+    # The start: the file's pose (iquat) or a resting pose of the hull (its vertices in the body frame).
     q_up = iquat / np.linalg.norm(iquat)
+    if start is not None or (obj.mesh is not None and obj.name not in BUILTIN_MESHES):
+        q_up = start_pose(resting.resting_poses(_object_vertices(m0)), q_up, start)
     R_up = np.zeros(9)
     mujoco.mju_quat2Mat(R_up, q_up)
     if obj.mesh is None:
@@ -359,11 +379,6 @@ def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, as
     else:
         # compiled vertices are in the mesh's inertial frame = the body frame after pass 2
         rest = -np.min((hull_vertices(m0) @ R_up.reshape(3, 3).T)[:, 2])
-    extent = float(np.ptp(_object_vertices(m0), axis=0).max())
-    if not MIN_OBJECT_SIZE <= extent <= min(tray_size):
-        unit = " A mesh in millimetres would be 1000 times too big: scale it by 0.001." if extent > min(tray_size) else ""
-        raise InvalidInput(f"object {obj.name!r} is {extent:.3g} m across, where the tray is {min(tray_size):g} m and cfjax "
-                           f"takes {MIN_OBJECT_SIZE:g}–{min(tray_size):g} m (mesh files are read in metres).{unit}")
     p_ref = np.array([P_REF[0], P_REF[1], tray_top + rest])
 
     plant = _compile(_xml(obj, geom_pose, tray_top, tray_size, robot=robot), obj)
@@ -371,6 +386,32 @@ def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, as
     return Scene(obj, plant, mass, inertia, q_up, p_ref, robot.q_ref.copy(), float(tray_top),
                  _object_vertices(plant), tray_half, _mount(plant, np.concatenate([robot.q_ref, p_ref, q_up]), robot),
                  kv=robot.kv.copy(), geom_pose=geom_pose, robot=robot)
+
+
+#: Resting poses whose tipping tilts are this close (deg) tie for the most stable.
+STABLE_TIE_DEG = 1.0
+
+
+def start_pose(poses: list, file_pose, start=None) -> np.ndarray:
+    """The start orientation (4,): pose ``start`` of ``poses`` (an index, or an orientation that
+    one of them matches, used as given); None, the most stable (the largest tipping tilt; of
+    those within :data:`STABLE_TIE_DEG`, the one nearest the file's pose ``file_pose``, taken as
+    it is where it rests in it)."""
+    if start is None:
+        best = max(p.tip_deg for p in poses)
+        tied = [p for p in poses if p.tip_deg >= best - STABLE_TIE_DEG]
+        down = resting.body_down(file_pose)
+        pose = max(tied, key=lambda p: float(p.normal @ down))
+        return np.asarray(file_pose, float) if pose.normal @ down > np.cos(np.radians(1.0)) else pose.quat
+    if isinstance(start, (int, np.integer)) and not isinstance(start, bool):
+        if not 0 <= start < len(poses):
+            raise InvalidInput(f"start pose {start} does not exist: the object rests in poses 0–{len(poses) - 1} (cfjax poses)")
+        return poses[start].quat
+    from cfjax.core.checks import unit_quaternion
+
+    q = unit_quaternion("start", [float(v) for v in start.split(",")] if isinstance(start, str) else start)
+    resting.match(poses, q, what=f"start {start!r}")
+    return q
 
 
 def _open_edges(model: mujoco.MjModel, mesh: int = 0) -> int:

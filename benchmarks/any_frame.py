@@ -1,0 +1,103 @@
+"""Objects as users give them: generated shapes saved in a random rotation, each started in its
+most stable resting pose, turned z+90 and z180 and flipped onto its next resting pose.
+
+    python benchmarks/any_frame.py [--trials 10] [--seed 100] [--json PATH]
+
+The shapes (bricks, a wedge, prisms, irregular hulls, pebbles of 300 hull points on flattened
+ellipsoids; 4–15 cm, 0.05–0.3 kg) come from fixed seeds and are written as binary STL in a random
+rotation about their centre, so nothing of the file's frame says how they rest. Each (shape,
+target) row runs ``cfjax.run`` with the default planner, its trials batched.
+"""
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import common
+import numpy as np
+from untuned import SHAPES, box, irregular, prism, write_stl
+
+import cfjax
+from cfjax.core import report, resting
+from cfjax.core.rotations import quat_to_mat
+from cfjax.tasks.reorient import TABLE_HEADERS, table_row, target_quaternion
+
+
+def wedge(length, base, height):
+    """(6, 3) a wedge: a right-triangle prism of ``base`` × ``height`` (m), ``length`` long."""
+    tri = np.array([[-base / 2, 0.0], [base / 2, 0.0], [-base / 2, height]])
+    return np.array([[u, x, v] for x in (-length / 2, length / 2) for u, v in tri])
+
+
+def pebble(seed, axes, points=300):
+    """(points, 3) random points on the ellipsoid of semi-axes ``axes`` (m): a pebble's hull."""
+    d = np.random.default_rng(seed).normal(size=(points, 3))
+    return d / np.linalg.norm(d, axis=1, keepdims=True) * np.asarray(axes)
+
+
+#: name: (vertices (m), mass (kg)).
+ANY_FRAME = {
+    "brick_8x5x4": SHAPES["brick_8x5x4"],
+    "brick_12x6x4": (box(0.12, 0.06, 0.04), 0.2),
+    "wedge_10x6x4": (wedge(0.10, 0.06, 0.04), 0.12),
+    "triangular_prism": SHAPES["triangular_prism"],
+    "hexagonal_prism": (prism(6, 0.035, 0.05), 0.12),
+    "irregular_a": SHAPES["irregular_a"],
+    "irregular_b": SHAPES["irregular_b"],
+    "irregular_c": (irregular(3, 0.04, 0.05), 0.15),
+    "pebble_a": (pebble(1, (0.045, 0.035, 0.015)), 0.1),
+    "pebble_b": (pebble(2, (0.035, 0.03, 0.012)), 0.06),
+}
+
+
+def rotated(vertices, seed):
+    """``vertices`` turned by a random rotation (uniform over rotations) about their mean."""
+    q = np.random.default_rng(seed).normal(size=4)
+    c = vertices.mean(0)
+    return (vertices - c) @ np.asarray(quat_to_mat(q / np.linalg.norm(q))).T + c
+
+
+def next_pose_target(scene) -> str | None:
+    """The target (yaw 0) of the resting pose fewest tips from the start, the most stable of
+    those; None where the start is the only pose."""
+    poses = resting.resting_poses(scene.vertices)
+    start = resting.match(poses, scene.q_up)
+    others = [t for p, t in zip(poses, resting.targets(poses, scene.q_up, yaws_deg=(0.0,))) if p is not start]
+    tips = lambda t: len(resting.route(poses, scene.q_up, target_quaternion(scene, t)))
+    return min(others, key=tips) if others else None  # min keeps the first (most stable) of ties
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--trials", type=int, default=10)
+    ap.add_argument("--seed", type=int, default=100, help="the first seed (tune on 0-19, report on 100-)")
+    ap.add_argument("--steps", type=int, default=500)
+    ap.add_argument("--shapes", default=",".join(ANY_FRAME))
+    ap.add_argument("--json", default="benchmarks/out/any_frame.json")
+    args = ap.parse_args()
+    info = common.header()
+    folder = Path(tempfile.mkdtemp(prefix="cfjax-any-frame-"))
+    rows = []
+    for k, name in enumerate(args.shapes.split(",")):
+        vertices, kg = ANY_FRAME[name]
+        path = write_stl(folder / f"{name}.stl", rotated(vertices, k))
+        scene = cfjax.build_scene(str(path), mass=kg)
+        planner = cfjax.make_planner(scene)
+        flip = next_pose_target(scene)
+        for target in ["z+90", "z180"] + ([flip] if flip else []):
+            r = cfjax.run(scene, planner.retarget(target), trials=args.trials, seed=args.seed, steps=args.steps)
+            row = r["rows"][0] | {"object": name, "kg": kg}
+            rows.append(row)
+            print(report.table(["shape", "move", "target", *TABLE_HEADERS], [(name, row["move"], target, *table_row(row))]),
+                  flush=True)
+    for move in ("sliding", "flipping"):
+        got = [o for r in rows if r["move"] == move for o in r["outcomes"]]
+        if got:
+            print(f"{move}: success {100 * np.mean([o['success'] for o in got]):.1f} %, strict "
+                  f"{100 * np.mean([o['success_strict'] for o in got]):.1f} % of {len(got)} trials")
+    report.write_json(args.json, {"task": "reorient", "rows": rows, "seed": args.seed, "machine": info})
+    print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()
