@@ -19,6 +19,7 @@ from untuned import SHAPES, box, irregular, prism, write_stl
 
 import cfjax
 from cfjax.core import report, resting
+from cfjax.core.checks import InvalidInput
 from cfjax.core.rotations import quat_to_mat
 from cfjax.tasks.reorient import TABLE_HEADERS, table_row, target_quaternion
 
@@ -59,12 +60,19 @@ def rotated(vertices, seed):
 
 def next_pose_target(scene) -> str | None:
     """The target (yaw 0) of the resting pose fewest tips from the start, the most stable of
-    those; None where the start is the only pose."""
+    those; None where no other pose is within a route's reach (``cfjax.resting.route``)."""
     poses = resting.resting_poses(scene.vertices)
     start = resting.match(poses, scene.q_up)
     others = [t for p, t in zip(poses, resting.targets(poses, scene.q_up, yaws_deg=(0.0,))) if p is not start]
-    tips = lambda t: len(resting.route(poses, scene.q_up, target_quaternion(scene, t)))
-    return min(others, key=tips) if others else None  # min keeps the first (most stable) of ties
+
+    def tips(t):
+        try:
+            return len(resting.route(poses, scene.q_up, target_quaternion(scene, t)))
+        except InvalidInput:  # e.g. a pebble's other side: one tip of 180°
+            return np.inf
+
+    best = min(others, key=tips, default=None)  # min keeps the first (most stable) of ties
+    return None if best is None or tips(best) == np.inf else best
 
 
 def main():

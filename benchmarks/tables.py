@@ -83,6 +83,18 @@ def carry_speeds(name: str) -> str:
     return _markdown(["path", "peak acceleration (m/s²)", "trials", "success %", "slip mean (mm)", "slip max (mm)"], rows)
 
 
+def any_frame(name: str) -> str:
+    """Per shape: its slides' and its flip's success / strict (%), ‖p − p_ref‖ of the flip (m)."""
+    d = _load(name)
+    shapes = {}
+    for r in d["rows"]:
+        shapes.setdefault(r["object"], {})[r["target"] if _move(r) == "sliding" else "flip"] = r
+    cell = lambda r: "–" if r is None else f"{_pct(r['success_rate'])} / {_pct(r['success_rate_strict'])}"
+    rows = [(o, cell(t.get("z+90")), cell(t.get("z180")), cell(t.get("flip")),
+             "–" if "flip" not in t else _pm(t["flip"]["pos_err_mean"], t["flip"]["pos_err_std"])) for o, t in shapes.items()]
+    return _markdown(["shape", "z+90", "z180", "flip (the nearest pose)", "flip ‖p − p_ref‖ (m)"], rows)
+
+
 #: Each rendered table: (how, its data file).
 TABLES = {
     "protocol": (reorient_rows, "protocol_reorient_cpu_mujoco_seeds100.json"),
@@ -90,6 +102,7 @@ TABLES = {
     "untuned": (untuned, "untuned_cpu_mujoco_seeds100.json"),
     "carry": (carry, "carry_cpu_seeds100.json"),
     "carry_speeds": (carry_speeds, "carry_speeds_cpu_seeds0.json"),
+    "any_frame": (any_frame, "any_frame_cpu_seeds100.json"),
 }
 BLOCK = re.compile(r"^(<!-- table (\w+) -->\n)(.*?)^(<!-- end -->)$", re.S | re.M)
 
