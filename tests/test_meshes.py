@@ -99,3 +99,17 @@ def test_the_cli_takes_a_millimetre_obj_with_a_density_and_prints_its_mass_prope
                      "--optimizer", "mppi"]) == 0
     assert cli.main(["run", "--object", path, "--density", "700", "--steps", "2"]) == 2  # millimetres read as metres
     assert "scale it by 0.001" in capsys.readouterr().err
+
+
+def test_a_sweep_takes_millimetre_meshes_with_a_density_and_its_replay_rebuilds_them(tmp_path, capsys):
+    import json
+
+    path = save(turned(WEDGE, 5), tmp_path / "wedge.obj", scale=1000)
+    out, again = tmp_path / "sweep.json", tmp_path / "replay.json"
+    argv = ["sweep", "--objects", path, "--scale", "0.001", "--density", "700", "--targets", "z+90", "--trials", "1",
+            "--steps", "2", "--backend", "mujoco", "--optimizer", "mppi", "--json", str(out)]
+    assert cli.main(argv) == 0
+    doc = json.loads(out.read_text())
+    assert (doc["scale"], doc["density"], doc["rows"][0]["object"]) == (0.001, 700.0, path)
+    assert cli.main(["replay", str(out), "--seed", "0", "--json", str(again)]) == 0
+    assert json.loads(again.read_text())["masses"][path] == pytest.approx(700 * 1.2e-4, rel=1e-5)  # rebuilt from the density

@@ -91,7 +91,9 @@ def _parser():
                                                  "target's own move; default targets: every resting pose x 4 yaws); "
                                                  "carry: carry (default: the task's first)")
     sw.add_argument("--objects", default=None,
-                    help="comma-separated cube | duck | teapot | PATH.stl:KG (default: cube,duck,teapot; flipping: cube)")
+                    help="comma-separated cube | duck | teapot | PATH.stl|.obj|.ply[:KG] (default: the move's objects)")
+    sw.add_argument("--scale", type=float, default=1.0, help="the mesh paths' unit in metres (0.001 for millimetres)")
+    sw.add_argument("--density", type=float, default=None, help="the mass (kg/m³) of each mesh path given without :KG")
     sw.add_argument("--targets", default=None,
                     help="comma-separated names; with quaternions, ';'-separated (z+90;0.7071,0.7071,0,0; "
                          "--targets=-0.5,... when the first starts with '-'); or "
@@ -315,7 +317,8 @@ def sweep(args) -> dict:
     targets = _targets(args.targets)
     selected = dict(move=args.move, task=args.task, objects=_objects(split(args.objects)), targets=targets, trials=args.trials,
                     steps=args.steps, backend=args.backend, optimizer=args.optimizer, solver_caps=_caps(args.mjx_solver),
-                    seed=args.seed, preset=args.preset, realtime=args.realtime, fitted=args.fitted)
+                    seed=args.seed, preset=args.preset, realtime=args.realtime, fitted=args.fitted, scale=args.scale,
+                    density=args.density)
     if args.executor == "ray":
         from cfjax.loops import ray_sweep
 
@@ -381,24 +384,27 @@ def replay(args) -> dict:
     """One trial of a sweep's JSON again, through :func:`run` (``cfjax run``'s outputs), alone on
     the CPU loop: exact only where the sweep ran it so (see :func:`_replay_note`)."""
     from cfjax.core import checks, optimizers
+    from cfjax.sim.scene import OBJECTS
 
     sw = _sweep_record(args.sweep_json)
     rows = sw["rows"]
     names = [f"{r['move']}/{r['object']}/{r['target']}" for r in rows]
     if args.row is not None:
         checks.one_of("--row", args.row, names)
-    chosen = [(n, o) for n, r in zip(names, rows) for o in r["outcomes"]
+    chosen = [(n, r, o) for n, r in zip(names, rows) for o in r["outcomes"]
               if (args.row in (None, n)) and (o["seed"] == args.seed if args.seed is not None else not o["success"])]
     if not chosen:
         what = f"seed {args.seed}" if args.seed is not None else "failed trial"
         where = f"{args.sweep_json} row {args.row}" if args.row else args.sweep_json
         raise checks.InvalidInput(f"no {what} in {where}; give --row and --seed")
-    name, recorded = chosen[0]
-    _, obj, target = name.split("/", 2)
+    name, row, recorded = chosen[0]
+    obj, target = row["object"], row["target"]  # a mesh path holds "/" too
     exact, note = _replay_note(sw, obj)
     print(f"replaying {name}, seed {recorded['seed']}: the sweep ({sw.get('backend')}) recorded "
           f"{recorded.get('reason', 'no reason')!r}. {note}")
-    ns = argparse.Namespace(task=sw["task"], preset=sw["preset"], object=obj, mass=sw.get("masses", {}).get(obj), target=target, trials=1,
+    mass = sw.get("masses", {}).get(obj)
+    ns = argparse.Namespace(task=sw["task"], preset=sw["preset"], object=obj, mass=mass, target=target, trials=1,
+                            scale=sw.get("scale", 1.0), density=None if mass is not None or obj in OBJECTS else sw.get("density"),
                             seed=recorded["seed"], steps=sw["steps"], optimizer=sw.get("optimizer", optimizers.DEFAULT), json=args.json,
                             plot=args.plot, video=args.video, realtime=sw.get("realtime", False), fitted=sw.get("fitted"))
     errors = lambda o: f"{o.get('final_pos_err', float('nan')):.4f} m / {o.get('final_quat_err', float('nan')):.4f}"

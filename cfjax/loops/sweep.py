@@ -348,7 +348,8 @@ class Settings:
       ``CFJAX_ASSETS``). realtime: ``mujoco``: the plants do not wait for the plans (each trial
       plans alone; ``cfjax.loop.run``). fitted: the planner's model parameters
       (``cfjax.identify.Physical``, fitted to the sweep's one object), or None; the plants keep
-      their own.
+      their own. scale: the unit of every mesh path (m; 0.001 for millimetres). density: the
+      mass (kg/m³) of each mesh path without one in ``masses``.
     """
 
     task: str = tasks.DEFAULT
@@ -362,11 +363,15 @@ class Settings:
     assets: str | None = None
     realtime: bool = False
     fitted: identify.Physical | None = None
+    scale: float = 1.0
+    density: float | None = None
 
     def scenes(self, names) -> dict[str, Scene]:
         """The scene of each object name (or mesh path) in ``names``."""
         kg = dict(self.masses)
-        return {o: build_scene(o, mass=kg.get(o), assets=self.assets) for o in dict.fromkeys(names)}
+        mesh = lambda o: o not in OBJECTS  # a user's mesh path
+        return {o: build_scene(o, mass=kg.get(o), density=self.density if mesh(o) and o not in kg else None,
+                               scale=self.scale if mesh(o) else 1.0, assets=self.assets) for o in dict.fromkeys(names)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -386,7 +391,7 @@ class Sweep:
 
 def prepare(move=None, objects=None, targets=None, trials=20, steps=500, backend=None, optimizer=optimizers.DEFAULT,
             chunk=25, assets=None, solver_caps=None, seed=0, preset=None, realtime=False, fitted=None,
-            task=tasks.DEFAULT) -> tuple[Sweep, dict]:
+            task=tasks.DEFAULT, scale=1.0, density=None) -> tuple[Sweep, dict]:
     """Check a sweep before any trial runs (see :func:`run` for the arguments): every setting,
     object and target, that the preset reaches every target and that ``fitted`` was fitted to
     each object. Returns the :class:`Sweep` (its
@@ -400,7 +405,8 @@ def prepare(move=None, objects=None, targets=None, trials=20, steps=500, backend
     objects = None if objects is None else _distinct("object", [o if isinstance(o, str) else tuple(o) for o in objects])
     masses = dict((o, None) if isinstance(o, str) else o for o in objects or ())  # object -> kg or None
     settings = Settings(task, steps, backend, optimizer, preset, chunk, solver_caps,
-                        tuple((o, m) for o, m in masses.items() if m is not None), assets, realtime)
+                        tuple((o, m) for o, m in masses.items() if m is not None), assets, realtime,
+                        scale=checks.positive("scale", scale), density=None if density is None else checks.positive("density", density))
     rows = selection(move, None if objects is None else list(masses), targets, task)
     scenes = settings.scenes(o for _, o, _ in rows)
     if fitted is not None:  # a file is loaded against each object: it must be theirs
@@ -477,7 +483,7 @@ def summary(sweep: Sweep, batches: list[Batch], outcomes, timings, compile_s, ru
             "trials_per_s": n_trials / max(run_s, 1e-9), "device": info["device"], "devices": len(jax.devices()),
             "backend": st.backend, "solver_caps": st.solver_caps, "peak_memory_bytes": stats.get("peak_bytes_in_use"),
             "steps": st.steps, "seed": sweep.seed, "optimizer": st.optimizer, "preset": st.preset, "realtime": st.realtime,
-            "masses": dict(st.masses), "fitted": None if st.fitted is None else st.fitted.as_dict(), "machine": info,
+            "masses": dict(st.masses), "scale": st.scale, "density": st.density, "fitted": None if st.fitted is None else st.fitted.as_dict(), "machine": info,
             **extra}
 
 
@@ -512,7 +518,7 @@ def trials(scene: Scene, planner: tasks.Planner, trials: int = 1, seed: int = 0,
     builtin = scene.obj.name in OBJECTS
     obj = scene.obj.name if builtin else str(scene.obj.mesh)  # what cfjax replay builds it from
     st = Settings(planner.kind.name, steps, backend, planner.optimizer, planner.preset.name, solver_caps=solver_caps,
-                  realtime=realtime, masses=() if builtin else ((obj, scene.obj.mass),), fitted=fitted)
+                  realtime=realtime, masses=() if builtin else ((obj, scene.obj.mass),), fitted=fitted, scale=scene.obj.scale)
     sw = Sweep(((move, obj, planner.target),), trials, seed, st)
     batches, seeds = sw.batches(), list(range(seed, seed + trials))
     t0 = time.perf_counter()
@@ -532,12 +538,13 @@ def trials(scene: Scene, planner: tasks.Planner, trials: int = 1, seed: int = 0,
 
 def run(move=None, objects=None, targets=None, trials=20, steps=500, backend=None, batch_size=None,
         optimizer=optimizers.DEFAULT, chunk=25, assets=None, progress=True, solver_caps=None, concurrent=None, seed=0,
-        preset=None, realtime=False, fitted=None, task=tasks.DEFAULT) -> dict:
+        preset=None, realtime=False, fitted=None, task=tasks.DEFAULT, scale=1.0, density=None) -> dict:
     """Run a sweep of ``task`` (``cfjax.tasks.REGISTRY``) in this process; returns the result dict
     (``task``, ``rows``, ``wall_s``, ``compile_s``, ``device``, ...).
 
     ``move``: the rows (see :func:`selection`). ``objects``: names, mesh paths, or (mesh path, mass
-    in kg) pairs. ``backend``: one of :data:`BACKENDS` (None: :func:`default_backend`). ``preset``:
+    in kg) pairs; ``scale``: the mesh paths' unit (m); ``density``: the mass (kg/m³) of those
+    without one. ``backend``: one of :data:`BACKENDS` (None: :func:`default_backend`). ``preset``:
     the planner for every row (one of the task's presets; None: its first). Trials of one object run as one batch (at most
     ``batch_size`` trials at a time); trial i of a row uses seed ``seed + i``. A trial's outcome
     depends on its batch as well as its seed (a vmapped plan's floating-point rounding differs with
@@ -554,7 +561,7 @@ def run(move=None, objects=None, targets=None, trials=20, steps=500, backend=Non
     """
     check_batch_size("batch size", batch_size)
     sw, scenes = prepare(move, objects, targets, trials, steps, backend, optimizer, chunk, assets, solver_caps, seed,
-                         preset, realtime, fitted, task)
+                         preset, realtime, fitted, task, scale, density)
     backend = sw.settings.backend
     if concurrent and backend != "mjx":
         raise checks.InvalidInput(f"concurrent batches need the mjx backend, not {backend!r}")
