@@ -71,20 +71,14 @@ _API = {
     "PlannerPreset": ("cfjax.core.presets", "PlannerPreset"),
     "InvalidInput": ("cfjax.core.checks", "InvalidInput"),
 }
-#: Each module by its short name (``cfjax.model``, ``cfjax.loop``): the folder it lives in.
-_MODULES = {m: f"cfjax.{layer}.{m}" for layer, names in {
-    "core": ("checks", "rotations", "robot", "model", "contacts", "optimizers", "mpc", "presets", "resting", "logs",
-             "identify", "observation", "report"),
-    "sim": ("scene", "queries", "plant", "render"),
-    "loops": ("loop", "sweep", "ray_sweep", "programs", "controller", "observer", "robustness"),
-    "faces": ("cli", "view", "plots"),
-}.items() for m in names}
+#: The package's folders, from the ground up: a module is also reached by its short name.
+_LAYERS = ("core", "tasks", "sim", "loops", "faces")
 __all__ = sorted(_API)
 
 
 def __getattr__(name):
-    """An API name (:data:`_API`), a module by its short name (:data:`_MODULES`: ``cfjax.model``,
-    ``cfjax.loop``) or a folder (``cfjax.tasks``), loaded on first use: a notebook imports
+    """An API name (:data:`_API`), a folder (``cfjax.tasks``) or a module of one by its short name
+    (``cfjax.model``, ``cfjax.loop``: :data:`_LAYERS`), loaded on first use: a notebook imports
     ``cfjax`` alone."""
     import importlib
     import importlib.util
@@ -92,12 +86,13 @@ def __getattr__(name):
     if name in _API:
         module, attr = _API[name]
         value = getattr(importlib.import_module(module), attr)
-    elif name in _MODULES:
-        value = importlib.import_module(_MODULES[name])
-    elif not name.startswith("_") and importlib.util.find_spec(f"{__name__}.{name}") is not None:
-        value = importlib.import_module(f"{__name__}.{name}")
     else:
-        raise AttributeError(f"module 'cfjax' has no attribute {name!r}")
+        where = None if name.startswith("_") else next(
+            (m for m in (f"{__name__}.{name}", *(f"{__name__}.{layer}.{name}" for layer in _LAYERS))
+             if importlib.util.find_spec(m) is not None), None)
+        if where is None:
+            raise AttributeError(f"module 'cfjax' has no attribute {name!r}")
+        value = importlib.import_module(where)
     globals()[name] = value
     return value
 
