@@ -2,6 +2,7 @@
 most stable resting pose, turned z+90 and z180 and flipped onto its next resting pose.
 
     python benchmarks/any_frame.py [--trials 10] [--seed 100] [--json PATH]
+    python benchmarks/any_frame.py --seed 0 --flips-only --horizon 17   # the planner's horizon set, not scaled
 
 The shapes (bricks, a wedge, prisms, irregular hulls, pebbles of 300 hull points on flattened
 ellipsoids; 4–15 cm, 0.05–0.3 kg) come from fixed seeds and are written as binary STL in a random
@@ -81,20 +82,22 @@ def main():
     ap.add_argument("--seed", type=int, default=100, help="the first seed (tune on 0-19, report on 100-)")
     ap.add_argument("--steps", type=int, default=500)
     ap.add_argument("--shapes", default=",".join(ANY_FRAME))
+    ap.add_argument("--flips-only", action="store_true", help="run the flips alone")
+    ap.add_argument("--horizon", type=int, default=None, help="the planner's horizon in steps (default: scaled to the object)")
     ap.add_argument("--json", default="benchmarks/out/any_frame.json")
     args = ap.parse_args()
     info = common.header()
     folder = Path(tempfile.mkdtemp(prefix="cfjax-any-frame-"))
     rows = []
-    for k, name in enumerate(args.shapes.split(",")):
+    for name in args.shapes.split(","):
         vertices, kg = ANY_FRAME[name]
-        path = write_stl(folder / f"{name}.stl", rotated(vertices, k))
+        path = write_stl(folder / f"{name}.stl", rotated(vertices, list(ANY_FRAME).index(name)))  # each shape its own frame
         scene = cfjax.build_scene(str(path), mass=kg)
-        planner = cfjax.make_planner(scene)
+        planner = cfjax.make_planner(scene, **({} if args.horizon is None else {"horizon": args.horizon}))
         flip = next_pose_target(scene)
-        for target in ["z+90", "z180"] + ([flip] if flip else []):
+        for target in ([] if args.flips_only else ["z+90", "z180"]) + ([flip] if flip else []):
             r = cfjax.run(scene, planner.retarget(target), trials=args.trials, seed=args.seed, steps=args.steps)
-            row = r["rows"][0] | {"object": name, "kg": kg}
+            row = r["rows"][0] | {"object": name, "kg": kg, "horizon": planner.mpc.horizon}
             rows.append(row)
             print(report.table(["shape", "move", "target", *TABLE_HEADERS], [(name, row["move"], target, *table_row(row))]),
                   flush=True)
