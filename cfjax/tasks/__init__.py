@@ -25,7 +25,11 @@ import dataclasses
 import importlib
 from collections.abc import Callable
 
+import jax
+import jax.numpy as jnp
+
 from cfjax.core import checks, identify, optimizers
+from cfjax.core.model import State
 from cfjax.core.presets import Preset
 
 #: The tasks by name: the module that defines each.
@@ -34,6 +38,29 @@ REGISTRY = {
     "carry": "cfjax.tasks.carry",
 }
 DEFAULT = "reorient"
+
+
+#: What every task's tracker shares: a trial ends when its object falls or its state is not finite.
+#: An object this far below the tray's surface (m) has fallen off.
+FELL = 0.1
+RUNNING, FELL_OFF, NON_FINITE = 0, 1, 2
+#: Why a trial was lost, by status.
+LOST = {FELL_OFF: "fell off the tray", NON_FINITE: "non-finite state"}
+
+
+def lost(x: State, tray_top, t):
+    """(status, status_step): RUNNING, FELL_OFF (the object below ``tray_top`` − FELL) or
+    NON_FINITE for state ``x`` at step ``t``; the step where not RUNNING, else −1. Every task's
+    tracker ends a trial so."""
+    finite = jnp.all(jnp.isfinite(x.q_o)) & jnp.all(jnp.isfinite(x.v_o)) & jnp.all(jnp.isfinite(x.q_r))
+    status = jnp.where(~finite, NON_FINITE, jnp.where(x.q_o[2] < tray_top - FELL, FELL_OFF, RUNNING)).astype(jnp.int32)
+    return status, jnp.where(status != RUNNING, t, -1).astype(jnp.int32)
+
+
+def keep_when_done(old, new):
+    """``new``, or ``old`` where ``old`` was done or lost already (a tracker stops when its trial does)."""
+    keep = (old.status != RUNNING) | old.done
+    return jax.tree.map(lambda a, b: jnp.where(keep, a, b), old, new)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -30,8 +30,7 @@ from cfjax.core.model import State
 from cfjax.core.presets import PlannerPreset, Preset
 from cfjax.core.robot import Robot
 from cfjax.core.rotations import quat_angle, quat_conj, quat_mul, quat_to_mat
-from cfjax.tasks import Definition
-from cfjax.tasks.reorient import LOST, RUNNING, keep_when_done, lost
+from cfjax.tasks import LOST, RUNNING, Definition, keep_when_done, lost
 
 LINE_LENGTH = 0.4  # m, along +x
 CIRCLE_RADIUS = 0.1  # m, in the horizontal plane, once around
@@ -189,7 +188,7 @@ class Tracker:
       tray's frame. worst: (4,) the largest slip on the tray (m), turn on the tray (deg) and tray
       tilt (deg) so far (and a pad). reached: the step the path's end was reached (−1: not yet).
       slipped: the step the slip or turn passed its limit (−1: never). status, status_step: as
-      reorientation's (``cfjax.tasks.reorient.lost``). deadline: the step by which the end must be
+      every task's (``cfjax.tasks.lost``). deadline: the step by which the end must be
       reached. end_err: the tray's distance to the end at the deadline (m; inf before).
     """
 

@@ -24,7 +24,7 @@ from cfjax.core.presets import PlannerPreset, Preset
 from cfjax.core.resting import TARGETS
 from cfjax.core.robot import FR3
 from cfjax.core.rotations import axis_angle, quat_angle, quat_distance, quat_mul
-from cfjax.tasks import Definition
+from cfjax.tasks import LOST, RUNNING, Definition, keep_when_done, lost
 
 #: The paper's two protocols: sliding turns on the same face, flipping puts another face down.
 MOVES = ("sliding", "flipping")
@@ -128,26 +128,6 @@ class Reorient:
         return keep_when_done(tr, new)
 
 
-#: An object this far below the tray's surface (m) has fallen off.
-FELL = 0.1
-RUNNING, FELL_OFF, NON_FINITE = 0, 1, 2
-#: Why a trial was lost, by status.
-LOST = {FELL_OFF: "fell off the tray", NON_FINITE: "non-finite state"}
-
-
-def lost(x: State, tray_top, t):
-    """(status, status_step): RUNNING, FELL_OFF (the object below ``tray_top`` − FELL) or
-    NON_FINITE for state ``x`` at step ``t``; the step where not RUNNING, else −1. Every task's
-    tracker ends a trial so."""
-    finite = jnp.all(jnp.isfinite(x.q_o)) & jnp.all(jnp.isfinite(x.v_o)) & jnp.all(jnp.isfinite(x.q_r))
-    status = jnp.where(~finite, NON_FINITE, jnp.where(x.q_o[2] < tray_top - FELL, FELL_OFF, RUNNING)).astype(jnp.int32)
-    return status, jnp.where(status != RUNNING, t, -1).astype(jnp.int32)
-
-
-def keep_when_done(old, new):
-    """``new``, or ``old`` where ``old`` was done or lost already (a tracker stops when its trial does)."""
-    keep = (old.status != RUNNING) | old.done
-    return jax.tree.map(lambda a, b: jnp.where(keep, a, b), old, new)
 
 
 #: The paper's criterion: c_pos ≤ 0.1 and c_quat ≤ 0.05 for 15 consecutive steps.
