@@ -3,6 +3,7 @@ most stable resting pose, turned z+90 and z180 and flipped onto its next resting
 
     python benchmarks/any_frame.py [--trials 10] [--seed 100] [--json PATH]
     python benchmarks/any_frame.py --seed 0 --flips-only --horizon 17   # the planner's horizon set, not scaled
+    python benchmarks/any_frame.py --seed 0 --flips-only --tilt-weight 0   # without the tilt guard
 
 The shapes (bricks, a wedge, prisms, irregular hulls, pebbles of 300 hull points on flattened
 ellipsoids; 4–15 cm, 0.05–0.3 kg) come from fixed seeds and are written as binary STL in a random
@@ -11,6 +12,7 @@ target) row runs ``cfjax.run`` with the default planner, its trials batched.
 """
 
 import argparse
+import dataclasses
 import tempfile
 from pathlib import Path
 
@@ -84,6 +86,8 @@ def main():
     ap.add_argument("--shapes", default=",".join(ANY_FRAME))
     ap.add_argument("--flips-only", action="store_true", help="run the flips alone")
     ap.add_argument("--horizon", type=int, default=None, help="the planner's horizon in steps (default: scaled to the object)")
+    ap.add_argument("--tilt-weight", type=float, default=None,
+                    help="the tilt guard's weight (cfjax.tasks.reorient.TILT_WEIGHT; 0: none; default: the preset's)")
     ap.add_argument("--json", default="benchmarks/out/any_frame.json")
     args = ap.parse_args()
     info = common.header()
@@ -96,8 +100,11 @@ def main():
         planner = cfjax.make_planner(scene, **({} if args.horizon is None else {"horizon": args.horizon}))
         flip = next_pose_target(scene)
         for target in ([] if args.flips_only else ["z+90", "z180"]) + ([flip] if flip else []):
-            r = cfjax.run(scene, planner.retarget(target), trials=args.trials, seed=args.seed, steps=args.steps)
-            row = r["rows"][0] | {"object": name, "kg": kg, "horizon": planner.mpc.horizon}
+            aimed = planner.retarget(target)
+            if args.tilt_weight is not None:
+                aimed = dataclasses.replace(aimed, task=aimed.task.replace(tilt_weight=args.tilt_weight))
+            r = cfjax.run(scene, aimed, trials=args.trials, seed=args.seed, steps=args.steps)
+            row = r["rows"][0] | {"object": name, "kg": kg, "horizon": planner.mpc.horizon, "tilt_weight": aimed.task.tilt_weight}
             rows.append(row)
             print(report.table(["shape", "move", "target", *TABLE_HEADERS], [(name, row["move"], target, *table_row(row))]),
                   flush=True)

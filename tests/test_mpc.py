@@ -250,6 +250,32 @@ def test_a_route_is_checked_and_padded_with_its_target(cube):
         reorient.make_task(cube, "x+90", np.ones(6), [cube.q_up] * 8 + route[1:])
 
 
+def test_a_reorienting_plan_pays_for_tilting_the_tray_past_the_friction_angle_and_a_sliding_one_does_not(cube, tmp_path, box_stl):
+    from cfjax.core.model import State
+    from cfjax.sim.scene import build_scene
+
+    guarded = reorient.FALLBACK["reorient"].task(cube, "x+90")  # what an object nobody tuned gets
+    kin = cube.robot.tray_kinematics(*cube.mount)
+    u = jnp.zeros(cube.robot.n)
+
+    def at(wrist):  # the cube at rest, the wrist's tilting joint turned by ``wrist`` rad
+        q = jnp.asarray(cube.q_ref).at[5].add(wrist)
+        x = State(jnp.concatenate([jnp.asarray(cube.p_ref), jnp.asarray(cube.q_up)]), jnp.zeros(6), q, jnp.zeros_like(q))
+        return x, np.degrees(np.arccos(min(float(kin(q)[0][2, 2]), 1.0)))
+
+    limit = np.degrees(np.arctan(cube.friction))  # the friction angle, 31° at μ = 0.6
+    for wrist in (0.0, 0.2, 0.6, 0.9):  # 0°, 11°, 34°, 52° of tilt
+        x, tilt = at(wrist)
+        excess = max(np.cos(np.radians(limit)) - np.cos(np.radians(tilt)), 0.0)
+        paid = float(guarded.running_cost(x, u) - guarded.replace(tilt_weight=0.0).running_cost(x, u))
+        np.testing.assert_allclose(paid, reorient.TILT_WEIGHT * excess, rtol=1e-3, atol=1e-5)
+        assert (paid > 0) == (tilt > limit)
+    box_stl(tmp_path / "brick.stl", (0.08, 0.05, 0.04))
+    brick = build_scene(str(tmp_path / "brick.stl"), mass=0.15)
+    assert reorient.get("reorient", brick).task(brick, "z+90").tilt_weight == reorient.TILT_WEIGHT
+    assert reorient.get("sliding", brick).task(brick, "z+90").tilt_weight == 0.0
+
+
 def test_multistart_escapes_the_local_minimum_a_single_descent_stops_in():
     # a double well per entry: minima at -1 (cost 0) and near +1 (cost 0.5 each); start at +1
     well = lambda p: jnp.sum((p**2 - 1.0) ** 2 + 0.25 * (p + 1.0))

@@ -18,11 +18,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from cfjax.core import checks, optimizers, resting
-from cfjax.core._pytree import pytree_dataclass
+from cfjax.core._pytree import pytree_dataclass, static
 from cfjax.core.model import State
 from cfjax.core.presets import PlannerPreset, Preset
 from cfjax.core.resting import TARGETS
-from cfjax.core.robot import FR3
+from cfjax.core.robot import FR3, Robot
 from cfjax.core.rotations import axis_angle, quat_angle, quat_distance, quat_mul
 from cfjax.tasks import LOST, RUNNING, Definition, keep_when_done, lost
 
@@ -40,6 +40,13 @@ TERMINAL_SCALE = 25.0
 ROUTE_LENGTH = 8
 #: Within this angle (rad) of a route's orientation, a plan heads for the next one.
 ARRIVED = np.deg2rad(15.0)
+#: The tilt guard: a reorienting plan pays TILT_WEIGHT per unit of cos(atan μ) − cos(tilt) for
+#: tilting the tray past the friction angle atan μ (31° at cfjax's μ = 0.6), where a resting object
+#: starts to slide. The planning model's friction is viscous (benchmarks/RESULTS.md, Section 2): it
+#: sees the object creep where it slides off, so without the guard a flip of a flat object tilts
+#: the tray under it until it falls. Generated shapes in random frames, tuning seeds 0–9: flips
+#: 46.2 -> 58.8 % (``benchmarks/any_frame.py --seed 0 --flips-only [--tilt-weight 0]``).
+TILT_WEIGHT = 100.0
 
 
 def route_policy(route, quat):
@@ -65,6 +72,10 @@ class Reorient:
       route: (ROUTE_LENGTH, 4) the orientations a plan turns through, one move apart (tips over an
         edge, yaws; ``cfjax.resting.route``), ending at ``quat_ref`` and padded with it.
       tray_top: the tray's surface height (m), below which the object has fallen.
+      base, flange: (4, 4) the arm's mount (``cfjax.scene.Scene.mount``). robot: the arm.
+      tilt_cos: cos of the friction angle, 1 / √(1 + μ²). tilt_weight: what a plan pays per unit
+        of ``tilt_cos`` − cos(the tray's tilt) past it (0: nothing, and no kinematics in the cost;
+        :data:`TILT_WEIGHT`).
     """
 
     p_ref: jnp.ndarray
@@ -74,6 +85,11 @@ class Reorient:
     terminal_scale: jnp.ndarray
     route: jnp.ndarray
     tray_top: jnp.ndarray
+    base: jnp.ndarray
+    flange: jnp.ndarray
+    tilt_cos: jnp.ndarray
+    robot: Robot = static(FR3)
+    tilt_weight: float = static(0.0)
 
     def heading(self, x: State, t=0) -> "Reorient":
         """The task a plan from ``x`` optimises: toward :func:`route_policy`'s orientation."""
@@ -92,14 +108,21 @@ class Reorient:
             u @ u,
         ])
 
+    def tilt_excess(self, x: State):
+        """``tilt_cos`` − cos(the tray's tilt at joints ``x.q_r``) where positive, else 0."""
+        T = self.robot.tray_kinematics(self.base, self.flange)(x.q_r)[0]
+        return jnp.maximum(self.tilt_cos - T[2, 2], 0.0)
+
     def running_cost(self, x: State, u, t=0):
-        """Eq. (11)."""
-        return self.weights @ self.terms(x, u)
+        """Eq. (11), and the tilt guard (``tilt_weight``)."""
+        guard = self.tilt_weight * self.tilt_excess(x) if self.tilt_weight else 0.0
+        return self.weights @ self.terms(x, u) + guard
 
     def terminal_cost(self, x: State, u, t=0):
-        """Eq. (12): the running terms without the joint term, times ``terminal_scale``."""
+        """Eq. (12): the running terms without the joint term, and the tilt guard, times ``terminal_scale``."""
         w = self.weights.at[2].set(0.0)  # c_joint's weight
-        return self.terminal_scale * (w @ self.terms(x, u))
+        guard = self.tilt_weight * self.tilt_excess(x) if self.tilt_weight else 0.0
+        return self.terminal_scale * (w @ self.terms(x, u) + guard)
 
     def to_goal(self, x: State):
         """(c_pos, c_quat): the success criterion's two quantities."""
@@ -240,33 +263,37 @@ def target_quaternion(scene, target) -> np.ndarray:
     return np.asarray(quat_mul(axis_angle(axis, np.deg2rad(float(deg))), jnp.asarray(scene.q_up)))
 
 
-def make_task(scene, target, weights, route=None) -> Reorient:
+def make_task(scene, target, weights, route=None, tilt_weight=0.0) -> Reorient:
     """A Reorient for ``scene`` and ``target`` with ``weights`` (6,); ``route``: the orientations
-    (4,) to turn through on the way, ending at the target (``cfjax.resting.route``; None: straight)."""
+    (4,) to turn through on the way, ending at the target (``cfjax.resting.route``; None: straight);
+    ``tilt_weight``: the tilt guard's (:class:`Reorient`)."""
     w = checks.finite("weights", weights, (6,))
     ref = target_quaternion(scene, target)
     route = [np.asarray(q, float) for q in route] if route is not None else [ref]
     if len(route) > ROUTE_LENGTH or abs(float(route[-1] @ ref)) < 1 - 1e-6:
         raise checks.InvalidInput(f"a route is at most {ROUTE_LENGTH} orientations ending at the target, got {len(route)}")
     route += [ref] * (ROUTE_LENGTH - len(route))
+    base, flange = (jnp.asarray(m, float) for m in scene.mount)
     return Reorient(
         p_ref=jnp.asarray(scene.p_ref), quat_ref=jnp.asarray(ref),
         q_ref=jnp.asarray(scene.q_ref), weights=jnp.asarray(w), terminal_scale=jnp.asarray(TERMINAL_SCALE),
         route=jnp.asarray(np.stack(route)), tray_top=jnp.asarray(scene.tray_top),
+        base=base, flange=flange, tilt_cos=jnp.asarray(1.0 / np.hypot(1.0, scene.friction)), robot=scene.robot,
+        tilt_weight=float(tilt_weight),
     )
 
 
-def along_route(scene, target, weights, flips=True) -> Reorient:
+def along_route(scene, target, weights, flips=True, tilt_weight=TILT_WEIGHT) -> Reorient:
     """The task for ``target`` (default :data:`DEFAULT_TARGET`) from the upright start, along its
-    route (``cfjax.resting.route``). A target the object cannot rest in is refused, and without
-    ``flips`` one that puts another face down."""
+    route (``cfjax.resting.route``), with the tilt guard's ``tilt_weight``. A target the object
+    cannot rest in is refused, and without ``flips`` one that puts another face down."""
     target = DEFAULT_TARGET if target is None else target
     if not flips and move(scene, target) != "sliding":
         raise checks.InvalidInput(f"the 'sliding' preset turns the object about the vertical only; target "
                                   f"{target!r} puts another face down (use the 'reorient' preset)")
     poses = resting.resting_poses(scene.vertices)
     route = resting.route(poses, scene.q_up, _resting_target(scene, target, poses))
-    return make_task(scene, target, weights, route)
+    return make_task(scene, target, weights, route, tilt_weight)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -339,7 +366,7 @@ SLIDING_PLANNER = PlannerPreset(optimizer=optimizers.HybridConfig(optimizers.MPP
                                                                   optimizers.GradientConfig(10, 0.2), n_starts=1))
 
 #: The sliding preset's task: a turn about the vertical, a target that flips refused.
-SLIDING_ONLY = functools.partial(along_route, flips=False)
+SLIDING_ONLY = functools.partial(along_route, flips=False, tilt_weight=0.0)
 #: Per preset, for objects nobody tuned.
 FALLBACK = {
     "reorient": Preset("reorient", REORIENT_WEIGHTS, REORIENT_PLANNER, along_route),
