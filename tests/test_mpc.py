@@ -273,6 +273,7 @@ def test_a_reorienting_plan_pays_for_tilting_the_tray_past_the_friction_angle_an
     box_stl(tmp_path / "brick.stl", (0.08, 0.05, 0.04))
     brick = build_scene(str(tmp_path / "brick.stl"), mass=0.15)
     assert reorient.get("reorient", brick).task(brick, "z+90").tilt_weight == reorient.TILT_WEIGHT
+    assert reorient.get("reorient", cube).task(cube, "x+90").tilt_weight == 0.0  # the cube's own, tuned without it
     assert reorient.get("sliding", brick).task(brick, "z+90").tilt_weight == 0.0
 
 

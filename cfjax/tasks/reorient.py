@@ -45,7 +45,8 @@ ARRIVED = np.deg2rad(15.0)
 #: starts to slide. The planning model's friction is viscous (benchmarks/RESULTS.md, Section 2): it
 #: sees the object creep where it slides off, so without the guard a flip of a flat object tilts
 #: the tray under it until it falls. Generated shapes in random frames, tuning seeds 0–9: flips
-#: 46.2 -> 58.8 % (``benchmarks/any_frame.py --seed 0 --flips-only [--tilt-weight 0]``).
+#: 46.2 -> 58.8 % (``benchmarks/any_frame.py --seed 0 --flips-only [--tilt-weight 0]``). The cube,
+#: whose planner was tuned without it, keeps its own preset (:data:`TUNED`).
 TILT_WEIGHT = 100.0
 
 
@@ -367,6 +368,8 @@ SLIDING_PLANNER = PlannerPreset(optimizer=optimizers.HybridConfig(optimizers.MPP
 
 #: The sliding preset's task: a turn about the vertical, a target that flips refused.
 SLIDING_ONLY = functools.partial(along_route, flips=False, tilt_weight=0.0)
+#: Any target, without the tilt guard.
+UNGUARDED = functools.partial(along_route, tilt_weight=0.0)
 #: Per preset, for objects nobody tuned.
 FALLBACK = {
     "reorient": Preset("reorient", REORIENT_WEIGHTS, REORIENT_PLANNER, along_route),
@@ -374,6 +377,10 @@ FALLBACK = {
 }
 #: The presets that beat the fallback in the protocol (benchmarks/RESULTS.md).
 TUNED = {
+    # the reorienting planner as tuned on the cube, without the tilt guard: its six flips on tuning
+    # seeds 0–9, 60 / 60 without and 57 / 60 with it (``cfjax sweep --move flipping --trials 10 --seed 0``,
+    # b018616 and 6cd98c4)
+    ("reorient", "cube"): Preset("reorient", REORIENT_WEIGHTS, REORIENT_PLANNER, UNGUARDED),
     # Table II's cube weights, damping v_o and ω_o
     ("sliding", "cube"): Preset("sliding", Weights(6.0, 2.0, 0.8, 0.05, 1e-3, 9e-3), SLIDING_PLANNER, SLIDING_ONLY),
     # ω_o damped (w5 = 1e-2, was 3e-3) and the joints firmer (w3 = 9, was 6): the duck no longer turns
