@@ -3,18 +3,24 @@
     python benchmarks/planning.py [--calls 200] [--trials 5] [--steps 500] [--json PATH]
 
 Part 1 times one ``MPC.plan`` call (and the MuJoCo contact query before it) from the cube at rest,
-``--calls`` calls after warm-up: the sliding preset with each optimizer, and the flipping preset.
+``--calls`` calls after warm-up: the sliding preset with each optimizer, and the flipping preset;
+then the flipping preset's plan for a 12 × 6 × 4 cm brick nobody tuned, with and without its tilt
+guard (``cfjax.tasks.reorient.TILT_WEIGHT``).
 Part 2 runs the same closed-loop sliding trials (cube, three targets, seeds 0..N−1) with each
 optimizer: success rates, steps to success, planning time (``--trials 0`` skips it).
 """
 
 import argparse
+import dataclasses
+import tempfile
 import time
+from pathlib import Path
 
 import common
 import jax
 import numpy as np
 from tqdm import tqdm
+from untuned import box, write_stl
 
 from cfjax.core import optimizers, report
 from cfjax import tasks
@@ -24,10 +30,12 @@ from cfjax.sim.queries import MujocoContacts
 from cfjax.sim.scene import build_scene
 
 
-def time_plan(scene, preset, optimizer, calls):
+def time_plan(scene, preset, optimizer, calls, object_name="cube", guard=True):
+    """One plan's time from ``scene`` at rest; ``guard``: with the preset's tilt guard (else none)."""
     planner = tasks.make_planner(scene, preset=preset, optimizer=optimizer)
-
     task, mpc = planner.task, planner.mpc
+    if not guard:
+        task = dataclasses.replace(task, tilt_weight=0.0)
     qpos, x, _ = common.resting(scene)
     query = MujocoContacts(scene)
     ps = mpc.init(jax.random.PRNGKey(0))
@@ -43,7 +51,8 @@ def time_plan(scene, preset, optimizer, calls):
         u.block_until_ready()
         t2 = time.perf_counter()
         q_ms.append(1000 * (t1 - t0)), p_ms.append(1000 * (t2 - t1))
-    return {"preset": preset, "optimizer": optimizer, "horizon": mpc.horizon, "compile_s": compile_s,
+    return {"object": object_name, "tilt_weight": task.tilt_weight if preset == "reorient" else None,
+            "preset": preset, "optimizer": optimizer, "horizon": mpc.horizon, "compile_s": compile_s,
             "query_ms": report.spread(q_ms), "plan_ms": report.spread(p_ms), "step_ms": report.spread(np.add(q_ms, p_ms))}
 
 
@@ -57,12 +66,15 @@ def main():
     info = common.header()
     scene = build_scene("cube")
     grid = [("sliding", name) for name in optimizers.OPTIMIZERS] + [("reorient", "hybrid")]
+    brick = build_scene(str(write_stl(Path(tempfile.mkdtemp()) / "brick_12x6x4.stl", box(0.12, 0.06, 0.04))), mass=0.2)
     timing = [time_plan(scene, t, o, args.calls) for t, o in tqdm(grid, desc="timing")]
+    timing += [time_plan(brick, "reorient", "hybrid", args.calls, "brick_12x6x4", guard) for guard in (True, False)]
     fmt = lambda s: f"{s['median']:.2f} [{s['p10']:.2f}, {s['p90']:.2f}]"
-    print(f"\none control step, cube at rest, {args.calls} calls; ms median [p10, p90]")
-    print(report.table(["preset", "optimizer", "H", "plan", "contact query", "query + plan", "compile s"],
-                       [(t["preset"], t["optimizer"], t["horizon"], fmt(t["plan_ms"]), fmt(t["query_ms"]), fmt(t["step_ms"]),
-                         f"{t['compile_s']:.1f}") for t in timing]))
+    print(f"\none control step, the object at rest, {args.calls} calls; ms median [p10, p90]")
+    print(report.table(["object", "preset", "tilt guard", "optimizer", "H", "plan", "contact query", "query + plan", "compile s"],
+                       [(t["object"], t["preset"], "-" if t["tilt_weight"] is None else f"{t['tilt_weight']:g}", t["optimizer"],
+                         t["horizon"], fmt(t["plan_ms"]), fmt(t["query_ms"]), fmt(t["step_ms"]), f"{t['compile_s']:.1f}")
+                        for t in timing]))
 
     compare, rows = {}, []
     sliding = reorient.get("sliding", scene)
