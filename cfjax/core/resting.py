@@ -142,12 +142,17 @@ def _regions(v, hull, normals, areas, faces) -> list[RestingPose]:
     return found
 
 
+def _plane_basis(n) -> tuple[np.ndarray, np.ndarray]:
+    """(u, w): unit vectors (3,) that with the unit normal ``n`` make a right-handed frame."""
+    u = np.cross(n, [1.0, 0, 0] if abs(n[0]) < 0.9 else [0, 1.0, 0])
+    u /= np.linalg.norm(u)
+    return u, np.cross(n, u)
+
+
 def _tip_deg(v, n, azimuths=16) -> float:
     """The least tilt (deg, to 1°) off ``n`` in any of ``azimuths`` directions at which the centre
     of mass stops rising: the height of the origin over the tray, max(v · n), is its potential."""
-    u = np.cross(n, [1.0, 0, 0] if abs(n[0]) < 0.9 else [0, 1.0, 0])
-    u /= np.linalg.norm(u)
-    w = np.cross(n, u)
+    u, w = _plane_basis(n)
     a = np.linspace(0, 2 * np.pi, azimuths, endpoint=False)
     t = np.radians(np.arange(1, 91))[:, None, None]
     dirs = np.cos(t) * n + np.sin(t) * (np.cos(a)[:, None] * u + np.sin(a)[:, None] * w)  # (90, azimuths, 3)
@@ -167,9 +172,7 @@ def _pose(points, n, height, limits=True) -> RestingPose | None:
     MIN_TIP_DEG; else with the centre of mass anywhere inside)."""
     if height <= 0:
         return None
-    u = np.cross(n, [1.0, 0, 0] if abs(n[0]) < 0.9 else [0, 1.0, 0])
-    u /= np.linalg.norm(u)
-    w = np.cross(n, u)
+    u, w = _plane_basis(n)
     xy = np.c_[points @ u, points @ w]  # the face in its plane; the centre of mass projects to (0, 0)
     from scipy.spatial import ConvexHull
 

@@ -19,9 +19,9 @@ import numpy as np
 
 from cfjax.core.robot import FR3, Robot, fmt
 from cfjax.core.model import KAPPA
-from cfjax.core.checks import InvalidInput, finite, positive
+from cfjax.core.checks import InvalidInput, finite, positive, unit_quaternion
 from cfjax.core import resting
-from cfjax.core.rotations import axis_angle, quat_mul
+from cfjax.core.rotations import axis_angle, quat_mul, quat_to_mat
 from cfjax.sim import meshes
 
 #: The paper's reference object position (m): the cube's centre when resting at the tray's centre.
@@ -244,8 +244,6 @@ class Scene:
     def file_com(self) -> np.ndarray:
         """(3,) the centre of mass in the mesh file's frame (m): where the geom's pose in the body
         frame (``geom_pose``, the inertial frame's inverse) puts the body's origin."""
-        from cfjax.core.rotations import quat_to_mat
-
         pos, quat = (np.array(v.split(), float) for v in self.geom_pose)
         return -np.asarray(quat_to_mat(quat)).T @ pos
 
@@ -407,8 +405,6 @@ def start_pose(poses: list, file_pose, start=None) -> np.ndarray:
         if not 0 <= start < len(poses):
             raise InvalidInput(f"start pose {start} does not exist: the object rests in poses 0–{len(poses) - 1} (cfjax poses)")
         return poses[start].quat
-    from cfjax.core.checks import unit_quaternion
-
     q = unit_quaternion("start", [float(v) for v in start.split(",")] if isinstance(start, str) else start)
     resting.match(poses, q, what=f"start {start!r}")
     return q
