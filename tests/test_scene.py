@@ -150,6 +150,17 @@ def test_changing_friction_changes_the_model_and_the_plant_alike(cube):
         dataclasses.replace(cube, friction=0.3)
 
 
+def test_a_scene_picks_its_cf_model_and_refuses_an_unknown_one(cube):
+    import dataclasses
+
+    from cfjax.core import model
+
+    assert model.Params.of(dataclasses.replace(cube, cf_model="sticking")).cf_model == "sticking"
+    assert model.Params.of(cube).cf_model == "paper"
+    with pytest.raises(InvalidInput, match="cf_model must be one of paper, sticking, got 'stick'"):
+        dataclasses.replace(cube, cf_model="stick")
+
+
 def test_physics_changed_once_serves_the_mismatch_study_and_calibration_alike(cube):
     from cfjax.core import identify
     from cfjax.loops.robustness import mismatched

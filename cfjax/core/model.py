@@ -22,10 +22,30 @@ implementation's units; here the gains are built from the rows' coupling A = J̃
   (``benchmarks/at_rest.py``).
 * ``"diagonal"``: K = κ / A_rr, D = d h² / A_rr (each row's own effective mass).
 * ``"literal"``: K = κ I, D = d I, the paper's form.
+
+Friction (``Params.cf_model``). In the paper's model (``"paper"``) a row's friction comes only
+from the difference of opposite rows' predicted gaps, so a tangential load needs a standing slip:
+on a tray tilted below the friction angle the object creeps (``benchmarks/incline.py``). The
+``"sticking"`` variant adds one closed-form pass after eq. (9). With F = μ J_t, each contact's
+tangential Jacobian along (t1, t2) recovered from its cone rows, and ℓ₁ the first pass's friction
+in F's units (its impulse Fᵀ ℓ₁), it takes the friction that cancels the remaining slip F v⁺ of
+every contact at once,
+
+    ℓ = ℓ₁ − h² G F v⁺,   G = σ (F Q⁻¹ Fᵀ + ε)⁻¹,
+
+scales the contacts' ℓ together back onto their cone where it leaves it (Σ_c g(ℓ_c) ≤ Σ_c λ_n,c:
+g the gauge of the rows' own cone, the pyramid MuJoCo also uses, λ_n,c the first pass's normal
+impulse Σ β of contact c; a contact without load gets no friction), and adds Q⁻¹ Fᵀ (ℓ − ℓ₁) / h².
+The cone is the contacts' together because a tangential load rocks the object onto its downhill
+contacts within the step, which one cone per contact would cap at the uphill contacts' load: it
+held the cube only to tan θ ≈ 0.6 μ. The normal impulses stay the paper's; nothing is iterated.
+σ (:data:`STICK`) is dimensionless: 1 cancels the slip in one step inside the cone. (A diagonal
+G, like the rows' K, left 25–40 % of a cube's slip each step: it crept.)
 """
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from cfjax.core import checks
 from cfjax.core._pytree import pytree_dataclass, static
@@ -33,6 +53,13 @@ from cfjax.core.rotations import quat_integrate
 
 GRAVITY = (0.0, 0.0, -9.81)
 SCALINGS = ("rowsum", "contact", "diagonal", "literal")
+#: The CF models: the paper's (viscous friction) and the sticking variant.
+MODELS = ("paper", "sticking")
+#: The sticking pass's gain σ: 1 cancels one contact's slip in a step and overshoots no mode.
+STICK = 1.0
+#: Tikhonov term of the sticking pass's solve, relative to its largest diagonal entry: slip modes
+#: a thousand times softer than the stiffest (the arm's own, under the object) are left alone.
+SLIP_REGULARISATION = 1e-3
 #: φ̃ of a padding row (m): far enough that it never acts.
 PAD_DIST = 1.0
 #: The contact stiffness κ of the default ``"rowsum"`` scaling: about dead-beat.
@@ -83,6 +110,8 @@ class Params:
       damping: damping d (dimensionless unless ``scaling="literal"``).
       smoothing: None for the exact max; s > 0 for softplus(s x)/s (differentiable).
       scaling: how K and D are built, one of :data:`SCALINGS`.
+      cf_model: the paper's model or the sticking variant, one of :data:`MODELS`.
+      stick: the variant's gain σ (dimensionless).
     """
 
     h: float
@@ -91,12 +120,14 @@ class Params:
     damping: float = 0.0
     smoothing: float | None = static(None)
     scaling: str = static("rowsum")
+    cf_model: str = static("paper")
+    stick: float = STICK
 
     @staticmethod
     def of(scene, **kw) -> "Params":
-        """The parameters for ``scene``: its control period, its arm's gains and its contact
-        stiffness; ``kw`` override."""
-        return Params(**({"h": scene.period, "K_v": tuple(scene.kv), "kappa": scene.kappa} | kw))
+        """The parameters for ``scene``: its control period, its arm's gains, its contact
+        stiffness and its CF model; ``kw`` override."""
+        return Params(**({"h": scene.period, "K_v": tuple(scene.kv), "kappa": scene.kappa, "cf_model": scene.cf_model} | kw))
 
 
 @pytree_dataclass
@@ -178,7 +209,7 @@ def assemble_Q_b(M_o, tau_o, v_o, K_v, u, h):
 
 
 def _resolve(qinv, b, J, phi, h, K, D, smoothing):
-    """Eqs. (8)–(9) with ``qinv(x) = Q⁻¹ x``. Returns (v⁺, β)."""
+    """Eqs. (8)–(9) with ``qinv(x) = Q⁻¹ x``. Returns (v⁺, β) (β (R,) impulses, N s)."""
     free = qinv(b)
     Jf = J @ free
     x = -h * _apply(K, Jf + phi) - _apply(D, Jf / h)
@@ -218,6 +249,51 @@ def contact_gains(params: Params, J, Qd, n_d: int):
     return params.kappa * inv, params.damping * params.h**2 * inv
 
 
+def _cone_directions(n_d: int):
+    """(n_d, 2) each cone row's tangent direction (cos, sin) in its contact's (t1, t2) basis
+    (``cfjax.contacts``: rows J_n − μ (cos a t1 + sin a t2) J, a = 2π j / n_d)."""
+    a = 2 * np.pi * np.arange(n_d) / n_d
+    return np.stack([np.cos(a), np.sin(a)], axis=1)
+
+
+def sticking_gains(params: Params, contacts: Contacts, Qd):
+    """The sticking pass's F (2 n_contacts, 6 + n) = μ J_t, each contact's (t1, t2) rows, and its
+    gain G (2 n_contacts, 2 n_contacts) = σ (F Q⁻¹ Fᵀ + ε)⁻¹, for contacts with cone rows J̃ and
+    normals J_n and Q's diagonal (ε: :data:`SLIP_REGULARISATION` of the largest diagonal entry;
+    padding rows and columns zero)."""
+    n_c, n_d = contacts.normal.shape[0], contacts.n_d
+    slip = contacts.normal[:, None] - contacts.J.reshape(n_c, n_d, -1)  # μ d_j J of each row
+    F = jnp.einsum("kj,cjv->ckv", np.linalg.pinv(_cone_directions(n_d)), slip).reshape(2 * n_c, -1)
+    A = (F / Qd) @ F.T
+    diag = jnp.diagonal(A)
+    used = diag > 0
+    G = jnp.linalg.inv(A + jnp.diag(jnp.where(used, SLIP_REGULARISATION * diag.max(), 1.0)))
+    return F, params.stick * jnp.where(used[:, None] & used[None], G, 0.0)
+
+
+def _stick(qinv, v, beta, F, G, n_d, h):
+    """The sticking pass after eq. (9): (v⁺, its extra generalised impulse Fᵀ (ℓ − ℓ₁), N s)."""
+    b = beta.reshape(-1, n_d)
+    C = _cone_directions(n_d)
+    normal, first = b.sum(axis=1), -b @ C  # λ_n and ℓ₁ per contact
+    want = first - (h**2 * (G @ (F @ v))).reshape(-1, 2)
+    # the cone's gauge (1 on its boundary): the largest projection on its facets' normals
+    facets = (np.roll(C, -1, axis=0) + C) / (2 * np.cos(np.pi / n_d) ** 2)
+    want = jnp.where((normal > 0)[:, None], want, 0.0)  # no load, no friction
+    gauge = (jnp.max(want @ facets.T, axis=1) if n_d > 2 else jnp.abs(want[:, 0])).sum()
+    over = gauge > normal.sum()  # outside the contacts' cone: scaled back onto it
+    ell = want * jnp.where(over, normal.sum() / jnp.where(over, gauge, 1.0), 1.0)
+    extra = F.T @ (ell - first).reshape(-1)
+    return v + qinv(extra) / h**2, extra
+
+
+def _gains(params, contacts, Qd):
+    """What a step needs of ``contacts`` beyond J̃ and φ̃: K, D and, for the sticking variant,
+    (F, K_F) (else None)."""
+    K, D = contact_gains(params, contacts.J, Qd, contacts.n_d)
+    return K, D, sticking_gains(params, contacts, Qd) if params.cf_model == "sticking" else None
+
+
 def step(params: Params, body: Body, state: State, u, contacts: Contacts) -> State:
     """One step of length h: the state after commanding joint velocities ``u`` (n,)."""
     return step_with_torque(params, body, state, u, contacts)[0]
@@ -227,18 +303,23 @@ def step_with_torque(params: Params, body: Body, state: State, u, contacts: Cont
     """:func:`step`, and the contacts' mean torque on the arm's joints over the step (n,) (N m:
     J̃_rᵀ β / h, what the FR3 reports as its external torques)."""
     Qd = q_diag(params, body, state.v_r.shape[-1])
-    K, D = contact_gains(params, contacts.J, Qd, contacts.n_d)
-    x, beta = _step(params, body, Qd, K, D, state, u, contacts.J, contacts.phi)
-    return x, contacts.J[:, 6:].T @ beta / params.h
+    x, impulse = _step(params, body, Qd, _gains(params, contacts, Qd), state, u, contacts.J, contacts.phi, contacts.n_d)
+    return x, impulse[6:] / params.h
 
 
-def _step(params, body, Qd, K, D, state, u, J, phi):
-    h = params.h
+def _step(params, body, Qd, gains, state, u, J, phi, n_d):
+    """One step; returns (the state after it, the contacts' generalised impulse (6 + n,), N s)."""
+    h, (K, D, sticking) = params.h, gains
+    qinv = lambda x: x / Qd
     b = jnp.concatenate([body.tau(state.v_o) + body.M() * state.v_o / h, Qd[6:] * h * u])
-    v, beta = _resolve(lambda x: x / Qd, b, J, phi, h, K, D, params.smoothing)
+    v, beta = _resolve(qinv, b, J, phi, h, K, D, params.smoothing)
+    impulse = J.T @ beta
+    if sticking is not None:
+        v, extra = _stick(qinv, v, beta, *sticking, n_d, h)
+        impulse = impulse + extra
     v_o, v_r = v[:6], v[6:]
     q_o = jnp.concatenate([state.q_o[:3] + h * v_o[:3], quat_integrate(state.q_o[3:], v_o[3:], h)])
-    return State(q_o=q_o, v_o=v_o, q_r=state.q_r + h * v_r, v_r=v_r), beta
+    return State(q_o=q_o, v_o=v_o, q_r=state.q_r + h * v_r, v_r=v_r), impulse
 
 
 def rollout(params: Params, body: Body, state: State, us, contacts: Contacts, update_phi: bool = False,
@@ -252,24 +333,23 @@ def rollout(params: Params, body: Body, state: State, us, contacts: Contacts, up
     predicted state. Returns the states after each step (stacked, H).
     """
     Qd = q_diag(params, body, state.v_r.shape[-1])
-    K, D = contact_gains(params, contacts.J, Qd, contacts.n_d)
+    gains = _gains(params, contacts, Qd)
     if requery is not None:
         # Recomputed in the backward pass rather than stacked: on a GPU the per-step residuals'
         # kernels cost more than the step (benchmarks/RESULTS.md §14); on a CPU it is a wash.
         @jax.checkpoint
         def f(s, u):
             c = requery(s.qpos())
-            K, D = contact_gains(params, c.J, Qd, c.n_d)
-            s2 = _step(params, body, Qd, K, D, s, u, c.J, c.phi)[0]
+            s2 = _step(params, body, Qd, _gains(params, c, Qd), s, u, c.J, c.phi, c.n_d)[0]
             return s2, s2
 
-        first = _step(params, body, Qd, K, D, state, us[0], contacts.J, contacts.phi)[0]
+        first = _step(params, body, Qd, gains, state, us[0], contacts.J, contacts.phi, contacts.n_d)[0]
         _, rest = jax.lax.scan(f, first, us[1:])
         return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
 
     def f(carry, u):
         s, phi = carry
-        s2 = _step(params, body, Qd, K, D, s, u, contacts.J, phi)[0]
+        s2 = _step(params, body, Qd, gains, s, u, contacts.J, phi, contacts.n_d)[0]
         if update_phi:
             v = jnp.concatenate([s2.v_o, s2.v_r])
             phi = phi + jnp.repeat(params.h * (contacts.normal @ v), contacts.n_d)

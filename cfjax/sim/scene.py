@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from cfjax.core.robot import FR3, Robot, fmt
-from cfjax.core.model import KAPPA
+from cfjax.core.model import KAPPA, MODELS
 from cfjax.core.checks import InvalidInput, finite, positive, unit_quaternion
 from cfjax.core import resting
 from cfjax.core.rotations import axis_angle, quat_mul, quat_to_mat
@@ -157,7 +157,8 @@ class Scene:
       mount: ((4, 4) the arm's base in the world, (4, 4) the tray in the flange's frame), for
         ``Robot.tray_kinematics``.
       friction: μ of every surface. kv: (n,) the arm's velocity gains (N m s/rad), the robot's.
-      period: the control period (s). kappa: the CF model's contact stiffness κ.
+      period: the control period (s). kappa: the CF model's contact stiffness κ. cf_model: which
+        CF model plans and predicts (``cfjax.model.MODELS``): the paper's or the sticking variant.
       com: (3,) where the body frame (the centre of mass the model uses) is in the mesh's frame,
         the frame poses are given in (m); nonzero after :meth:`with_physics` moves it.
       geom_pose: (pos, quat) strings placing the object's geom in its nominal body frame.
@@ -182,13 +183,17 @@ class Scene:
     kv: np.ndarray = dataclasses.field(default_factory=lambda: FR3.kv.copy())
     period: float = PERIOD
     kappa: float = KAPPA
+    cf_model: str = MODELS[0]
     com: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
     geom_pose: tuple = ("0 0 0", "1 0 0 0")
     robot: Robot = FR3
 
     def __post_init__(self):
         """One source of truth: the plant's friction, mass and inertia must be the model's (a
-        ``dataclasses.replace`` of one alone is refused; :meth:`with_physics` changes both)."""
+        ``dataclasses.replace`` of one alone is refused; :meth:`with_physics` changes both), and a
+        known CF model (``dataclasses.replace(scene, cf_model="sticking")`` picks the variant)."""
+        if self.cf_model not in MODELS:
+            raise InvalidInput(f"cf_model must be one of {', '.join(MODELS)}, got {self.cf_model!r}")
         m, g, b = self.plant, self.plant.geom("object").id, self.plant.body("object").id
         plant = {"friction": m.geom_friction[g, 0], "mass": m.body_mass[b], "inertia": np.sort(m.body_inertia[b])}
         model = {"friction": self.friction, "mass": self.mass, "inertia": np.sort(np.asarray(self.inertia, float))}
