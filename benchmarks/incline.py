@@ -1,12 +1,12 @@
 """Friction on an incline and rest, the CF model next to MuJoCo.
 
-    python benchmarks/incline.py [--substeps N] [--json PATH]
+    python benchmarks/incline.py [--frictions 0.3,0.6,0.9] [--models paper,sticking] [--substeps N] [--json PATH]
 
 The cube rests on the level tray (1.6 m long, so it can slide) and gravity is tilted about the
-tray's y axis by θ, which is the same as tilting the tray; the arm holds q_ref. Reported per θ:
-the speed after 0.6 s (creep, below atan μ = 31°) or the sliding acceleration over 0.3–0.6 s
-(above), for the CF model (contacts re-queried every step) and for MuJoCo (which sticks below
-atan μ), with Coulomb's g (sin θ − μ cos θ). ``--substeps N``: the CF model in steps of a
+tray's y axis by θ, which is the same as tilting the tray; the arm holds q_ref. Reported per μ
+and θ: the speed after 0.6 s (creep, below atan μ) and the acceleration over 0.3–0.6 s (the
+slide, above), for MuJoCo and for each CF model (``cfjax.model.MODELS``, contacts re-queried
+every step), with Coulomb's g (sin θ − μ cos θ). ``--substeps N``: the CF models in steps of a
 period / N (as ``cfjax.identify`` predicts). Then: each object at rest on the level tray for 2 s,
 its drift in the tray's frame.
 """
@@ -84,44 +84,61 @@ def drift(scene, qpos_traj, qpos0):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--substeps", type=int, default=1, help="CF model steps per control period")
+    ap.add_argument("--frictions", default="0.3,0.6,0.9", help="μ of the plant and the model, comma-separated")
+    ap.add_argument("--models", default=",".join(model.MODELS), help="CF models, comma-separated (cfjax.model.MODELS)")
     ap.add_argument("--json", default="benchmarks/out/incline.json")
     args = ap.parse_args()
     if args.substeps < 1:
         ap.error(f"--substeps must be at least 1, got {args.substeps}")
+    models = args.models.split(",")
+    for m in models:
+        if m not in model.MODELS:
+            ap.error(f"--models: unknown model {m!r}; choose from {', '.join(model.MODELS)}")
+    try:
+        frictions = [float(v) for v in args.frictions.split(",")]
+    except ValueError:
+        ap.error(f"--frictions must be numbers, got {args.frictions!r}")
     jax.config.update("jax_enable_x64", True)
     info = common.header()
-    scene = build_scene("cube", tray_size=(1.6, 0.3))
-    params, mu = model.Params.of(scene, h=scene.period / args.substeps), scene.friction
-    print(f"model: {params}")
-    rows, js = [], []
-    for tilt in tqdm(TILTS, desc="incline"):
-        (v_cf, a_cf), (v_mj, a_mj) = cf_incline(scene, params, tilt), mujoco_incline(scene, tilt, scene.period)
-        th = np.deg2rad(tilt)
-        coulomb = max(9.81 * (np.sin(th) - mu * np.cos(th)), 0.0)
-        rows.append((tilt, f"{v_cf:.3f}", f"{v_mj:.3f}", f"{a_cf:.2f}", f"{a_mj:.2f}", f"{coulomb:.2f}"))
-        js.append({"tilt_deg": tilt, "cf_speed": v_cf, "mujoco_speed": v_mj, "cf_accel": a_cf, "mujoco_accel": a_mj, "coulomb_accel": coulomb})
-    print(f"\ncube on a tilted tray, μ = {mu} (atan μ = {np.rad2deg(np.arctan(mu)):.1f}°), after {STEPS} periods of "
-          f"{scene.period} s (the CF model in steps of {params.h:.4g} s)")
-    print(report.table(["tilt °", "CF speed m/s", "MuJoCo speed m/s", "CF accel", "MuJoCo accel", "Coulomb accel"], rows))
+    long_tray = build_scene("cube", tray_size=(1.6, 0.3))
+    js = []
+    for mu in frictions:
+        scene = long_tray.with_physics(friction=mu)
+        rows = []
+        for tilt in tqdm(TILTS, desc=f"incline, μ = {mu}"):
+            th = np.deg2rad(tilt)
+            row = {"friction": mu, "tilt_deg": tilt, "coulomb_accel": max(9.81 * (np.sin(th) - mu * np.cos(th)), 0.0)}
+            row["mujoco_speed"], row["mujoco_accel"] = mujoco_incline(scene, tilt, scene.period)
+            for m in models:
+                params = model.Params.of(scene, h=scene.period / args.substeps, cf_model=m)
+                row[f"{m}_speed"], row[f"{m}_accel"] = cf_incline(scene, params, tilt)
+            js.append(row)
+            rows.append((tilt, *(f"{1000 * row[f'{m}_speed']:.1f}" for m in ("mujoco", *models)),
+                         *(f"{row[f'{m}_accel']:.2f}" for m in ("mujoco", *models)), f"{row['coulomb_accel']:.2f}"))
+        print(f"\ncube on a tilted tray, μ = {mu} (atan μ = {np.rad2deg(np.arctan(mu)):.1f}°): speed after {STEPS} periods "
+              f"of {scene.period} s, acceleration over their second half (the CF model in steps of {scene.period / args.substeps:.4g} s)")
+        print(report.table(["tilt °", *(f"{m} mm/s" for m in ("MuJoCo", *models)), *(f"{m} m/s²" for m in ("MuJoCo", *models)),
+                            "Coulomb m/s²"], rows))
 
     rest_rows, rest = [], {}
     for name in tqdm(("cube", "duck", "teapot"), desc="rest"):
         s = build_scene(name)
         x0 = _state(s)
-        traj = simulate_model(s, model.Params.of(s), model.Body.of(s), x0, hold_arm(s), 100)
-        cf = drift(s, np.asarray(jnp.concatenate([traj.q_r, traj.q_o], 1)), np.asarray(x0.qpos()))
         plant = Plant(s)
         plant.reset(s.initial_qpos())
         qs = []
         for _ in range(100):
-            plant.step((s.q_ref - plant.qpos[:7]) / 0.1, params.h)
+            plant.step((s.q_ref - plant.qpos[:7]) / 0.1, s.period)
             qs.append(plant.qpos)
-        mj = drift(s, qs, s.initial_qpos())
-        rest[name] = {"cf_mm": cf[0], "cf_deg": cf[1], "mujoco_mm": mj[0], "mujoco_deg": mj[1]}
-        rest_rows.append((name, f"{cf[0]:.2f}", f"{cf[1]:.2f}", f"{mj[0]:.2f}", f"{mj[1]:.2f}"))
-    print("\nat rest on the level tray for 2 s, largest drift in the tray's frame")
-    print(report.table(["object", "CF mm", "CF °", "MuJoCo mm", "MuJoCo °"], rest_rows))
-    report.write_json(args.json, {"machine": info, "params": str(params), "incline": js, "rest": rest})
+        rest[name] = dict(zip(("mujoco_mm", "mujoco_deg"), drift(s, qs, s.initial_qpos())))
+        for m in models:
+            traj = simulate_model(s, model.Params.of(s, cf_model=m), model.Body.of(s), x0, hold_arm(s), 100)
+            rest[name] |= dict(zip((f"{m}_mm", f"{m}_deg"), drift(s, np.asarray(jnp.concatenate([traj.q_r, traj.q_o], 1)),
+                                                                  np.asarray(x0.qpos()))))
+        rest_rows.append((name, *(f"{rest[name][f'{m}_mm']:.2f} / {rest[name][f'{m}_deg']:.2f}" for m in ("mujoco", *models))))
+    print("\nat rest on the level tray for 2 s, largest drift in the tray's frame, mm / °")
+    print(report.table(["object", "MuJoCo", *models], rest_rows))
+    report.write_json(args.json, {"machine": info, "substeps": args.substeps, "incline": js, "rest": rest})
     print(f"\nwrote {args.json}")
 
 

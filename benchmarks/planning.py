@@ -1,11 +1,12 @@
 """Planning time per control step, and mppi vs gradient vs hybrid on the same sliding trials.
 
-    python benchmarks/planning.py [--calls 200] [--trials 5] [--steps 500] [--json PATH]
+    python benchmarks/planning.py [--calls 200] [--trials 5] [--steps 500] [--models paper,sticking] [--json PATH]
 
 Part 1 times one ``MPC.plan`` call (and the MuJoCo contact query before it) from the cube at rest,
 ``--calls`` calls after warm-up: the sliding preset with each optimizer, and the flipping preset;
 then the flipping preset's plan for a 12 × 6 × 4 cm brick nobody tuned, with and without its tilt
-guard (``cfjax.tasks.reorient.TILT_WEIGHT``).
+guard (``cfjax.tasks.reorient.TILT_WEIGHT``); with ``--models``, the cube's sliding hybrid and
+reorienting plans again with each other CF model (``cfjax.model.MODELS``), in the same run.
 Part 2 runs the same closed-loop sliding trials (cube, three targets, seeds 0..N−1) with each
 optimizer: success rates, steps to success, planning time (``--trials 0`` skips it).
 """
@@ -22,7 +23,7 @@ import numpy as np
 from tqdm import tqdm
 from untuned import box, write_stl
 
-from cfjax.core import optimizers, report
+from cfjax.core import model, optimizers, report
 from cfjax import tasks
 from cfjax.tasks import reorient
 from cfjax.loops.loop import run_trial
@@ -51,7 +52,7 @@ def time_plan(scene, preset, optimizer, calls, object_name="cube", guard=True):
         u.block_until_ready()
         t2 = time.perf_counter()
         q_ms.append(1000 * (t1 - t0)), p_ms.append(1000 * (t2 - t1))
-    return {"object": object_name, "tilt_weight": task.tilt_weight if preset == "reorient" else None,
+    return {"object": object_name, "model": scene.cf_model, "tilt_weight": task.tilt_weight if preset == "reorient" else None,
             "preset": preset, "optimizer": optimizer, "horizon": mpc.horizon, "compile_s": compile_s,
             "query_ms": report.spread(q_ms), "plan_ms": report.spread(p_ms), "step_ms": report.spread(np.add(q_ms, p_ms))}
 
@@ -61,18 +62,25 @@ def main():
     ap.add_argument("--calls", type=int, default=200)
     ap.add_argument("--trials", type=int, default=5, help="closed-loop trials per target and optimizer")
     ap.add_argument("--steps", type=int, default=500)
+    ap.add_argument("--models", default="paper", help="CF models to time the cube's hybrid plans with, comma-separated")
     ap.add_argument("--json", default="benchmarks/out/planning.json")
     args = ap.parse_args()
+    models = args.models.split(",")
+    for m in models:
+        if m not in model.MODELS:
+            ap.error(f"--models: unknown model {m!r}; choose from {', '.join(model.MODELS)}")
     info = common.header()
     scene = build_scene("cube")
     grid = [("sliding", name) for name in optimizers.OPTIMIZERS] + [("reorient", "hybrid")]
     brick = build_scene(str(write_stl(Path(tempfile.mkdtemp()) / "brick_12x6x4.stl", box(0.12, 0.06, 0.04))), mass=0.2)
     timing = [time_plan(scene, t, o, args.calls) for t, o in tqdm(grid, desc="timing")]
     timing += [time_plan(brick, "reorient", "hybrid", args.calls, "brick_12x6x4", guard) for guard in (True, False)]
+    timing += [time_plan(dataclasses.replace(scene, cf_model=m), t, "hybrid", args.calls)
+               for m in models if m != scene.cf_model for t in ("sliding", "reorient")]
     fmt = lambda s: f"{s['median']:.2f} [{s['p10']:.2f}, {s['p90']:.2f}]"
     print(f"\none control step, the object at rest, {args.calls} calls; ms median [p10, p90]")
-    print(report.table(["object", "preset", "tilt guard", "optimizer", "H", "plan", "contact query", "query + plan", "compile s"],
-                       [(t["object"], t["preset"], "-" if t["tilt_weight"] is None else f"{t['tilt_weight']:g}", t["optimizer"],
+    print(report.table(["object", "model", "preset", "tilt guard", "optimizer", "H", "plan", "contact query", "query + plan", "compile s"],
+                       [(t["object"], t["model"], t["preset"], "-" if t["tilt_weight"] is None else f"{t['tilt_weight']:g}", t["optimizer"],
                          t["horizon"], fmt(t["plan_ms"]), fmt(t["query_ms"]), fmt(t["step_ms"]), f"{t['compile_s']:.1f}")
                         for t in timing]))
 

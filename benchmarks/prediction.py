@@ -1,0 +1,68 @@
+"""Prediction on logged protocol motion: the paper's CF model against the sticking variant.
+
+    python benchmarks/prediction.py [--objects cube,duck,teapot] [--seconds 20] [--seed 100]
+                                    [--models paper,sticking] [--json PATH]
+
+For each object, the default controller (the paper's model) runs the protocol's trials on the
+MuJoCo plant behind the simulated camera of ``benchmarks/calibration.py`` (seeds ``--seed``,
+``--seed`` + 1, ...; the cube slides and flips, the duck and the teapot slide) until
+``--seconds`` of motion are logged. Each CF model then predicts every 10-step segment of the log
+from its logged start with the arm moved as logged (``cfjax.identify.prediction_error``, the
+nominal parameters): median position (mm) and orientation (°) errors over every pose and at
+the segment's last step.
+"""
+
+import argparse
+import dataclasses
+import time
+
+import common
+from calibration import record
+
+from cfjax.core import identify, model, report
+from cfjax.loops.controller import Controller
+from cfjax.sim.scene import build_scene
+
+#: The logged trials per object, in turn: the protocol's rows.
+TARGETS = {"cube": ("z+90", "x+90", "z-90", "y-90", "z180", "x-90"), "duck": ("z+90", "z-90", "z180"),
+           "teapot": ("z+90", "z-90", "z180")}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--objects", default=",".join(TARGETS))
+    ap.add_argument("--seconds", type=float, default=20.0, help="logged motion per object (s)")
+    ap.add_argument("--seed", type=int, default=100, help="the first logged trial's seed")
+    ap.add_argument("--models", default=",".join(model.MODELS))
+    ap.add_argument("--json", default="benchmarks/out/prediction.json")
+    args = ap.parse_args()
+    objects, models = args.objects.split(","), args.models.split(",")
+    for name in objects:
+        if name not in TARGETS:
+            ap.error(f"--objects: unknown object {name!r}; choose from {', '.join(TARGETS)}")
+    for m in models:
+        if m not in model.MODELS:
+            ap.error(f"--models: unknown model {m!r}; choose from {', '.join(model.MODELS)}")
+    info = common.header()
+    rows, results = [], {}
+    for name in objects:
+        scene = build_scene(name)
+        t0 = time.perf_counter()
+        logs = record(scene, scene, args.seconds, args.seed, Controller(scene), TARGETS[name])
+        print(f"{name}: logged {sum(len(g.t) for g in logs) * scene.period:.1f} s in {time.perf_counter() - t0:.0f} s", flush=True)
+        segs = identify.segments(scene, logs)
+        results[name] = {"segments": len(segs)}
+        for m in models:
+            s = dataclasses.replace(scene, cf_model=m)
+            e = identify.prediction_error(s, segs, identify.Physical.nominal(s))
+            results[name][m] = e
+            rows.append((name, m, len(segs), f"{e['final_position_mm']:.2f}", f"{e['final_orientation_deg']:.2f}",
+                         f"{e['position_mm']:.2f}", f"{e['orientation_deg']:.2f}"))
+            print(f"  {m}: 10-step error {e['final_position_mm']:.2f} mm, {e['final_orientation_deg']:.2f}°", flush=True)
+        report.write_json(args.json, {"machine": info, "args": vars(args), "results": results})
+    print(report.table(["object", "model", "segments", "10-step mm", "10-step °", "every pose mm", "every pose °"], rows))
+    print(f"\nwrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()
