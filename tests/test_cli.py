@@ -36,6 +36,7 @@ def test_cli_writes_json_and_equal_seeds_give_equal_results(tmp_path):
         (["run", "--object", "/no/such.stl", "--mass", "0.1"], "does not exist"),
         (["run", "--mass", "-1"], "mass must be > 0"),
         (["run", "--optimizer", "adam"], "accepted: mppi"),
+        (["run", "--model", "stick"], "unknown --model 'stick'; accepted: paper, sticking"),
         (["run", "--preset", "juggling"], "accepted: reorient, sliding"),
         (["run", "--preset", "sliding", "--target", "x+90"], "about the vertical only; target 'x+90' puts another face down"),
         (["run", "--target", "0.9238795,0.3826834,0,0"], "cannot rest in target"),
@@ -343,3 +344,15 @@ def test_run_sweep_and_view_take_a_fitted_file_for_their_object(tmp_path, capsys
     monkeypatch.setattr(view, "_show", lambda live, *a: shown.update(scene=live.controller.scene) or {})
     assert cli.main(["view", "--preset", "sliding", "--target", "z+90", "--fitted", str(fitted)]) == 0
     assert shown["scene"].friction == 0.5
+
+
+def test_the_cf_model_a_sweep_plans_with_is_recorded_and_replayed(tmp_path):
+    sweep_json, replay_json = tmp_path / "sweep.json", tmp_path / "replay.json"
+    argv = ["sweep", "--objects", "cube", "--targets", "z180", "--trials", "1", "--steps", "3", "--backend", "mujoco",
+            "--model", "sticking", "--json", str(sweep_json)]
+    assert cli.main(argv) == 0
+    assert json.loads(sweep_json.read_text())["cf_model"] == "sticking"
+    assert cli.main(["replay", str(sweep_json), "--json", str(replay_json)]) == 0
+    assert json.loads(replay_json.read_text())["cf_model"] == "sticking"
+    assert cli.main(["run", "--steps", "2", "--optimizer", "mppi", "--json", str(replay_json)]) == 0
+    assert json.loads(replay_json.read_text())["cf_model"] == "paper"

@@ -14,6 +14,7 @@ it. Results are written first; a plot or video that fails afterwards exits with 
 """
 
 import argparse
+import dataclasses
 import sys
 import time
 import warnings
@@ -83,6 +84,7 @@ def _parser():
     run.add_argument("--realtime", action="store_true", help="the plant does not wait for the plan: the previous command "
                                                            "holds until it is done (its measured time)")
     _fitted_option(run)
+    _model_option(run)
 
     sw = sub.add_parser("sweep", help="the paper's protocol, many trials at once (MJX or MuJoCo plant)", epilog=EXAMPLES_SWEEP,
                         formatter_class=_HelpFormatter)
@@ -119,6 +121,7 @@ def _parser():
                                                      "with .shards, or sweep.shards)")
     sw.add_argument("--resume", action="store_true", help="ray: skip the shards --shard-dir holds already")
     _fitted_option(sw)
+    _model_option(sw)
     sw.add_argument("--json", default=None, help="write the results here")
     sw.add_argument("--plot", default=None, help="save success rates per row and the final errors (.png, .pdf, .svg, .jpg)")
 
@@ -136,11 +139,13 @@ def _parser():
     vw.add_argument("--steps", type=int, default=None, help="close after this many control steps (default: when the window closes)")
     vw.add_argument("--screenshot", default=None, help="save the window as a PNG when it closes")
     _fitted_option(vw)
+    _model_option(vw)
 
     idf = sub.add_parser("identify", help="fit the model's friction, mass, inertia, centre of mass and kappa to logged motion",
                          epilog=EXAMPLES_IDENTIFY, formatter_class=_HelpFormatter)
     idf.add_argument("logs", nargs="+", help="logged runs (.npz, the format of cfjax.logs)")
     _object_options(idf, start=False)
+    _model_option(idf)
     idf.add_argument("--parameters", default=",".join(identify.PARAMETERS), help="which to fit")
     idf.add_argument("--horizon", type=int, default=identify.HORIZON, help="steps predicted per segment")
     idf.add_argument("--iterations", type=int, default=300, help="Adam iterations")
@@ -169,13 +174,23 @@ def _object_options(parser, start=True):
 
 
 def _scene(args):
-    """The scene of the object options (:func:`_object_options`)."""
+    """The scene of the object options (:func:`_object_options`) and the CF model (:func:`_model_option`)."""
+    from cfjax.core import checks, model
     from cfjax.sim.scene import build_scene
+
+    if getattr(args, "model", None):
+        checks.one_of("--model", args.model, model.MODELS)
 
     start = getattr(args, "start", None)
     start = int(start) if isinstance(start, str) and start.isdigit() else start
-    return build_scene(args.object, mass=args.mass, density=getattr(args, "density", None), scale=getattr(args, "scale", 1.0),
-                       start=start)
+    scene = build_scene(args.object, mass=args.mass, density=getattr(args, "density", None), scale=getattr(args, "scale", 1.0),
+                        start=start)
+    return dataclasses.replace(scene, cf_model=args.model) if getattr(args, "model", None) else scene
+
+
+def _model_option(parser):
+    parser.add_argument("--model", default=None, help="the CF model that plans or is fitted: paper (default) | sticking "
+                                                      "(static friction; benchmarks/RESULTS.md §2)")
 
 
 def _fitted_option(parser):
@@ -278,13 +293,13 @@ def run(args, extra=None, after=None) -> dict:
     name = f"{kind.move(scene, planner.target)} {scene.obj.name} {planner.target}"
     recorder = render.Recorder(scene) if args.video else None
     runs = args.trials if args.realtime else 1  # realtime: the trials run one after another
-    bar = tqdm(total=runs * args.steps, desc=f"{name}, {args.trials} trial(s) (the first step compiles)", unit="step")
+    bar = tqdm(total=runs * args.steps, desc=f"{name}, {args.trials} trial(s), {scene.cf_model} model (the first step compiles)", unit="step")
     hooks = [lambda plants: bar.update(1)] + ([recorder] if recorder else [])
     try:
         out = engine.trials(scene, planner, args.trials, args.seed, args.steps, args.realtime, hooks, fitted)
     finally:
         bar.close()
-    out |= extra or {}
+    out |= {"cf_model": scene.cf_model} | (extra or {})
     print(engine.table(out))
     print(engine.outcomes_table(out))
     ms = out["plan_ms"]
@@ -306,7 +321,7 @@ def run(args, extra=None, after=None) -> dict:
 
 def sweep(args) -> dict:
     from cfjax.faces import plots
-    from cfjax.core import report
+    from cfjax.core import model, report
     from cfjax.loops import sweep as engine
 
     split = lambda v: None if v is None else [x for x in v.split(",") if x]
@@ -318,7 +333,7 @@ def sweep(args) -> dict:
     selected = dict(move=args.move, task=args.task, objects=_objects(split(args.objects)), targets=targets, trials=args.trials,
                     steps=args.steps, backend=args.backend, optimizer=args.optimizer, solver_caps=_caps(args.mjx_solver),
                     seed=args.seed, preset=args.preset, realtime=args.realtime, fitted=args.fitted, scale=args.scale,
-                    density=args.density)
+                    density=args.density, cf_model=args.model or model.MODELS[0])
     if args.executor == "ray":
         from cfjax.loops import ray_sweep
 
@@ -406,7 +421,8 @@ def replay(args) -> dict:
     ns = argparse.Namespace(task=sw["task"], preset=sw["preset"], object=obj, mass=mass, target=target, trials=1,
                             scale=sw.get("scale", 1.0), density=None if mass is not None or obj in OBJECTS else sw.get("density"),
                             seed=recorded["seed"], steps=sw["steps"], optimizer=sw.get("optimizer", optimizers.DEFAULT), json=args.json,
-                            plot=args.plot, video=args.video, realtime=sw.get("realtime", False), fitted=sw.get("fitted"))
+                            plot=args.plot, video=args.video, realtime=sw.get("realtime", False), fitted=sw.get("fitted"),
+                            model=sw.get("cf_model"))
     errors = lambda o: f"{o.get('final_pos_err', float('nan')):.4f} m / {o.get('final_quat_err', float('nan')):.4f}"
     out = run(ns, extra={"replay": {"sweep": args.sweep_json, "row": name, "exact": exact, "recorded": recorded}},
               after=lambda out: print(f"final errors: recorded {errors(recorded)}, replayed {errors(out['rows'][0]['outcomes'][0])}"

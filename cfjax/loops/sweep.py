@@ -349,7 +349,8 @@ class Settings:
       plans alone; ``cfjax.loop.run``). fitted: the planner's model parameters
       (``cfjax.identify.Physical``, fitted to the sweep's one object), or None; the plants keep
       their own. scale: the unit of every mesh path (m; 0.001 for millimetres). density: the
-      mass (kg/m³) of each mesh path without one in ``masses``.
+      mass (kg/m³) of each mesh path without one in ``masses``. cf_model: the CF model that
+      plans (``cfjax.model.MODELS``).
     """
 
     task: str = tasks.DEFAULT
@@ -365,13 +366,15 @@ class Settings:
     fitted: identify.Physical | None = None
     scale: float = 1.0
     density: float | None = None
+    cf_model: str = model.MODELS[0]
 
     def scenes(self, names) -> dict[str, Scene]:
         """The scene of each object name (or mesh path) in ``names``."""
         kg = dict(self.masses)
         mesh = lambda o: o not in OBJECTS  # a user's mesh path
-        return {o: build_scene(o, mass=kg.get(o), density=self.density if mesh(o) and o not in kg else None,
-                               scale=self.scale if mesh(o) else 1.0, assets=self.assets) for o in dict.fromkeys(names)}
+        scene = lambda o: build_scene(o, mass=kg.get(o), density=self.density if mesh(o) and o not in kg else None,
+                                      scale=self.scale if mesh(o) else 1.0, assets=self.assets)
+        return {o: dataclasses.replace(scene(o), cf_model=self.cf_model) for o in dict.fromkeys(names)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -391,7 +394,7 @@ class Sweep:
 
 def prepare(move=None, objects=None, targets=None, trials=20, steps=500, backend=None, optimizer=optimizers.DEFAULT,
             chunk=25, assets=None, solver_caps=None, seed=0, preset=None, realtime=False, fitted=None,
-            task=tasks.DEFAULT, scale=1.0, density=None) -> tuple[Sweep, dict]:
+            task=tasks.DEFAULT, scale=1.0, density=None, cf_model=model.MODELS[0]) -> tuple[Sweep, dict]:
     """Check a sweep before any trial runs (see :func:`run` for the arguments): every setting,
     object and target, that the preset reaches every target and that ``fitted`` was fitted to
     each object. Returns the :class:`Sweep` (its
@@ -406,7 +409,8 @@ def prepare(move=None, objects=None, targets=None, trials=20, steps=500, backend
     masses = dict((o, None) if isinstance(o, str) else o for o in objects or ())  # object -> kg or None
     settings = Settings(task, steps, backend, optimizer, preset, chunk, solver_caps,
                         tuple((o, m) for o, m in masses.items() if m is not None), assets, realtime,
-                        scale=checks.positive("scale", scale), density=None if density is None else checks.positive("density", density))
+                        scale=checks.positive("scale", scale), density=None if density is None else checks.positive("density", density),
+                        cf_model=checks.one_of("model", cf_model, model.MODELS))
     rows = selection(move, None if objects is None else list(masses), targets, task)
     scenes = settings.scenes(o for _, o, _ in rows)
     if fitted is not None:  # a file is loaded against each object: it must be theirs
@@ -483,7 +487,7 @@ def summary(sweep: Sweep, batches: list[Batch], outcomes, timings, compile_s, ru
             "trials_per_s": n_trials / max(run_s, 1e-9), "device": info["device"], "devices": len(jax.devices()),
             "backend": st.backend, "solver_caps": st.solver_caps, "peak_memory_bytes": stats.get("peak_bytes_in_use"),
             "steps": st.steps, "seed": sweep.seed, "optimizer": st.optimizer, "preset": st.preset, "realtime": st.realtime,
-            "masses": dict(st.masses), "scale": st.scale, "density": st.density, "fitted": None if st.fitted is None else st.fitted.as_dict(), "machine": info,
+            "masses": dict(st.masses), "scale": st.scale, "density": st.density, "cf_model": st.cf_model, "fitted": None if st.fitted is None else st.fitted.as_dict(), "machine": info,
             **extra}
 
 
@@ -538,7 +542,7 @@ def trials(scene: Scene, planner: tasks.Planner, trials: int = 1, seed: int = 0,
 
 def run(move=None, objects=None, targets=None, trials=20, steps=500, backend=None, batch_size=None,
         optimizer=optimizers.DEFAULT, chunk=25, assets=None, progress=True, solver_caps=None, concurrent=None, seed=0,
-        preset=None, realtime=False, fitted=None, task=tasks.DEFAULT, scale=1.0, density=None) -> dict:
+        preset=None, realtime=False, fitted=None, task=tasks.DEFAULT, scale=1.0, density=None, cf_model=model.MODELS[0]) -> dict:
     """Run a sweep of ``task`` (``cfjax.tasks.REGISTRY``) in this process; returns the result dict
     (``task``, ``rows``, ``wall_s``, ``compile_s``, ``device``, ...).
 
@@ -555,13 +559,14 @@ def run(move=None, objects=None, targets=None, trials=20, steps=500, backend=Non
     module docstring). ``realtime`` (``mujoco`` backend): the plants do not wait for the plans
     (``cfjax.loop.run``); each trial plans alone, one after another. ``fitted``: the planner's
     model parameters (a ``cfjax.identify.Physical`` or the file ``cfjax identify --out`` wrote,
-    fitted to the sweep's object; the plants keep their own). ``compile_s`` and ``run_s`` are the two phases' wall times (one at a time:
+    fitted to the sweep's object; the plants keep their own). ``cf_model``: the CF model that plans
+    (``cfjax.model.MODELS``). ``compile_s`` and ``run_s`` are the two phases' wall times (one at a time:
     the sum of the batches' own); ``wall_s`` is the whole call; ``batches`` has each batch's
     object, trials, ``compile_s``, ``run_s`` and ``steps`` run.
     """
     check_batch_size("batch size", batch_size)
     sw, scenes = prepare(move, objects, targets, trials, steps, backend, optimizer, chunk, assets, solver_caps, seed,
-                         preset, realtime, fitted, task, scale, density)
+                         preset, realtime, fitted, task, scale, density, cf_model)
     backend = sw.settings.backend
     if concurrent and backend != "mjx":
         raise checks.InvalidInput(f"concurrent batches need the mjx backend, not {backend!r}")
