@@ -4,6 +4,7 @@ most stable resting pose, turned z+90 and z180 and flipped onto its next resting
     python benchmarks/any_frame.py [--trials 10] [--seed 100] [--json PATH]
     python benchmarks/any_frame.py --seed 0 --flips-only --horizon 17   # the planner's horizon set, not scaled
     python benchmarks/any_frame.py --seed 0 --flips-only --tilt-weight 0   # without the tilt guard
+    python benchmarks/any_frame.py --seed 0 --flips-only --model sticking   # planned with the sticking CF model
 
 The shapes (bricks, a wedge, prisms, irregular hulls, pebbles of 300 hull points on flattened
 ellipsoids; 4–15 cm, 0.05–0.3 kg) come from fixed seeds and are written as binary STL in a random
@@ -21,7 +22,7 @@ import numpy as np
 from untuned import SHAPES, box, irregular, prism, write_stl
 
 import cfjax
-from cfjax.core import report, resting
+from cfjax.core import model, report, resting
 from cfjax.core.checks import InvalidInput
 from cfjax.core.rotations import quat_to_mat
 from cfjax.tasks.reorient import TABLE_HEADERS, table_row, target_quaternion
@@ -88,6 +89,7 @@ def main():
     ap.add_argument("--horizon", type=int, default=None, help="the planner's horizon in steps (default: scaled to the object)")
     ap.add_argument("--tilt-weight", type=float, default=None,
                     help="the tilt guard's weight (cfjax.tasks.reorient.TILT_WEIGHT; 0: none; default: the preset's)")
+    ap.add_argument("--model", default=model.MODELS[0], choices=model.MODELS, help="the CF model that plans")
     ap.add_argument("--json", default="benchmarks/out/any_frame.json")
     args = ap.parse_args()
     info = common.header()
@@ -96,7 +98,7 @@ def main():
     for name in args.shapes.split(","):
         vertices, kg = ANY_FRAME[name]
         path = write_stl(folder / f"{name}.stl", rotated(vertices, list(ANY_FRAME).index(name)))  # each shape its own frame
-        scene = cfjax.build_scene(str(path), mass=kg)
+        scene = dataclasses.replace(cfjax.build_scene(str(path), mass=kg), cf_model=args.model)
         planner = cfjax.make_planner(scene, **({} if args.horizon is None else {"horizon": args.horizon}))
         flip = next_pose_target(scene)
         for target in ([] if args.flips_only else ["z+90", "z180"]) + ([flip] if flip else []):
@@ -104,7 +106,8 @@ def main():
             if args.tilt_weight is not None:
                 aimed = dataclasses.replace(aimed, task=aimed.task.replace(tilt_weight=args.tilt_weight))
             r = cfjax.run(scene, aimed, trials=args.trials, seed=args.seed, steps=args.steps)
-            row = r["rows"][0] | {"object": name, "kg": kg, "horizon": planner.mpc.horizon, "tilt_weight": aimed.task.tilt_weight}
+            row = r["rows"][0] | {"object": name, "kg": kg, "horizon": planner.mpc.horizon, "tilt_weight": aimed.task.tilt_weight,
+                                  "cf_model": args.model}
             rows.append(row)
             print(report.table(["shape", "move", "target", *TABLE_HEADERS], [(name, row["move"], target, *table_row(row))]),
                   flush=True)

@@ -4,7 +4,7 @@ fitted model against the nominal one.
 
     python benchmarks/calibration.py [--object cube] [--seconds 30] [--plants 0,1,2,3,4] [--trials 5]
                                   [--parameters friction,mass,inertia,com,kappa] [--log-targets z+90,...]
-                                  [--substeps N] [--json PATH]
+                                  [--substeps N] [--model paper|sticking] [--json PATH]
 
 Each plant (:data:`PLANTS`) is the scene's MuJoCo plant with its friction, mass, inertia and centre
 of mass changed (``cfjax.robustness.mismatched``). Its log: the nominal controller (the default
@@ -14,7 +14,8 @@ external joint torques (``cfjax.logs.Recorder``). The fit sees only the log. The
 error is measured on a second log of the same plant (seeds 50, 51, ...), not the one fitted.
 Closed loop: ``--trials`` trials per target on fresh seeds 100, 101, ... with the nominal and the
 fitted model, on the same plant. ``--substeps N``: the fit predicts in N CF model steps per period
-(``cfjax.identify.SUBSTEPS``), the held-out errors too.
+(``cfjax.identify.SUBSTEPS``), the held-out errors too. ``--model``: the CF model fitted, predicting
+and in the closed loop (``cfjax.model.MODELS``); the logs always come from the default controller.
 
 Beside each, the same fit of the CF model's own motion with the plant's friction, mass and
 inertia (``cfjax.identify.model_log``: the arm swinging the tray for ``--seconds``, 1 mm of pose
@@ -22,6 +23,7 @@ noise): what the fit recovers where the model is right.
 """
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -29,7 +31,7 @@ from pathlib import Path
 import common
 import numpy as np
 
-from cfjax.core import checks, identify, logs, report
+from cfjax.core import checks, identify, logs, model, report
 from cfjax.tasks import reorient
 from cfjax.loops.controller import Controller
 from cfjax.loops.robustness import Camera, mismatched, run_trial
@@ -42,6 +44,11 @@ PLANTS = (
     {"friction": 0.9, "mass": 1.6, "inertia": 0.6, "com": (0.0, -0.008, 0.003)},
     {"friction": 0.45, "mass": 1.25, "inertia": 1.0, "com": (0.006, 0.006, 0.0)},
     {"friction": 0.75, "mass": 0.8, "inertia": 1.6, "com": (-0.01, 0.0, 0.0)},
+    # one factor at a time: friction, then mass (a denser cube: its inertia scales with it)
+    {"friction": 0.3, "mass": 1.0, "inertia": 1.0, "com": (0.0, 0.0, 0.0)},
+    {"friction": 0.9, "mass": 1.0, "inertia": 1.0, "com": (0.0, 0.0, 0.0)},
+    {"friction": 0.6, "mass": 0.7, "inertia": 0.7, "com": (0.0, 0.0, 0.0)},
+    {"friction": 0.6, "mass": 1.3, "inertia": 1.3, "com": (0.0, 0.0, 0.0)},
 )
 #: The logged motion: sliding and flipping.
 TARGETS = ("z+90", "x+90", "z-90", "y-90", "z180", "x-90")
@@ -99,6 +106,7 @@ def main():
     ap.add_argument("--parameters", default=",".join(identify.PARAMETERS), help="which the fit may change")
     ap.add_argument("--log-targets", default=",".join(TARGETS), help="the trials logged, in turn (e.g. the slides alone)")
     ap.add_argument("--substeps", type=int, default=identify.SUBSTEPS, help="CF model steps per period in the fit")
+    ap.add_argument("--model", default=model.MODELS[0], choices=model.MODELS, help="the CF model fitted")
     ap.add_argument("--json", default="benchmarks/out/identify.json")
     ap.add_argument("--tables", default=None, metavar="JSON", help="print the tables of a finished run's JSON, run nothing")
     args = ap.parse_args()
@@ -109,7 +117,8 @@ def main():
     if args.substeps < 1:
         ap.error(f"--substeps must be at least 1, got {args.substeps}")
     info = common.header()
-    scene = build_scene(args.object)
+    logged = build_scene(args.object)  # the default controller logs
+    scene = dataclasses.replace(logged, cf_model=args.model)
     log_targets = tuple(args.log_targets.split(","))
     try:
         for t in log_targets:
@@ -120,12 +129,12 @@ def main():
     results = []
     for i in map(int, args.plants.split(",")):
         plant = PLANTS[i]
-        plant_scene = mismatched(scene, friction=plant["friction"] / scene.friction, mass=plant["mass"],
+        plant_scene = mismatched(logged, friction=plant["friction"] / scene.friction, mass=plant["mass"],
                                  inertia=plant["inertia"], com=plant["com"])
-        ctrl = Controller(scene)
+        ctrl = Controller(logged)
         t0 = time.perf_counter()
-        fit_logs = record(scene, plant_scene, args.seconds, 0, ctrl, log_targets)
-        check_logs = record(scene, plant_scene, args.seconds / 2, 50, ctrl, log_targets)
+        fit_logs = record(logged, plant_scene, args.seconds, 0, ctrl, log_targets)
+        check_logs = record(logged, plant_scene, args.seconds / 2, 50, ctrl, log_targets)
         log_s = time.perf_counter() - t0
         f = identify.fit(scene, fit_logs, iterations=args.iterations, parameters=tuple(args.parameters.split(",")),
                          substeps=args.substeps)
@@ -141,7 +150,7 @@ def main():
                "seconds": f.seconds, "held_out": err, "loop": {},
                "model_plant": {k: np.asarray(v).tolist() for k, v in own.items()}}
         if args.trials:
-            models = {"nominal": ctrl, "fitted": Controller(scene, fitted=f.fitted)}
+            models = {"nominal": Controller(scene), "fitted": Controller(scene, fitted=f.fitted)}
             for target in LOOP_TARGETS:
                 for name, c in models.items():
                     outs = [run_trial(scene, c, Camera(**CAMERA, seed=seed), target, seed, 500, plant_scene=plant_scene)
