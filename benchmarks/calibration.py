@@ -100,7 +100,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--object", default="cube")
     ap.add_argument("--seconds", type=float, default=30.0, help="logged motion per plant (s)")
-    ap.add_argument("--plants", default=",".join(map(str, range(len(PLANTS)))))
+    ap.add_argument("--plants", default="0,1,2,3,4", help="indices of PLANTS (5-8: one factor changed)")
     ap.add_argument("--trials", type=int, default=5, help="closed-loop trials per target and model (0 skips it)")
     ap.add_argument("--iterations", type=int, default=300)
     ap.add_argument("--parameters", default=",".join(identify.PARAMETERS), help="which the fit may change")
