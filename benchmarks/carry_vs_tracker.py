@@ -8,16 +8,18 @@ tray's peak tilt, and the planner's plan time on this machine::
 
     python benchmarks/carry_vs_tracker.py --seed 100 --trials 20 --json benchmarks/data/carry_cpu_seeds100.json
     python benchmarks/carry_vs_tracker.py --speeds 1.5,1.0,0.8,0.7,0.6 --seed 0 --trials 20
+    python benchmarks/carry_vs_tracker.py --seed 100 --trials 20 --model sticking   # planned with the sticking CF model
 """
 
 import argparse
+import dataclasses
 
 import common
 import numpy as np
 
 import cfjax
 from cfjax.loops import loop
-from cfjax.core import report
+from cfjax.core import model, report
 from cfjax.tasks import carry
 
 
@@ -51,10 +53,11 @@ def main():
     ap.add_argument("--seed", type=int, default=100, help="the first seed (tune on 0-19, report on 100-)")
     ap.add_argument("--steps", type=int, default=250)
     ap.add_argument("--speeds", default=None, help="durations (s) of the line for the tracker alone, comma-separated")
+    ap.add_argument("--model", default=model.MODELS[0], choices=model.MODELS, help="the CF model the planner plans with")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     info = common.header()
-    scene = cfjax.build_scene(args.object)
+    scene = dataclasses.replace(cfjax.build_scene(args.object), cf_model=args.model)
     seeds = list(range(args.seed, args.seed + args.trials))
     if args.speeds:
         rows = [tracked(scene, f"line@{float(d):g}", seeds, args.steps) for d in args.speeds.split(",")]
@@ -76,7 +79,7 @@ def main():
         for goal, (speeding, braking) in leans.items():
             print(f"the tray leans toward the motion, {goal}, seed {args.seed}: {speeding:+.1f}° on average while it speeds "
                   f"up, {braking:+.1f}° while it brakes")
-        out = {"rows": rows, "plan_ms": timing, "lean_deg": leans, "seeds": seeds, "machine": info}
+        out = {"rows": rows, "plan_ms": timing, "lean_deg": leans, "seeds": seeds, "cf_model": args.model, "machine": info}
     if args.json:
         report.write_json(args.json, out)
         print(f"wrote {args.json}")

@@ -256,6 +256,16 @@ def _cone_directions(n_d: int):
     return np.stack([np.cos(a), np.sin(a)], axis=1)
 
 
+def _spd_inverse(A):
+    """A⁻¹ of a small symmetric positive-definite (n, n) matrix by the sweep operator, one pivot
+    after another: plain array operations that XLA fuses, where a LAPACK call per matrix of a
+    large batch is slow on a CPU."""
+    for k in range(A.shape[0]):
+        d, col, row = A[k, k], A[:, k], A[k, :]
+        A = (A - jnp.outer(col, row) / d).at[k, :].set(row / d).at[:, k].set(col / d).at[k, k].set(-1.0 / d)
+    return -A
+
+
 def sticking_gains(params: Params, contacts: Contacts, Qd):
     """The sticking pass's F (2 n_contacts, 6 + n) = μ J_t, each contact's (t1, t2) rows, and its
     gain G (2 n_contacts, 2 n_contacts) = σ (F Q⁻¹ Fᵀ + ε)⁻¹, for contacts with cone rows J̃ and
@@ -267,7 +277,7 @@ def sticking_gains(params: Params, contacts: Contacts, Qd):
     A = (F / Qd) @ F.T
     diag = jnp.diagonal(A)
     used = diag > 0
-    G = jnp.linalg.inv(A + jnp.diag(jnp.where(used, SLIP_REGULARISATION * diag.max(), 1.0)))
+    G = _spd_inverse(A + jnp.diag(jnp.where(used, SLIP_REGULARISATION * diag.max(), 1.0)))
     return F, params.stick * jnp.where(used[:, None] & used[None], G, 0.0)
 
 
