@@ -55,7 +55,7 @@ GRAVITY = (0.0, 0.0, -9.81)
 SCALINGS = ("rowsum", "contact", "diagonal", "literal")
 #: The CF models: the paper's (viscous friction) and the sticking variant.
 MODELS = ("paper", "sticking")
-#: The sticking pass's gain σ: 1 cancels one contact's slip in a step and overshoots no mode.
+#: The sticking pass's gain σ: 1 cancels the contacts' slip in one step inside their cone.
 STICK = 1.0
 #: Tikhonov term of the sticking pass's solve, relative to its largest diagonal entry: slip modes
 #: a thousand times softer than the stiffest (the arm's own, under the object) are left alone.
@@ -299,7 +299,7 @@ def _stick(qinv, v, beta, F, G, n_d, h):
 
 def _gains(params, contacts, Qd):
     """What a step needs of ``contacts`` beyond J̃ and φ̃: K, D and, for the sticking variant,
-    (F, K_F) (else None)."""
+    (F, G) (else None)."""
     K, D = contact_gains(params, contacts.J, Qd, contacts.n_d)
     return K, D, sticking_gains(params, contacts, Qd) if params.cf_model == "sticking" else None
 
@@ -311,7 +311,8 @@ def step(params: Params, body: Body, state: State, u, contacts: Contacts) -> Sta
 
 def step_with_torque(params: Params, body: Body, state: State, u, contacts: Contacts):
     """:func:`step`, and the contacts' mean torque on the arm's joints over the step (n,) (N m:
-    J̃_rᵀ β / h, what the FR3 reports as its external torques)."""
+    the arm's part of the contacts' impulse over h, J̃_rᵀ β / h with the paper's model, what the
+    FR3 reports as its external torques)."""
     Qd = q_diag(params, body, state.v_r.shape[-1])
     x, impulse = _step(params, body, Qd, _gains(params, contacts, Qd), state, u, contacts.J, contacts.phi, contacts.n_d)
     return x, impulse[6:] / params.h
