@@ -1,10 +1,11 @@
-"""What the benchmarks share: the machine header, a resting start state, timing with spread, the
-GPU's kernels per call.
+"""What the benchmarks share: the machine header, a list of CF models, a resting start state, timing
+with spread, the GPU's kernels per call.
 
 Run a benchmark as ``python benchmarks/NAME.py``; this module sits beside it. Importing it
 imports cfjax first, which sets XLA's CPU flags before JAX starts.
 """
 
+import argparse
 import tempfile
 import time
 from pathlib import Path
@@ -22,6 +23,15 @@ def header() -> dict:
     info = report.machine()
     print(report.describe(info), flush=True)
     return info
+
+
+def cf_models(text: str) -> list[str]:
+    """An argparse ``type``: comma-separated names of ``cfjax.model.MODELS``, each checked."""
+    names = [m for m in text.split(",") if m]
+    for m in names:
+        if m not in model.MODELS:
+            raise argparse.ArgumentTypeError(f"unknown model {m!r}; choose from {', '.join(model.MODELS)}")
+    return names
 
 
 def resting(scene):

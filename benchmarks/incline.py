@@ -85,15 +85,12 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--substeps", type=int, default=1, help="CF model steps per control period")
     ap.add_argument("--frictions", default="0.3,0.6,0.9", help="μ of the plant and the model, comma-separated")
-    ap.add_argument("--models", default=",".join(model.MODELS), help="CF models, comma-separated (cfjax.model.MODELS)")
+    ap.add_argument("--models", type=common.cf_models, default=list(model.MODELS), help="CF models, comma-separated (cfjax.model.MODELS)")
     ap.add_argument("--json", default="benchmarks/out/incline.json")
     args = ap.parse_args()
     if args.substeps < 1:
         ap.error(f"--substeps must be at least 1, got {args.substeps}")
-    models = args.models.split(",")
-    for m in models:
-        if m not in model.MODELS:
-            ap.error(f"--models: unknown model {m!r}; choose from {', '.join(model.MODELS)}")
+    models = args.models
     try:
         frictions = [float(v) for v in args.frictions.split(",")]
     except ValueError:

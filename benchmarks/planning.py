@@ -23,7 +23,7 @@ import numpy as np
 from tqdm import tqdm
 from untuned import box, write_stl
 
-from cfjax.core import model, optimizers, report
+from cfjax.core import optimizers, report
 from cfjax import tasks
 from cfjax.tasks import reorient
 from cfjax.loops.loop import run_trial
@@ -62,13 +62,10 @@ def main():
     ap.add_argument("--calls", type=int, default=200)
     ap.add_argument("--trials", type=int, default=5, help="closed-loop trials per target and optimizer")
     ap.add_argument("--steps", type=int, default=500)
-    ap.add_argument("--models", default="paper", help="CF models to time the cube's hybrid plans with, comma-separated")
+    ap.add_argument("--models", type=common.cf_models, default=["paper"], help="CF models to time the cube's hybrid plans with, comma-separated")
     ap.add_argument("--json", default="benchmarks/out/planning.json")
     args = ap.parse_args()
-    models = args.models.split(",")
-    for m in models:
-        if m not in model.MODELS:
-            ap.error(f"--models: unknown model {m!r}; choose from {', '.join(model.MODELS)}")
+    models = args.models
     info = common.header()
     scene = build_scene("cube")
     grid = [("sliding", name) for name in optimizers.OPTIMIZERS] + [("reorient", "hybrid")]

@@ -33,16 +33,13 @@ def main():
     ap.add_argument("--objects", default=",".join(TARGETS))
     ap.add_argument("--seconds", type=float, default=20.0, help="logged motion per object (s)")
     ap.add_argument("--seed", type=int, default=100, help="the first logged trial's seed")
-    ap.add_argument("--models", default=",".join(model.MODELS))
+    ap.add_argument("--models", type=common.cf_models, default=list(model.MODELS), help="CF models, comma-separated")
     ap.add_argument("--json", default="benchmarks/out/prediction.json")
     args = ap.parse_args()
-    objects, models = args.objects.split(","), args.models.split(",")
+    objects, models = args.objects.split(","), args.models
     for name in objects:
         if name not in TARGETS:
             ap.error(f"--objects: unknown object {name!r}; choose from {', '.join(TARGETS)}")
-    for m in models:
-        if m not in model.MODELS:
-            ap.error(f"--models: unknown model {m!r}; choose from {', '.join(model.MODELS)}")
     info = common.header()
     rows, results = [], {}
     for name in objects:
