@@ -5,8 +5,10 @@ Layout, from the ground up (each folder's ``__init__`` says what its modules do)
 * ``core/``: the pure core, which imports no MuJoCo (the model, contacts, optimizers, the MPC,
   presets, resting poses, fitting);
 * ``tasks/``: what a plan optimises and what counts as success, one file per task (``reorient``,
-  ``carry``), their registry and ``make_planner``;
-* ``sim/``: the MuJoCo side (the scene and its MJCF, contact queries, the plants, rendering);
+  ``carry``, ``in_hand``), their registry and ``make_planner``;
+* ``sim/``: the MuJoCo side (the scene and its MJCF, the hand's scene, contact queries, the
+  plants, rendering);
+* ``robots/``: robot models shipped with their licences (the LEAP hand).
 * ``loops/``: the CPU loop, batched and Ray sweeps, the real-loop controller and its observer;
 * ``faces/``: the command line, the viewer, plots.
 """

@@ -157,7 +157,7 @@ def test_a_scene_picks_its_cf_model_and_refuses_an_unknown_one(cube):
 
     assert model.Params.of(dataclasses.replace(cube, cf_model="sticking")).cf_model == "sticking"
     assert model.Params.of(cube).cf_model == "paper"
-    with pytest.raises(InvalidInput, match="cf_model must be one of paper, sticking, got 'stick'"):
+    with pytest.raises(InvalidInput, match="unknown cf_model 'stick'; accepted: paper, sticking"):
         dataclasses.replace(cube, cf_model="stick")
 
 

@@ -136,18 +136,25 @@ def assemble(f: Frames, verts, tray_half, n_contacts, mu, n_d) -> Contacts:
 
     jacs = jax.vmap(jac_rel)(point[idx], on_tray[idx])
     refs = jnp.where(on_tray[idx, None, None], f.tray_R.T[None, :2], jnp.eye(3)[None, :2])
+    return cone_contacts(normal[idx], refs, jacs, dist[idx], valid, jnp.sum(ok), mu, n_d)
+
+
+def cone_contacts(normal, refs, jacs, dist, valid, n_found, mu, n_d) -> Contacts:
+    """:class:`Contacts` of k contact slots: ``normal`` (k, 3) toward the object, ``refs`` (k, 2, 3)
+    two reference directions for the first tangent (the second is used where the first is near the
+    normal), ``jacs`` (k, 3, 6 + n) the point's velocity on the object minus that on the other side,
+    ``dist`` (k,) (m), ``valid`` (k,) the slots that hold a contact (the others are padding),
+    ``n_found`` the contacts found (may exceed k)."""
     rows = jax.vmap(_cone_rows, in_axes=(0, 0, 0, 0, None, None))
-    phi, J, Jn = rows(normal[idx], refs, jacs, dist[idx], mu, n_d)
+    phi, J, Jn = rows(normal, refs, jacs, dist, mu, n_d)
     return Contacts(
         phi=jnp.where(valid[:, None], phi, PAD_DIST).reshape(-1),
         J=jnp.where(valid[:, None, None], J, 0.0).reshape(-1, J.shape[-1]),
         normal=jnp.where(valid[:, None], Jn, 0.0),
         active=valid,
-        n_found=jnp.sum(ok),
+        n_found=n_found,
         n_d=n_d,
     )
-
-
 
 
 def face_slots(verts) -> int:

@@ -20,6 +20,10 @@ implementation's units; here the gains are built from the rows' coupling A = J̃
   one gain per cone, so that at rest its rows' tangential impulses cancel. With a gain per row, an
   object whose contacts are not symmetric about its centre of mass creeps at rest
   (``benchmarks/at_rest.py``).
+* ``"touching"``: ``"contact"``'s, the row sums taken over the rows of contacts within
+  :data:`TOUCHING` (and the row itself). Many contacts near but not on the object (a hand's
+  fingers within the query's margin) otherwise weaken every row they couple with: a cube resting
+  on the LEAP hand's palm, with the fingers curled round it, sank 6 mm in ten steps.
 * ``"diagonal"``: K = κ / A_rr, D = d h² / A_rr (each row's own effective mass).
 * ``"literal"``: K = κ I, D = d I, the paper's form.
 
@@ -52,7 +56,9 @@ from cfjax.core._pytree import pytree_dataclass, static
 from cfjax.core.rotations import quat_integrate
 
 GRAVITY = (0.0, 0.0, -9.81)
-SCALINGS = ("rowsum", "contact", "diagonal", "literal")
+SCALINGS = ("rowsum", "contact", "diagonal", "literal", "touching")
+#: ``"touching"``: rows of contacts this near (m) count in each other's row sums.
+TOUCHING = 1e-3
 #: The CF models: the paper's (viscous friction) and the sticking variant.
 MODELS = ("paper", "sticking")
 #: The sticking pass's gain σ: 1 cancels the contacts' slip in one step inside their cone.
@@ -126,8 +132,9 @@ class Params:
     @staticmethod
     def of(scene, **kw) -> "Params":
         """The parameters for ``scene``: its control period, its arm's gains, its contact
-        stiffness and its CF model; ``kw`` override."""
-        return Params(**({"h": scene.period, "K_v": tuple(scene.kv), "kappa": scene.kappa, "cf_model": scene.cf_model} | kw))
+        stiffness, its gains' scaling and its CF model; ``kw`` override."""
+        return Params(**({"h": scene.period, "K_v": tuple(scene.kv), "kappa": scene.kappa, "cf_model": scene.cf_model,
+                          "scaling": scene.scaling} | kw))
 
 
 @pytree_dataclass
@@ -236,14 +243,16 @@ def q_diag(params: Params, body: Body, n_r: int):
     return jnp.concatenate([body.M() / params.h**2, Kv / params.h])
 
 
-def contact_gains(params: Params, J, Qd, n_d: int):
+def contact_gains(params: Params, J, Qd, n_d: int, phi=None):
     """K and D (each (R,) diagonal, or scalars for ``"literal"``) for J̃ (R, 6 + n) of contacts of
-    ``n_d`` rows each and Q's diagonal."""
+    ``n_d`` rows each and Q's diagonal; ``"touching"`` reads the rows' φ̃ (R,) too."""
     if params.scaling == "literal":
         return jnp.asarray(params.kappa), jnp.asarray(params.damping)
     A = (J / Qd) @ J.T
+    if params.scaling == "touching":  # the row sums over the rows in touch, and the row itself
+        A = jnp.abs(A) * (phi <= TOUCHING)[None, :] + jnp.diag(jnp.abs(jnp.diagonal(A)) * (phi > TOUCHING))
     scale = jnp.diagonal(A) if params.scaling == "diagonal" else jnp.abs(A).sum(axis=1)
-    if params.scaling == "contact":
+    if params.scaling in ("contact", "touching"):
         scale = jnp.repeat(scale.reshape(-1, n_d).max(axis=1), n_d)
     inv = jnp.where(scale > 0, 1.0 / jnp.where(scale > 0, scale, 1.0), 0.0)
     return params.kappa * inv, params.damping * params.h**2 * inv
@@ -300,7 +309,7 @@ def _stick(qinv, v, beta, F, G, n_d, h):
 def _gains(params, contacts, Qd):
     """What a step needs of ``contacts`` beyond J̃ and φ̃: K, D and, for the sticking variant,
     (F, G) (else None)."""
-    K, D = contact_gains(params, contacts.J, Qd, contacts.n_d)
+    K, D = contact_gains(params, contacts.J, Qd, contacts.n_d, contacts.phi)
     return K, D, sticking_gains(params, contacts, Qd) if params.cf_model == "sticking" else None
 
 

@@ -11,10 +11,9 @@ from collections.abc import Callable
 import numpy as np
 
 from cfjax.core import checks, model, optimizers
-from cfjax.core.contacts import face_contacts, face_slots
 from cfjax.core.mpc import MPC, tray_space_basis
 
-HORIZON_CONTACTS = ("first_order", "frozen", "face")
+HORIZON_CONTACTS = ("first_order", "frozen", "requery")
 SAMPLING = ("joint", "tray")
 #: A plan's command bound by default, as a fraction of the FR3's joint-velocity limits: the default
 #: hybrid descends to IPOPT's cost, and at full speed such plans fling the object off the tray where
@@ -30,8 +29,9 @@ class PlannerPreset:
     Attributes:
       horizon: H steps of the control period.
       horizon_contacts: ``"first_order"`` (J̃ frozen, φ̃ followed to first order), ``"frozen"``
-        (the paper's) or ``"face"`` (the tray's face contacts re-queried at every predicted state,
-        ``cfjax.contacts.face_contacts``).
+        (the paper's) or ``"requery"`` (the scene's pure query at every predicted state,
+        ``scene.requery()``: the tray's face contacts, ``cfjax.contacts.face_contacts``, or the
+        hand's palm and fingertips, ``cfjax.fingers``).
       sampling: ``"joint"`` (noise per joint) or ``"tray"`` (in the tray's task space,
         ``cfjax.mpc.tray_space_basis``, then per joint); the sampler's ``noise`` is along it.
       speed_fraction: the plan's command bound, this fraction of the robot's joint-velocity limits.
@@ -71,14 +71,12 @@ class PlannerPreset:
 
     def make(self, scene, optimizer=None) -> MPC:
         """The MPC for ``scene``, its optimizer :meth:`optimizer_config` of ``optimizer``."""
-        kin = scene.robot.tray_kinematics(*scene.mount)
-        face = self.horizon_contacts == "face"
+        tray = self.sampling == "tray"
         return MPC(model.Params.of(scene), model.Body.of(scene), optimizer=self.optimizer_config(optimizer).make(),
                    horizon=self.horizon, limit=tuple(self.speed_fraction * np.asarray(scene.robot.dq_max)),
                    update_phi=self.horizon_contacts == "first_order",
-                   requery=face_contacts(scene.vertices, scene.tray_half, kin, scene.friction, face_slots(scene.vertices))
-                   if face else None,
-                   noise_basis=tray_space_basis(kin) if self.sampling == "tray" else None)
+                   requery=scene.requery() if self.horizon_contacts == "requery" else None,
+                   noise_basis=tray_space_basis(scene.robot.tray_kinematics(*scene.mount)) if tray else None)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,4 +1,5 @@
-"""Robots as data: an arm's kinematic chain, limits, gains and start, and the FR3 as one value.
+"""Robots as data: an arm's kinematic chain, limits, gains and start, and the FR3 as one value;
+a hand's joints, limits and servo gains (:class:`Hand`; the LEAP hand is ``cfjax.hand``'s).
 
 A :class:`Robot` is everything cfjax reads of an arm: its modified-DH chain (the planner's
 Jacobians come from it), joint and speed limits, the velocity gains of its impedance controller,
@@ -62,6 +63,11 @@ class Robot:
         p = p + self.flange_d * R[:, 2]
         T = xp.concatenate([xp.concatenate([R, p[:, None]], axis=1), xp.array([[0.0, 0.0, 0.0, 1.0]])])
         return xp.stack(z), xp.stack(o), T
+
+    def ctrl(self, q, u, h: float) -> np.ndarray:
+        """The actuators' ctrl (n,) for the joint-velocity command ``u`` (n,) (rad/s) at joints ``q``
+        held ``h`` s: velocity actuators take ``u`` itself, clipped to :attr:`dq_max`."""
+        return np.clip(u, -self.dq_max, self.dq_max)
 
     def flange_pose(self, q, xp=np) -> np.ndarray:
         """(4, 4) pose of the flange in the base frame at joint angles ``q`` (n,)."""
@@ -138,3 +144,52 @@ FR3 = Robot(
     link_mass=(2.74, 2.74, 2.38, 2.38, 2.74, 1.55, 0.54),
     q_ref=np.array([0.11, 1.37, 1.69, -2.02, 1.82, 1.57, 0.24]),
 )
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Hand:
+    """A hand of position-servoed joints whose kinematics MuJoCo computes (compared by identity).
+
+    A finger's inertia is negligible beside its servo and damping: a joint is a first-order servo,
+    ``c q̇ = kp (target − q) − τ``, that relaxes toward its target with time constant ``c / kp``. A
+    joint-velocity command ``u`` held for the period ``h`` becomes the target ``q + u h / β``,
+    ``β = 1 − exp(−kp h / c)`` the share of the way it relaxes in a period. Over the period the
+    joint then moves by ``u h − β τ h / (kp h)``: eq. (1)'s velocity impedance, ``v = u − τ / K_v``
+    with ``K_v = kp h / β`` (:meth:`kv`), and a free finger moves at ``u``.
+
+    Attributes:
+      name: its name. joints: (n,) its joints' names in MuJoCo's order. mjcf: the model file.
+      tips: its fingertips' geom names: the contacts a plan can always reach for.
+      q_min, q_max: (n,) joint limits (rad). dq_max: (n,) the commands' bound (rad/s).
+      kp: (n,) the position servos' gains (N m/rad). damping: (n,) each joint's damping, its own
+      and its servo's (N m s/rad). q_ref: (n,) the start configuration (rad).
+    """
+
+    name: str
+    joints: tuple
+    mjcf: str
+    tips: tuple
+    q_min: np.ndarray
+    q_max: np.ndarray
+    dq_max: np.ndarray
+    kp: np.ndarray
+    damping: np.ndarray
+    q_ref: np.ndarray
+
+    @property
+    def n(self) -> int:
+        """Its joints: the command's and the hand's state's size."""
+        return len(self.joints)
+
+    def relaxed(self, period: float) -> np.ndarray:
+        """(n,) β: the share of the way to its target a joint's servo relaxes in ``period`` s."""
+        return 1.0 - np.exp(-self.kp * period / self.damping)
+
+    def kv(self, period: float) -> np.ndarray:
+        """(n,) eq. (1)'s velocity gains (N m s/rad) for commands held ``period`` s: ``kp h / β``."""
+        return self.kp * period / self.relaxed(period)
+
+    def ctrl(self, q, u, h: float) -> np.ndarray:
+        """The servos' targets (n,) for the command ``u`` (n,) (rad/s, clipped to :attr:`dq_max`)
+        at joints ``q`` held ``h`` s: ``q + u h / β``, within the joint limits."""
+        return np.clip(q + np.clip(u, -self.dq_max, self.dq_max) * h / self.relaxed(h), self.q_min, self.q_max)

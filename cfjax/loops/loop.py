@@ -26,7 +26,7 @@ import numpy as np
 from cfjax.core import model
 from cfjax.core.mpc import MPC
 from cfjax.sim.plant import Plant
-from cfjax.sim.queries import MujocoContacts
+from cfjax.sim.queries import contact_query
 from cfjax.sim.scene import Scene
 
 
@@ -141,7 +141,7 @@ class MPCPolicy:
     ~1.5× slower). ``tasks``: a batch of tasks; ``seeds``: the sampler's, one per trial."""
 
     def __init__(self, scene: Scene, mpc: MPC, tasks, seeds):
-        self.query = MujocoContacts(scene)
+        self.query = contact_query(scene)
         self.one = len(seeds) == 1
         keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
         if self.one:  # both compiled once per MPC, not per trial
@@ -237,7 +237,7 @@ def simulate_model(scene: Scene, params: model.Params, body: model.Body, state: 
 
     ``policy(k, state) -> u`` (n_r,) gives step k's command. Returns the stacked states after each step.
     """
-    query = MujocoContacts(scene)
+    query = contact_query(scene)
     step = jax.jit(model.step)
     traj = []
     for k in range(steps):

@@ -3,8 +3,9 @@
 * :class:`Plant`: one CPU simulation, stepped one control period at a time;
 * :func:`mjx_plant`, :func:`mjx_control_step`: the same plant in MJX, pure, to batch with vmap.
 
-A command is bounded here, at the plant: :class:`Plant` clips it to the FR3's limits, and in MJX
-the actuators' ``ctrlrange`` (the same limits, ``Robot.mjcf_chain``) clamps it.
+A command is bounded here, at the plant: :class:`Plant` clips it to the robot's limits
+(``Robot.ctrl``; a hand's servos take it as a target, ``Hand.ctrl``), and in MJX the arm's
+actuators' ``ctrlrange`` (the same limits, ``Robot.mjcf_chain``) clamps it.
 """
 
 import copy
@@ -58,9 +59,10 @@ class Plant:
 
     def step(self, u, h: float | None = None):
         """Command joint velocities ``u`` (n,) (clipped to the robot's limits) for ``h`` seconds
-        (default: the scene's control period)."""
+        (default: the scene's control period), as the robot's actuators take them (``Robot.ctrl``)."""
         h = self.scene.period if h is None else h
-        self.data.ctrl[:] = np.clip(u, -self.scene.robot.dq_max, self.scene.robot.dq_max)
+        robot = self.scene.robot
+        self.data.ctrl[:] = robot.ctrl(self.data.qpos[:robot.n], u, h)
         n = max(1, round(h / self.model.opt.timestep))
         if not self.torques:  # one call: a predictor's step, ~0.05 ms cheaper a period
             mujoco.mj_step(self.model, self.data, nstep=n)

@@ -2,7 +2,8 @@
 configuration, handed to :func:`cfjax.contacts.assemble`, the one path that builds the rows.
 
 * :class:`MujocoContacts`: on the CPU, ``mj_collision`` and ``mj_jacBody``;
-* :func:`mjx_contacts`: the same with MJX, a pure ``qpos -> Contacts`` to jit and vmap.
+* :func:`mjx_contacts`: the same with MJX, a pure ``qpos -> Contacts`` to jit and vmap;
+* :func:`contact_query`: the one a scene's control step uses (an in-hand scene's own, pure).
 """
 
 import jax
@@ -13,6 +14,7 @@ import numpy as np
 from cfjax.core.contacts import MARGIN, Frames, assemble
 from cfjax.core.model import Contacts
 from cfjax.core.rotations import quat_to_mat
+from cfjax.sim.hand import HandScene
 from cfjax.sim.scene import Scene
 
 
@@ -141,3 +143,10 @@ def mjx_contacts(scene: Scene, n_contacts: int = 8, n_d: int = 4):
         return assemble(f, verts, half, n_contacts, mu, n_d)
 
     return query
+
+
+def contact_query(scene):
+    """The scene's contact query at a control step: ``qpos -> Contacts``. An in-hand scene's is its
+    pure query (``HandScene.query``: the hand's kinematics and the object's hull, no detector),
+    compiled; the tray's is :class:`MujocoContacts`."""
+    return jax.jit(scene.query) if isinstance(scene, HandScene) else MujocoContacts(scene)

@@ -18,9 +18,10 @@ import mujoco
 import numpy as np
 
 from cfjax.core.robot import FR3, Robot, fmt
-from cfjax.core.model import KAPPA, MODELS
-from cfjax.core.checks import InvalidInput, finite, positive, unit_quaternion
+from cfjax.core.model import KAPPA, MODELS, SCALINGS
+from cfjax.core.checks import InvalidInput, finite, one_of, positive, unit_quaternion
 from cfjax.core import resting
+from cfjax.core.contacts import face_contacts, face_slots
 from cfjax.core.rotations import axis_angle, quat_mul, quat_to_mat
 from cfjax.sim import meshes
 
@@ -163,6 +164,7 @@ class Scene:
         the frame poses are given in (m); nonzero after :meth:`with_physics` moves it.
       geom_pose: (pos, quat) strings placing the object's geom in its nominal body frame.
       robot: the arm (``cfjax.robot.Robot``; the FR3 by default).
+      scaling: how the CF model's gains are built (``cfjax.model.SCALINGS``).
 
     Physics (friction, mass, inertia, κ, centre of mass) changes through :meth:`with_physics`,
     which rebuilds the plant from the same values the CF model reads.
@@ -187,13 +189,13 @@ class Scene:
     com: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
     geom_pose: tuple = ("0 0 0", "1 0 0 0")
     robot: Robot = FR3
+    scaling: str = "rowsum"
 
     def __post_init__(self):
         """One source of truth: the plant's friction, mass and inertia must be the model's (a
         ``dataclasses.replace`` of one alone is refused; :meth:`with_physics` changes both), and a
         known CF model (``dataclasses.replace(scene, cf_model="sticking")`` picks the variant)."""
-        if self.cf_model not in MODELS:
-            raise InvalidInput(f"cf_model must be one of {', '.join(MODELS)}, got {self.cf_model!r}")
+        one_of("cf_model", self.cf_model, MODELS), one_of("scaling", self.scaling, SCALINGS)
         m, g, b = self.plant, self.plant.geom("object").id, self.plant.body("object").id
         plant = {"friction": m.geom_friction[g, 0], "mass": m.body_mass[b], "inertia": np.sort(m.body_inertia[b])}
         model = {"friction": self.friction, "mass": self.mass, "inertia": np.sort(np.asarray(self.inertia, float))}
@@ -226,6 +228,12 @@ class Scene:
         return dataclasses.replace(self, plant=_compile(xml, self.obj), mass=float(mass), inertia=inertia,
                                    friction=float(friction), kappa=float(kappa), vertices=self.vertices - moved, com=com,
                                    p_ref=self.p_ref + R_up.reshape(3, 3) @ moved)
+
+    def requery(self):
+        """``around(qpos0) -> query``: a plan's contacts at every predicted state, the tray's face
+        alone with the arm's kinematics linearised at ``qpos0`` (``cfjax.contacts.face_contacts``)."""
+        kin = self.robot.tray_kinematics(*self.mount)
+        return face_contacts(self.vertices, self.tray_half, kin, self.friction, face_slots(self.vertices))
 
     @property
     def object_body(self) -> int:
@@ -355,18 +363,8 @@ def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, de
                       f"over its convex hull's volume, which is also what it collides with", stacklevel=2)
         obj = dataclasses.replace(obj, hull_inertia=True)
         m0 = _compile(_xml(obj, robot=robot), obj)
-    b = m0.body("object").id
-    ipos, iquat = m0.body_ipos[b].copy(), m0.body_iquat[b].copy()
-    inv_quat = iquat * np.array([1, -1, -1, -1])
-    R_inv = np.zeros(9)
-    mujoco.mju_quat2Mat(R_inv, inv_quat)
-    geom_pose = (fmt(-R_inv.reshape(3, 3) @ ipos), fmt(inv_quat))
-    mass = float(m0.body_mass[b])
-    inertia = m0.body_inertia[b].copy()
-    if not (mass > 0 and np.all(inertia > 0)):
-        raise InvalidInput(f"object {obj.name!r} has degenerate mass {mass} or inertia {inertia}")
-
-    extent = float(np.ptp(_object_vertices(m0), axis=0).max())
+    geom_pose, mass, inertia, iquat = principal_frame(m0, obj.name)
+    extent = float(np.ptp(object_vertices(m0), axis=0).max())
     if not MIN_OBJECT_SIZE <= extent <= min(tray_size):
         unit = " A mesh in millimetres would be 1000 times too big: scale it by 0.001." if extent > min(tray_size) else ""
         raise InvalidInput(f"object {obj.name!r} is {extent:.3g} m across, where the tray is {min(tray_size):g} m and cfjax "
@@ -374,7 +372,7 @@ def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, de
     # The start: the file's pose (iquat) or a resting pose of the hull (its vertices in the body frame).
     q_up = iquat / np.linalg.norm(iquat)
     if start is not None or (obj.mesh is not None and obj.name not in BUILTIN_MESHES):
-        q_up = start_pose(resting.resting_poses(_object_vertices(m0)), q_up, start)
+        q_up = start_pose(resting.resting_poses(object_vertices(m0)), q_up, start)
     R_up = np.zeros(9)
     mujoco.mju_quat2Mat(R_up, q_up)
     if obj.mesh is None:
@@ -387,8 +385,24 @@ def build_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = None, de
     plant = _compile(_xml(obj, geom_pose, tray_top, tray_size, robot=robot), obj)
     tray_half = plant.geom_size[plant.geom("tray").id].copy()
     return Scene(obj, plant, mass, inertia, q_up, p_ref, robot.q_ref.copy(), float(tray_top),
-                 _object_vertices(plant), tray_half, _mount(plant, np.concatenate([robot.q_ref, p_ref, q_up]), robot),
+                 object_vertices(plant), tray_half, _mount(plant, np.concatenate([robot.q_ref, p_ref, q_up]), robot),
                  kv=robot.kv.copy(), geom_pose=geom_pose, robot=robot)
+
+
+def principal_frame(model: mujoco.MjModel, name: str):
+    """Where the object's geom goes so that its body frame is its inertial frame, from ``model``
+    with the geom at the body's origin: ((pos, quat) strings for the geom, its mass (kg), (3,)
+    principal inertia (kg m²), (4,) the inertial frame's orientation in the file's frame). A
+    degenerate mass or inertia is refused, naming the object ``name``."""
+    b = model.body("object").id
+    ipos, iquat = model.body_ipos[b].copy(), model.body_iquat[b].copy()
+    inv_quat = iquat * np.array([1, -1, -1, -1])
+    R_inv = np.zeros(9)
+    mujoco.mju_quat2Mat(R_inv, inv_quat)
+    mass, inertia = float(model.body_mass[b]), model.body_inertia[b].copy()
+    if not (mass > 0 and np.all(inertia > 0)):
+        raise InvalidInput(f"object {name!r} has degenerate mass {mass} or inertia {inertia}")
+    return (fmt(-R_inv.reshape(3, 3) @ ipos), fmt(inv_quat)), mass, inertia, iquat
 
 
 #: Resting poses whose tipping tilts are this close (deg) tie for the most stable.
@@ -423,7 +437,7 @@ def _open_edges(model: mujoco.MjModel, mesh: int = 0) -> int:
     return int((count == 1).sum())
 
 
-def _object_vertices(plant: mujoco.MjModel) -> np.ndarray:
+def object_vertices(plant: mujoco.MjModel) -> np.ndarray:
     """(V, 3) vertices of the object's collision hull in its body frame (the box's 8 corners)."""
     g = plant.geom("object").id
     if plant.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:

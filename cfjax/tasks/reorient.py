@@ -328,7 +328,7 @@ REORIENT_NOISE = (0.2, 0.2, 0.2, 2.0, 2.0, 0.6) + (0.05,) * FR3.n
 #: CPU). The refiner lands the flips: against 96 samples and 3 steps, at the same speed and success,
 #: every flip lands nearer its reference (x+90 0.049 -> 0.036 m, x180 0.062 -> 0.046 m; tuning seeds
 #: 0–19, ``benchmarks/budget.py``). Its launches need the arm's full speed.
-REORIENT_PLANNER = PlannerPreset(horizon=20, horizon_contacts="face", sampling="tray", speed_fraction=1.0,
+REORIENT_PLANNER = PlannerPreset(horizon=20, horizon_contacts="requery", sampling="tray", speed_fraction=1.0,
                                  optimizer=optimizers.HybridConfig(
                                      optimizers.MPPIConfig(64, n_iters=1, noise=REORIENT_NOISE, knots=5),
                                      optimizers.GradientConfig(6, 0.05), n_starts=1))

@@ -1,0 +1,102 @@
+"""In-hand reorientation: turn the object resting on the LEAP hand's palm to a target orientation.
+
+The cost is reorientation's (eq. 11 toward the object's start position and the target
+orientation, eq. 12 at the horizon's end; ``cfjax.tasks.reorient.Reorient``), the hand's 16 joints
+the robot's, and so is its success measure (the paper's criterion and the strict one; dropping the
+object ends a trial). A 180° yaw runs through the 90° one, so that a plan always has a way to
+turn. The planner is the same MPC over the same CF model, its contacts re-queried every control
+step and frozen along the horizon (``cfjax.queries.HandContacts``)::
+
+    scene = cfjax.hand.build_hand_scene("cube")
+    task, mpc = in_hand.PRESET.task(scene, "z+90"), in_hand.PRESET.mpc(scene)
+"""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from cfjax.core import checks, fingers, optimizers
+from cfjax.core._pytree import pytree_dataclass, static
+from cfjax.core.model import State
+from cfjax.core.presets import PlannerPreset, Preset
+from cfjax.core.rotations import axis_angle, quat_mul
+from cfjax.tasks.reorient import ROUTE_LENGTH, TERMINAL_SCALE, Reorient, Weights, parse_target, target_quaternion
+
+#: The hand's protocol: the yaws, and the four 90° rolls and pitches.
+PROTOCOL_TARGETS = {"yaw": ("z+90", "z-90", "z180"), "roll_pitch": ("x+90", "x-90", "y+90", "y-90")}
+DEFAULT_TARGET = "z+90"
+#: The cost's weights (w1..w6 of eq. 11): the object's place and orientation, a weak pull of the
+#: fingers back to their start (the terminal cost drops it), the command. Tuning seeds 0–3, z+90:
+#: at w1 = 40 the fingers barely turn the cube, at 9 they push it off the palm; at w3 = 0.5 they
+#: stop short, pulled back to their start (``benchmarks/hand.py``; benchmarks/RESULTS.md, Section 18).
+WEIGHTS = Weights(position=20.0, orientation=4.0, joints=0.1, linear_velocity=0.0, angular_velocity=1e-4, command=5e-3)
+#: The fingertips' pull: what a plan pays per metre of a fingertip's gap to the object beyond
+#: TIP_GAP (m). Without it a finger that a turn leaves behind is out of reach and the turn stops
+#: (at 30 the fingers crowd the cube and push it off the palm).
+TIP_WEIGHT, TIP_GAP = 10.0, 0.005
+#: Sampling std of each of the hand's joints (rad/s).
+NOISE = 1.0
+#: The planner: 6 steps (0.12 s), the palm's and fingertips' contacts re-queried at every
+#: predicted state (``cfjax.fingers``), 32 samples, then 30 Adam steps at 0.1: the gradient through
+#: the re-queried contacts finds the fingers' coordinated pushes, which samples alone did not.
+PLANNER = PlannerPreset(horizon=6, horizon_contacts="requery", sampling="joint", speed_fraction=1.0,
+                        optimizer=optimizers.HybridConfig(optimizers.MPPIConfig(32, n_iters=1, noise=(NOISE,) * 16),
+                                                          optimizers.GradientConfig(30, 0.1), n_starts=1))
+
+
+def make_task(scene, target=None, weights=None, tip_weight=None) -> "InHand":
+    """The task of turning the object of the in-hand ``scene`` (``cfjax.hand.HandScene``) from its
+    start to ``target`` (a name of ``cfjax.resting.TARGETS``, rotating the start about the world's
+    axes, or a quaternion; default :data:`DEFAULT_TARGET`), with ``weights`` (6,; default :data:`WEIGHTS`), the fingertips' pull ``tip_weight`` (default :data:`TIP_WEIGHT`)."""
+    tip_weight = TIP_WEIGHT if tip_weight is None else checks.finite("tip_weight", tip_weight, ())
+    target = DEFAULT_TARGET if target is None else target
+    w = checks.finite("weights", dataclasses.astuple(WEIGHTS) if weights is None else weights, (6,))
+    ref = target_quaternion(scene, target)
+    route = [ref]
+    t = parse_target(target)
+    if not isinstance(t, np.ndarray) and abs(float(t[1])) > 90:  # through the quarter turn on the way
+        half = np.sign(float(t[1])) * np.pi / 2
+        route = [np.asarray(quat_mul(axis_angle(t[0], half), jnp.asarray(scene.q_up))), ref]
+    route += [ref] * (ROUTE_LENGTH - len(route))
+    task = Reorient(
+        p_ref=jnp.asarray(scene.p_ref), quat_ref=jnp.asarray(ref), q_ref=jnp.asarray(scene.q_ref),
+        weights=jnp.asarray(w), terminal_scale=jnp.asarray(TERMINAL_SCALE), route=jnp.asarray(np.stack(route)),
+        tray_top=jnp.asarray(scene.palm_top), base=jnp.eye(4), flange=jnp.eye(4), tilt_cos=jnp.asarray(1.0),
+    )
+    return InHand(task, scene.tree, jnp.asarray(scene.planes), float(tip_weight))
+
+
+@pytree_dataclass
+class InHand:
+    """Reorientation on the hand (:class:`cfjax.tasks.reorient.Reorient`), and a pull of the
+    fingertips toward the object: ``tip_weight`` per metre of each fingertip's gap beyond
+    :data:`TIP_GAP` (``cfjax.fingers.tip_gaps``), so that the fingers keep within reach of it as it
+    turns away from them."""
+
+    reorient: Reorient
+    tree: fingers.Tree
+    planes: jax.Array
+    tip_weight: float = static(0.0)
+
+    def heading(self, x: State, t=0) -> "InHand":
+        return self.replace(reorient=self.reorient.heading(x, t))
+
+    def _reach(self, x: State):
+        return self.tip_weight * jnp.sum(jnp.maximum(fingers.tip_gaps(self.tree, self.planes, x.qpos()) - TIP_GAP, 0.0))
+
+    def running_cost(self, x: State, u, t=0):
+        return self.reorient.running_cost(x, u, t) + self._reach(x)
+
+    def terminal_cost(self, x: State, u, t=0):
+        return self.reorient.terminal_cost(x, u, t) + self.reorient.terminal_scale * self._reach(x)
+
+    def tracker(self):
+        return self.reorient.tracker()
+
+    def track(self, tr, t, x: State):
+        return self.reorient.track(tr, t, x)
+
+
+PRESET = Preset("in_hand", WEIGHTS, PLANNER, lambda scene, goal, weights: make_task(scene, goal, weights))
