@@ -1,0 +1,95 @@
+"""In-hand reorientation on the LEAP hand: the protocol's rows with each optimizer, and what the
+planning model predicts of one finger's push against what MuJoCo does.
+
+    python benchmarks/hand.py [--targets z+90,z-90,z180,x+90,x-90,y+90,y-90] [--optimizers hybrid,mppi,gradient]
+                              [--trials 20] [--seed 100] [--steps 300] [--json PATH]
+
+Each (target, optimizer) row runs ``--trials`` trials from seeds ``--seed`` on, batched, on the
+MuJoCo plant, with the default in-hand planner (``cfjax.tasks.in_hand``) and the paper's criterion
+beside the strict one; "plan ms" is the batch's plan call over its trials. One trial's plan is timed
+alone first. The push: from the start, one finger's knuckle commanded at 2 rad/s for ten
+steps, the cube's yaw and displacement in the planning model's rollout (its contacts re-queried at
+every predicted state, as a plan sees them) and in MuJoCo.
+"""
+
+import argparse
+import time
+
+import common
+import jax.numpy as jnp
+import numpy as np
+
+from cfjax.core import model, report
+from cfjax.loops.loop import run_trials
+from cfjax.sim.hand import build_hand_scene
+from cfjax.sim.plant import Plant
+from cfjax.tasks import in_hand
+from cfjax.tasks.reorient import TABLE_HEADERS, summarize, table_row
+
+#: The pushes: (finger, its knuckle's joint index).
+PUSHES = (("index", 0), ("middle", 4), ("ring", 8), ("thumb", 12))
+#: Plans timed for one trial.
+PLAN_CALLS = 30
+
+
+def yaw_deg(quat) -> float:
+    """The yaw (deg) of a quaternion (4,) near a turn about z."""
+    return float(np.degrees(2 * np.arctan2(quat[3], quat[0])))
+
+
+def push(scene, joint: int, speed=2.0, steps=10) -> dict:
+    """The cube's yaw (deg) and displacement (mm) after commanding ``joint`` at ``speed`` (rad/s)
+    for ``steps`` steps from the start: the planning model's and MuJoCo's."""
+    u = np.zeros(scene.robot.n)
+    u[joint] = speed
+    plant = Plant(scene)
+    plant.reset(scene.initial_qpos())
+    x0 = plant.state()
+    traj = model.rollout(model.Params.of(scene), model.Body.of(scene), x0, jnp.tile(u, (steps, 1)),
+                         scene.query(jnp.asarray(plant.qpos)), requery=scene.query)
+    for _ in range(steps):
+        plant.step(u)
+    moved = lambda q: 1000 * float(np.linalg.norm(np.asarray(q[:3]) - np.asarray(x0.q_o[:3])))
+    return {"model_yaw_deg": yaw_deg(np.asarray(traj.q_o[-1, 3:])), "model_moved_mm": moved(traj.q_o[-1]),
+            "mujoco_yaw_deg": yaw_deg(plant.qpos[-4:]), "mujoco_moved_mm": moved(plant.qpos[-7:])}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--targets", default=",".join(t for ts in in_hand.PROTOCOL_TARGETS.values() for t in ts))
+    ap.add_argument("--optimizers", default="hybrid,mppi,gradient")
+    ap.add_argument("--trials", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=100)
+    ap.add_argument("--steps", type=int, default=300)
+    ap.add_argument("--json", default="benchmarks/out/hand.json")
+    args = ap.parse_args()
+    info = common.header()
+    scene = build_hand_scene("cube")
+    print("push: one knuckle at 2 rad/s for 10 steps from the start; the cube's yaw (deg) and move (mm)", flush=True)
+    pushes = {name: push(scene, j) for name, j in PUSHES}
+    print(report.table(("finger", "model yaw", "MuJoCo yaw", "model move", "MuJoCo move"),
+                       [(n, f"{p['model_yaw_deg']:.1f}", f"{p['mujoco_yaw_deg']:.1f}", f"{p['model_moved_mm']:.1f}",
+                         f"{p['mujoco_moved_mm']:.1f}") for n, p in pushes.items()]), flush=True)
+    one = run_trials(scene, in_hand.PRESET.mpc(scene), [in_hand.PRESET.task(scene, "z+90")], [args.seed], PLAN_CALLS + 1)
+    plan_ms = report.spread(one.policy_ms[1:])
+    print(f"one trial's plan (the contact query and the plan), {PLAN_CALLS} calls: {plan_ms['median']:.1f} ms median "
+          f"(p10 {plan_ms['p10']:.1f}, p90 {plan_ms['p90']:.1f})", flush=True)
+    seeds = list(range(args.seed, args.seed + args.trials))
+    rows, table = {}, []
+    for target in args.targets.split(","):
+        task = in_hand.PRESET.task(scene, target)
+        for opt in args.optimizers.split(","):
+            t0 = time.perf_counter()
+            r = run_trials(scene, in_hand.PRESET.mpc(scene, opt), [task] * len(seeds), seeds, args.steps)
+            s = summarize(r.outcomes) | {"plan_ms": report.spread(r.policy_ms[1:] / len(seeds))}
+            rows[f"{target}/{opt}"] = s | {"outcomes": r.outcomes}
+            table.append((target, opt, *table_row(s)))
+            print(f"{target} {opt}: {100 * s['success_rate']:.0f} % ({time.perf_counter() - t0:.0f} s)", flush=True)
+    print(report.table(("target", "optimizer", *TABLE_HEADERS), table))
+    report.write_json(args.json, {"machine": info, "seeds": seeds, "steps": args.steps, "pushes": pushes, "plan_ms": plan_ms,
+                                  "rows": rows})
+    print(f"wrote {args.json}")
+
+
+if __name__ == "__main__":
+    main()
