@@ -3,16 +3,19 @@ planning model predicts of one finger's push against what MuJoCo does.
 
     python benchmarks/hand.py [--targets z+90,z-90,z180,x+90,x-90,y+90,y-90] [--optimizers hybrid,mppi,gradient]
                               [--trials 20] [--seed 100] [--steps 300] [--json PATH]
+                              [--weights W1,...,W6] [--tip-weight W] [--samples N] [--adam-steps N] [--rate R] [--horizon H]
 
 Each (target, optimizer) row runs ``--trials`` trials from seeds ``--seed`` on, batched, on the
 MuJoCo plant, with the default in-hand planner (``cfjax.tasks.in_hand``) and the paper's criterion
 beside the strict one; "plan ms" is the batch's plan call over its trials. One trial's plan is timed
-alone first. The push: from the start, one finger's knuckle commanded at 2 rad/s for ten
+alone first. The settings' options replace the preset's (``cfjax.tasks.in_hand``), for tuning.
+The push: from the start, one finger's knuckle commanded at 2 rad/s for ten
 steps, the cube's yaw and displacement in the planning model's rollout (its contacts re-queried at
 every predicted state, as a plan sees them) and in MuJoCo.
 """
 
 import argparse
+import dataclasses
 import time
 
 import common
@@ -20,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from cfjax.core import model, report
+from cfjax.core.presets import Preset
 from cfjax.loops.loop import run_trials
 from cfjax.sim.hand import build_hand_scene
 from cfjax.sim.plant import Plant
@@ -62,7 +66,20 @@ def main():
     ap.add_argument("--seed", type=int, default=100)
     ap.add_argument("--steps", type=int, default=300)
     ap.add_argument("--json", default="benchmarks/out/hand.json")
+    ap.add_argument("--weights", type=lambda t: tuple(float(v) for v in t.split(",")), help="w1..w6 of eq. (11)")
+    ap.add_argument("--tip-weight", type=float, help="the fingertips' pull (cfjax.tasks.in_hand.TIP_WEIGHT)")
+    ap.add_argument("--samples", type=int, help="the sampler's samples")
+    ap.add_argument("--adam-steps", type=int, help="the refiner's Adam steps")
+    ap.add_argument("--rate", type=float, help="the refiner's learning rate")
+    ap.add_argument("--horizon", type=int)
     args = ap.parse_args()
+    hybrid = in_hand.PLANNER.optimizer
+    hybrid = dataclasses.replace(
+        hybrid, sampler=dataclasses.replace(hybrid.sampler, n_samples=args.samples or hybrid.sampler.n_samples),
+        refiner=dataclasses.replace(hybrid.refiner, n_steps=args.adam_steps or hybrid.refiner.n_steps,
+                                    learning_rate=args.rate or hybrid.refiner.learning_rate))
+    planner = dataclasses.replace(in_hand.PLANNER, horizon=args.horizon or in_hand.PLANNER.horizon, optimizer=hybrid)
+    preset = Preset("in_hand", in_hand.WEIGHTS, planner, lambda scene, goal, w: in_hand.make_task(scene, goal, w, args.tip_weight))
     info = common.header()
     scene = build_hand_scene("cube")
     print("push: one knuckle at 2 rad/s for 10 steps from the start; the cube's yaw (deg) and move (mm)", flush=True)
@@ -70,23 +87,24 @@ def main():
     print(report.table(("finger", "model yaw", "MuJoCo yaw", "model move", "MuJoCo move"),
                        [(n, f"{p['model_yaw_deg']:.1f}", f"{p['mujoco_yaw_deg']:.1f}", f"{p['model_moved_mm']:.1f}",
                          f"{p['mujoco_moved_mm']:.1f}") for n, p in pushes.items()]), flush=True)
-    one = run_trials(scene, in_hand.PRESET.mpc(scene), [in_hand.PRESET.task(scene, "z+90")], [args.seed], PLAN_CALLS + 1)
+    one = run_trials(scene, preset.mpc(scene), [preset.task(scene, "z+90", args.weights)], [args.seed], PLAN_CALLS + 1)
     plan_ms = report.spread(one.policy_ms[1:])
     print(f"one trial's plan (the contact query and the plan), {PLAN_CALLS} calls: {plan_ms['median']:.1f} ms median "
           f"(p10 {plan_ms['p10']:.1f}, p90 {plan_ms['p90']:.1f})", flush=True)
     seeds = list(range(args.seed, args.seed + args.trials))
     rows, table = {}, []
     for target in args.targets.split(","):
-        task = in_hand.PRESET.task(scene, target)
+        task = preset.task(scene, target, args.weights)
         for opt in args.optimizers.split(","):
             t0 = time.perf_counter()
-            r = run_trials(scene, in_hand.PRESET.mpc(scene, opt), [task] * len(seeds), seeds, args.steps)
+            r = run_trials(scene, preset.mpc(scene, opt), [task] * len(seeds), seeds, args.steps)
             s = summarize(r.outcomes) | {"plan_ms": report.spread(r.policy_ms[1:] / len(seeds))}
             rows[f"{target}/{opt}"] = s | {"outcomes": r.outcomes}
             table.append((target, opt, *table_row(s)))
             print(f"{target} {opt}: {100 * s['success_rate']:.0f} % ({time.perf_counter() - t0:.0f} s)", flush=True)
     print(report.table(("target", "optimizer", *TABLE_HEADERS), table))
     report.write_json(args.json, {"machine": info, "seeds": seeds, "steps": args.steps, "pushes": pushes, "plan_ms": plan_ms,
+                                  "settings": {"weights": args.weights, "tip_weight": args.tip_weight, "planner": planner},
                                   "rows": rows})
     print(f"wrote {args.json}")
 

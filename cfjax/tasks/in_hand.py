@@ -4,8 +4,8 @@ The cost is reorientation's (eq. 11 toward the object's start position and the t
 orientation, eq. 12 at the horizon's end; ``cfjax.tasks.reorient.Reorient``), the hand's 16 joints
 the robot's, and so is its success measure (the paper's criterion and the strict one; dropping the
 object ends a trial). A 180° yaw runs through the 90° one, so that a plan always has a way to
-turn. The planner is the same MPC over the same CF model, its contacts re-queried every control
-step and frozen along the horizon (``cfjax.queries.HandContacts``)::
+turn. The planner is the same MPC over the same CF model, its palm's and fingertips' contacts
+queried at every control step and re-queried at every predicted state (``cfjax.fingers``)::
 
     scene = cfjax.hand.build_hand_scene("cube")
     task, mpc = in_hand.PRESET.task(scene, "z+90"), in_hand.PRESET.mpc(scene)
@@ -28,9 +28,10 @@ from cfjax.tasks.reorient import ROUTE_LENGTH, TERMINAL_SCALE, Reorient, Weights
 PROTOCOL_TARGETS = {"yaw": ("z+90", "z-90", "z180"), "roll_pitch": ("x+90", "x-90", "y+90", "y-90")}
 DEFAULT_TARGET = "z+90"
 #: The cost's weights (w1..w6 of eq. 11): the object's place and orientation, a weak pull of the
-#: fingers back to their start (the terminal cost drops it), the command. Tuning seeds 0–3, z+90:
-#: at w1 = 40 the fingers barely turn the cube, at 9 they push it off the palm; at w3 = 0.5 they
-#: stop short, pulled back to their start (``benchmarks/hand.py``; benchmarks/RESULTS.md, Section 18).
+#: fingers back to their start (the terminal cost drops it), the command. Tuning seeds 0–3, z+90
+#: (``benchmarks/hand.py --seed 0 --trials 4 --targets z+90 --weights ...``): at w1 = 40 the fingers
+#: barely turn the cube, at 9 they push it off the palm; at w3 = 0.5 they stop short, pulled back to
+#: their start (benchmarks/RESULTS.md, Section 18).
 WEIGHTS = Weights(position=20.0, orientation=4.0, joints=0.1, linear_velocity=0.0, angular_velocity=1e-4, command=5e-3)
 #: The fingertips' pull: what a plan pays per metre of a fingertip's gap to the object beyond
 #: TIP_GAP (m). Without it a finger that a turn leaves behind is out of reach and the turn stops
