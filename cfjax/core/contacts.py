@@ -129,14 +129,18 @@ def assemble(f: Frames, verts, tray_half, n_contacts, mu, n_d) -> Contacts:
     valid = ok[idx] & (jnp.arange(n_contacts) < k)
 
     def jac_rel(p, tray):
-        r_body = f.obj_R.T @ (p - f.obj_pos)
-        j_obj = jnp.concatenate([jnp.eye(3), -f.obj_R @ skew(r_body)], axis=1)  # (3, 6)
         j_tray = f.tray_jacp - skew(p - f.tray_pos) @ f.tray_jacr  # (3, n)
-        return jnp.concatenate([j_obj, -jnp.where(tray, j_tray, 0.0)], axis=1)
+        return jnp.concatenate([object_jacobian(p, f.obj_pos, f.obj_R), -jnp.where(tray, j_tray, 0.0)], axis=1)
 
     jacs = jax.vmap(jac_rel)(point[idx], on_tray[idx])
     refs = jnp.where(on_tray[idx, None, None], f.tray_R.T[None, :2], jnp.eye(3)[None, :2])
     return cone_contacts(normal[idx], refs, jacs, dist[idx], valid, jnp.sum(ok), mu, n_d)
+
+
+def object_jacobian(point, p_o, R_o):
+    """(3, 6) the velocity of ``point`` (3,) fixed to the object at ``p_o`` (3,), ``R_o`` (3, 3) per
+    its free-joint velocity (linear in the world, angular in its body frame)."""
+    return jnp.concatenate([jnp.eye(3), -R_o @ skew(R_o.T @ (point - p_o))], axis=1)
 
 
 def cone_contacts(normal, refs, jacs, dist, valid, n_found, mu, n_d) -> Contacts:

@@ -20,9 +20,9 @@ import jax
 import jax.numpy as jnp
 
 from cfjax.core._pytree import pytree_dataclass, static
-from cfjax.core.contacts import MAX_FACE_CONTACTS, cone_contacts, reachable
+from cfjax.core.contacts import MAX_FACE_CONTACTS, cone_contacts, object_jacobian, reachable
 from cfjax.core.model import Contacts
-from cfjax.core.rotations import quat_to_mat, rodrigues, skew
+from cfjax.core.rotations import quat_to_mat, rodrigues
 
 
 @pytree_dataclass
@@ -123,10 +123,8 @@ def hand_contacts(tree: Tree, verts, planes, palm, mu, n_d: int = 4):
         bodies = [None] * k_palm + list(tree.tip_body)
 
         def relative(p, body):
-            r_body = R_o.T @ (p - p_o)
-            j_obj = jnp.concatenate([jnp.eye(3), -R_o @ skew(r_body)], axis=1)
             j_hand = jnp.zeros((3, n)) if body is None else point_jacobian(tree, axes, anchors, body, p)
-            return jnp.concatenate([j_obj, -j_hand], axis=1)
+            return jnp.concatenate([object_jacobian(p, p_o, R_o), -j_hand], axis=1)
 
         jacs = jnp.stack([relative(point[i], b) for i, b in enumerate(bodies)])
         refs = jnp.broadcast_to(jnp.eye(3)[:2], (len(bodies), 2, 3))
