@@ -2,7 +2,7 @@
 planning model predicts of one finger's push against what MuJoCo does.
 
     python benchmarks/hand.py [--targets z+90,z-90,z180,x+90,x-90,y+90,y-90] [--optimizers hybrid,mppi,gradient]
-                              [--trials 20] [--seed 100] [--steps 300] [--json PATH]
+                              [--objects cube,duck,cylinder,irregular] [--trials 20] [--seed 100] [--steps 300] [--json PATH]
                               [--weights W1,...,W6] [--tip-weight W] [--samples N] [--adam-steps N] [--rate R] [--horizon H]
 
 Each (target, optimizer) row runs ``--trials`` trials from seeds ``--seed`` on, batched, on the
@@ -16,7 +16,9 @@ every predicted state, as a plan sees them) and in MuJoCo.
 
 import argparse
 import dataclasses
+import tempfile
 import time
+from pathlib import Path
 
 import common
 import jax.numpy as jnp
@@ -25,10 +27,21 @@ import numpy as np
 from cfjax.core import model, report
 from cfjax.core.presets import Preset
 from cfjax.loops.loop import run_trials
+from cfjax.sim import meshes
 from cfjax.sim.hand import build_hand_scene
+from cfjax.sim.scene import BUILTIN_MESHES, asset_dir
 from cfjax.sim.plant import Plant
 from cfjax.tasks import in_hand
 from cfjax.tasks.reorient import TABLE_HEADERS, summarize, table_row
+from untuned import irregular, prism, write_stl
+
+#: The objects besides the cube, in the palm's size (name: (hull vertices (m), mass (kg)); the duck
+#: is ContactDB's, scaled to 6 cm long).
+OBJECTS = {
+    "cylinder": (prism(24, 0.02, 0.05), 0.06),
+    "irregular": (irregular(3, 0.025, 0.05), 0.08),
+}
+DUCK_LENGTH, DUCK_MASS = 0.06, 0.06
 
 #: The pushes: (finger, its knuckle's joint index).
 PUSHES = (("index", 0), ("middle", 4), ("ring", 8), ("thumb", 12))
@@ -58,10 +71,26 @@ def push(scene, joint: int, speed=2.0, steps=10) -> dict:
             "mujoco_yaw_deg": yaw_deg(plant.qpos[-4:]), "mujoco_moved_mm": moved(plant.qpos[-7:])}
 
 
+def object_scene(name: str):
+    """The in-hand scene of ``name``: ``cube``, ``duck`` (ContactDB's, scaled) or one of :data:`OBJECTS`
+    (its hull written as an STL)."""
+    if name == "cube":
+        return build_hand_scene("cube")
+    if name == "duck":
+        path = asset_dir() / BUILTIN_MESHES["duck"][0]
+        length = float(np.ptp(meshes.read(path).vertices, axis=0).max())
+        return build_hand_scene(str(path), mass=DUCK_MASS, scale=DUCK_LENGTH / length)
+    if name not in OBJECTS:
+        raise SystemExit(f"unknown object {name!r}; choose from cube, duck, {', '.join(OBJECTS)}")
+    vertices, mass = OBJECTS[name]
+    return build_hand_scene(str(write_stl(Path(tempfile.mkdtemp(prefix="cfjax-hand-")) / f"{name}.stl", vertices)), mass=mass)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--targets", default=",".join(t for ts in in_hand.PROTOCOL_TARGETS.values() for t in ts))
     ap.add_argument("--optimizers", default="hybrid,mppi,gradient")
+    ap.add_argument("--objects", default="cube", help="cube, duck, " + ", ".join(OBJECTS))
     ap.add_argument("--trials", type=int, default=20)
     ap.add_argument("--seed", type=int, default=100)
     ap.add_argument("--steps", type=int, default=300)
@@ -81,7 +110,8 @@ def main():
     planner = dataclasses.replace(in_hand.PLANNER, horizon=args.horizon or in_hand.PLANNER.horizon, optimizer=hybrid)
     preset = Preset("in_hand", in_hand.WEIGHTS, planner, lambda scene, goal, w: in_hand.make_task(scene, goal, w, args.tip_weight))
     info = common.header()
-    scene = build_hand_scene("cube")
+    scenes = {name: object_scene(name) for name in args.objects.split(",")}
+    scene = scenes["cube"] if "cube" in scenes else build_hand_scene("cube")
     print("push: one knuckle at 2 rad/s for 10 steps from the start; the cube's yaw (deg) and move (mm)", flush=True)
     pushes = {name: push(scene, j) for name, j in PUSHES}
     print(report.table(("finger", "model yaw", "MuJoCo yaw", "model move", "MuJoCo move"),
@@ -93,16 +123,17 @@ def main():
           f"(p10 {plan_ms['p10']:.1f}, p90 {plan_ms['p90']:.1f})", flush=True)
     seeds = list(range(args.seed, args.seed + args.trials))
     rows, table = {}, []
-    for target in args.targets.split(","):
-        task = preset.task(scene, target, args.weights)
-        for opt in args.optimizers.split(","):
-            t0 = time.perf_counter()
-            r = run_trials(scene, preset.mpc(scene, opt), [task] * len(seeds), seeds, args.steps)
-            s = summarize(r.outcomes) | {"plan_ms": report.spread(r.policy_ms[1:] / len(seeds))}
-            rows[f"{target}/{opt}"] = s | {"outcomes": r.outcomes}
-            table.append((target, opt, *table_row(s)))
-            print(f"{target} {opt}: {100 * s['success_rate']:.0f} % ({time.perf_counter() - t0:.0f} s)", flush=True)
-    print(report.table(("target", "optimizer", *TABLE_HEADERS), table))
+    for name, sc in scenes.items():
+        for target in args.targets.split(","):
+            task = preset.task(sc, target, args.weights)
+            for opt in args.optimizers.split(","):
+                t0 = time.perf_counter()
+                r = run_trials(sc, preset.mpc(sc, opt), [task] * len(seeds), seeds, args.steps)
+                s = summarize(r.outcomes) | {"plan_ms": report.spread(r.policy_ms[1:] / len(seeds))}
+                rows[f"{name}/{target}/{opt}" if name != "cube" else f"{target}/{opt}"] = s | {"outcomes": r.outcomes}
+                table.append((name, target, opt, *table_row(s)))
+                print(f"{name} {target} {opt}: {100 * s['success_rate']:.0f} % ({time.perf_counter() - t0:.0f} s)", flush=True)
+    print(report.table(("object", "target", "optimizer", *TABLE_HEADERS), table))
     report.write_json(args.json, {"machine": info, "seeds": seeds, "steps": args.steps, "pushes": pushes, "plan_ms": plan_ms,
                                   "settings": {"weights": args.weights, "tip_weight": args.tip_weight, "planner": planner},
                                   "rows": rows})

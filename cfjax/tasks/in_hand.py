@@ -40,11 +40,13 @@ TIP_WEIGHT, TIP_GAP = 10.0, 0.005
 #: Sampling std of each of the hand's joints (rad/s).
 NOISE = 1.0
 #: The planner: 6 steps (0.12 s), the palm's and fingertips' contacts re-queried at every
-#: predicted state (``cfjax.fingers``), 32 samples, then 30 Adam steps at 0.1: the gradient through
-#: the re-queried contacts finds the fingers' coordinated pushes, which samples alone did not.
+#: predicted state (``cfjax.fingers``), 64 samples, then 3 Adam steps at 0.05. Tuning seeds 0–9
+#: (``benchmarks/hand.py --targets z+90,z-90 --trials 10 --seed 0 [--samples 32 --adam-steps 30
+#: --rate 0.1]``): z+90 10 % both, z−90 100 % (strict 50) against 90 % (strict 70) with 32 samples
+#: and 30 steps, at 17.3 ms a plan against 40.5.
 PLANNER = PlannerPreset(horizon=6, horizon_contacts="requery", sampling="joint", speed_fraction=1.0,
-                        optimizer=optimizers.HybridConfig(optimizers.MPPIConfig(32, n_iters=1, noise=(NOISE,) * 16),
-                                                          optimizers.GradientConfig(30, 0.1), n_starts=1))
+                        optimizer=optimizers.HybridConfig(optimizers.MPPIConfig(64, n_iters=1, noise=(NOISE,) * 16),
+                                                          optimizers.GradientConfig(3, 0.05), n_starts=1))
 
 
 def make_task(scene, target=None, weights=None, tip_weight=None) -> "InHand":
