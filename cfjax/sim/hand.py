@@ -94,7 +94,7 @@ class HandScene:
         face's height (m), ``palm_top``.
       tree: the hand's kinematic tree and fingertips (``cfjax.fingers.Tree``). planes: (F, 4) the
         object's hull's faces in its body frame (n, d: n · x + d ≤ 0 inside).
-      friction: μ of the object's contacts. kv: (n,) eq. (1)'s gains, ``robot.kv(period)``.
+      friction: μ of the object's contacts.
       period: the control period (s). kappa: the CF model's κ. cf_model: see ``cfjax.model.MODELS``.
       scaling: how the CF model's gains are built: ``"touching"`` (``cfjax.model.SCALINGS``), so
         that the fingers near the object do not weaken the palm's support.
@@ -114,7 +114,6 @@ class HandScene:
     tree: fingers.Tree
     planes: np.ndarray
     friction: float = FRICTION
-    kv: np.ndarray | None = None
     period: float = PERIOD
     kappa: float = KAPPA
     cf_model: str = MODELS[0]
@@ -122,8 +121,11 @@ class HandScene:
 
     def __post_init__(self):
         one_of("cf_model", self.cf_model, MODELS), one_of("scaling", self.scaling, SCALINGS)
-        if self.kv is None:
-            object.__setattr__(self, "kv", self.robot.kv(self.period))
+
+    @property
+    def kv(self) -> np.ndarray:
+        """(n,) eq. (1)'s gains (N m s/rad): the hand's for the control period, ``robot.kv(period)``."""
+        return self.robot.kv(self.period)
 
     @property
     def object_body(self) -> int:
