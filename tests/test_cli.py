@@ -25,6 +25,7 @@ def test_cli_writes_json_and_equal_seeds_give_equal_results(tmp_path):
     for key in ("success_rate", "success_rate_strict", "outcomes"):
         assert key in row
     assert a["task"] == "reorient" and row["move"] == "sliding" and a["compile_s"] > 0 and "plan_ms" in a
+    assert a["plan_device"] == "cpu"
     assert [t["seed"] for t in row["outcomes"]] == [3, 4]
     assert row == b["rows"][0]
 
@@ -38,6 +39,9 @@ def test_cli_writes_json_and_equal_seeds_give_equal_results(tmp_path):
         (["run", "--optimizer", "adam"], "accepted: mppi"),
         (["run", "--model", "stick"], "unknown --model 'stick'; accepted: paper, sticking"),
         (["run", "--preset", "juggling"], "accepted: reorient, sliding"),
+        (["run", "--plan-device", "tpu"], "plan device 'tpu'; accepted: auto, cpu, gpu"),
+        (["run", "--plan-device", "gpu"], "plan device 'gpu': JAX sees no accelerator here"),
+        (["view", "--plan-device", "gpu"], "plan device 'gpu': JAX sees no accelerator here"),
         (["run", "--preset", "sliding", "--target", "x+90"], "about the vertical only; target 'x+90' puts another face down"),
         (["run", "--target", "0.9238795,0.3826834,0,0"], "cannot rest in target"),
         (["run", "--target", "1,2"], "accepted"),
@@ -303,7 +307,7 @@ def test_help_says_each_default_once(capsys):
     with pytest.raises(SystemExit):
         cli.main(["sweep", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    assert "(default: mjx with an accelerator" in text and not re.search(r"\(default[^)]*\) \(default", text)
+    assert "(default: threads with an accelerator" in text and not re.search(r"\(default[^)]*\) \(default", text)
 
 
 def test_a_bad_mujoco_gl_is_refused_naming_the_values_that_work():

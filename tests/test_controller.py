@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from cfjax.core import robot
+from cfjax.core.checks import InvalidInput
 from cfjax.loops.controller import Controller, Observation
 from cfjax.loops.robustness import Camera, perturbation_run, run_trial
 
@@ -35,6 +36,12 @@ def test_bad_observations_get_a_zero_command_and_a_reason(cube, ctrl, bad, words
 def test_unknown_predictor_is_refused(cube):
     with pytest.raises(ValueError, match="predictor"):
         Controller(cube, "z+90", preset="sliding", predictor="kalman")
+
+
+def test_the_controller_plans_on_the_cpu_and_refuses_a_gpu_a_cpu_host_lacks(cube, ctrl):
+    assert ctrl.device.platform == "cpu"  # one trial: auto plans on the CPU
+    with pytest.raises(InvalidInput, match="plan device 'gpu': JAX sees no accelerator"):
+        Controller(cube, "z+90", preset="sliding", plan_device="gpu")
 
 
 def test_time_going_backwards_is_refused_and_a_stale_pose_stops_the_robot(cube, ctrl):

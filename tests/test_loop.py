@@ -71,3 +71,43 @@ def test_a_realtime_sweep_plans_each_trial_alone_and_counts_late_plans(cube):
     outs = out["rows"][0]["outcomes"]
     assert out["realtime"] and [o["seed"] for o in outs] == [0, 1]
     assert all(0 <= o["late"] <= 30 for o in outs)
+
+
+def test_threaded_plants_step_as_a_plant_per_trial_does(cube):
+    """Three trials, 30 periods of random commands (some past the limits, which both clip): the
+    pool's states match a Plant each to 1e-8, though it does not carry the solver's warm start
+    from one period to the next."""
+    from cfjax.sim.plant import ThreadedPlants
+
+    q0 = np.stack([cube.start_qpos(s) for s in range(3)])
+    pool = ThreadedPlants(cube, q0, threads=2)
+    plants = [Plant(cube, torques=False) for _ in range(3)]
+    for p, q in zip(plants, q0):
+        p.reset(q)
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        u = rng.uniform(-1.5, 1.5, (3, cube.robot.n))
+        pool.step(u)
+        for p, u_i in zip(plants, u):
+            p.step(u_i)
+    np.testing.assert_allclose(pool.qpos, np.stack([p.qpos for p in plants]), atol=1e-8)
+    np.testing.assert_allclose(pool.qvel, np.stack([p.qvel for p in plants]), atol=1e-8)
+    assert np.abs(pool.qpos - q0).max() > 0.1  # it moved
+    pool.close()
+
+
+def test_one_trial_plans_on_the_cpu_and_a_gpu_asked_of_a_cpu_host_is_refused(cube, monkeypatch):
+    from cfjax.core.checks import InvalidInput
+    from cfjax.loops import devices
+
+    assert devices.plan_device("auto").platform == "cpu"
+    with pytest.raises(InvalidInput, match="plan device 'gpu': JAX sees no accelerator here"):
+        devices.plan_device("gpu")
+    with pytest.raises(InvalidInput, match="plan device 'tpu'.*accepted: auto, cpu, gpu"):
+        devices.plan_device("tpu")
+    gpu = type("Device", (), {"platform": "gpu", "device_kind": "NVIDIA H100"})()
+    monkeypatch.setattr(devices, "accelerators", lambda: [gpu])
+    assert devices.plan_device("auto", batch=1).platform == "cpu"  # one trial: the CPU, faster there
+    assert devices.plan_device("auto", batch=8) is gpu and devices.plan_device("gpu") is gpu
+    assert devices.plan_device("cpu", batch=8).platform == "cpu"
+    assert devices.describe(gpu) == "gpu (NVIDIA H100)"

@@ -30,6 +30,18 @@ def test_mjx_and_mujoco_backends_agree():
         assert key in a["rows"][0]
 
 
+@pytest.mark.timeout(900)
+def test_threaded_plants_and_plans_give_the_outcomes_of_a_plant_per_trial():
+    """The threads backend (MuJoCo's C plants in a thread pool, one compiled decision per step)
+    against the mujoco backend on the same seeds: every trial ends the same way, within a few
+    steps (its contact query is MJX's, in float32, where the mujoco backend's is MuJoCo's)."""
+    kw = dict(SMALL, targets=["z+90", "z180"], steps=50)
+    a, b = (_outcomes(sweep.run(backend=backend, **kw)) for backend in ("threads", "mujoco"))
+    assert [(o["seed"], o["success"]) for o in a] == [(o["seed"], o["success"]) for o in b]
+    assert {o["success"] for o in a} == {True, False}  # z+90 succeeds, z180 needs more than 50 steps
+    assert all(abs(x["steps"] - y["steps"]) <= 5 for x, y in zip(a, b) if x["success"])
+
+
 _KEYS = ("seed", "success", "success_strict", "steps", "steps_strict", "reason")
 
 
@@ -85,11 +97,12 @@ def test_sharded_sweep_gives_the_same_outcomes_on_4_virtual_devices():
         (dict(objects=["banana"]), "accepted: cube"),
         (dict(targets=["z+45"]), "accepted: z\\+90"),
         (dict(trials=0), "must be > 0"),
-        (dict(backend="gpu"), "accepted: mjx, mujoco"),
+        (dict(backend="gpu"), "accepted: mjx, threads, mujoco"),
         (dict(move="juggle"), "accepted: sliding, flipping, all, auto"),
         (dict(backend="mjx", solver_caps=(10, 0)), "two positive iteration counts, got \\(10, 0\\)"),
         (dict(backend="mujoco", solver_caps=(10, 10)), "mjx backend only"),
-        (dict(backend="mujoco", concurrent=True), "need the mjx backend"),
+        (dict(backend="mujoco", concurrent=True), "need the mjx or threads backend"),
+        (dict(backend="threads", solver_caps=(10, 10)), "mjx backend only"),
         (dict(seed=-1), "seed must be in \\[0, "),
     ],
 )
@@ -98,12 +111,12 @@ def test_bad_selections_are_refused(kw, message):
         sweep.run(**(dict(SMALL, targets=["z+90"]) | kw))
 
 
-def test_without_a_backend_a_sweep_runs_mujoco_on_a_cpu_and_mjx_on_an_accelerator(monkeypatch):
+def test_without_a_backend_a_sweep_runs_mujoco_on_a_cpu_and_threads_on_an_accelerator(monkeypatch):
     selection = {k: v for k, v in SMALL.items() if k != "progress"}
     assert sweep.prepare(**selection)[0].settings.backend == "mujoco"  # the tests run on a CPU
     monkeypatch.setattr(sweep.jax, "default_backend", lambda: "gpu")
     settings = sweep.prepare(**selection)[0].settings
-    assert settings.backend == "mjx" and settings.solver_caps == sweep.MJX_SOLVER_CAPS
+    assert settings.backend == "threads" and settings.solver_caps is None
     with pytest.raises(InvalidInput, match="realtime runs on the mujoco backend"):
         sweep.prepare(**selection, realtime=True)
 
@@ -196,7 +209,7 @@ def test_the_public_api_runs_a_planner_and_gives_the_sweeps_result_shape(tmp_pat
     one = cfjax.run(scene, planner, trials=2, steps=3)
     many = cfjax.run_sweep(objects=["cube"], targets=["z+90"], trials=2, steps=3, backend="mujoco", preset="sliding",
                            optimizer="newton", progress=False)
-    assert set(one) - set(many) == {"plan_ms", "late_plans", "cost"} and set(many) <= set(one)  # one shape, and the plans' times
+    assert set(one) - set(many) == {"plan_ms", "late_plans", "cost", "plan_device"} and set(many) <= set(one)  # one shape; the plans' times, device
     assert [o["seed"] for o in one["rows"][0]["outcomes"]] == [0, 1]
     assert [(r["task"], r["move"], r["object"], r["target"]) for r in one["rows"]] == [("reorient", "sliding", "cube", "z+90")]
     assert one["rows"][0]["outcomes"] == many["rows"][0]["outcomes"]  # the same batch of the same trials

@@ -85,6 +85,7 @@ def _parser():
                                                            "holds until it is done (its measured time)")
     _fitted_option(run)
     _model_option(run)
+    _plan_device_option(run)
 
     sw = sub.add_parser("sweep", help="the paper's protocol, many trials at once (MJX or MuJoCo plant)", epilog=EXAMPLES_SWEEP,
                         formatter_class=_HelpFormatter)
@@ -103,7 +104,9 @@ def _parser():
     sw.add_argument("--trials", type=int, default=20, help="trials per row (seeds S..S+N-1)")
     sw.add_argument("--seed", type=int, default=0, help="seed S of each row's first trial")
     sw.add_argument("--steps", type=int, default=500)
-    sw.add_argument("--backend", default=None, help="mjx | mujoco (default: mjx with an accelerator, mujoco on a CPU)")
+    sw.add_argument("--backend", default=None, help="threads (MuJoCo's plants in a pool of threads, the plans on the "
+                                                   "accelerator) | mjx | mujoco (default: threads with an accelerator, "
+                                                   "mujoco on a CPU)")
     sw.add_argument("--batch-size", type=int, default=None, help="most trials advanced at once (default: a whole row group)")
     sw.add_argument("--optimizer", default=DEFAULT_OPTIMIZER, help=" | ".join(OPTIMIZERS))
     sw.add_argument("--preset", default=None, help="the planner of every row, one of the task's (default: its first)")
@@ -112,7 +115,7 @@ def _parser():
     sw.add_argument("--realtime", action="store_true", help="mujoco: the plants do not wait for the plans; each trial "
                                                           "plans alone, one trial after another")
     sw.add_argument("--one-at-a-time", action="store_true",
-                    help="mjx: compile and step the batches one after another (default: all at once)")
+                    help="mjx, threads: compile and step the batches one after another (default: all at once)")
     sw.add_argument("--executor", default="local", help="local (this process) | ray (shards as Ray tasks, each written as "
                                                        "it ends; pip install 'cfjax[ray]')")
     sw.add_argument("--address", default=None, help="ray: join the cluster at HOST:PORT (default: start a local one)")
@@ -140,6 +143,7 @@ def _parser():
     vw.add_argument("--screenshot", default=None, help="save the window as a PNG when it closes")
     _fitted_option(vw)
     _model_option(vw)
+    _plan_device_option(vw)
 
     idf = sub.add_parser("identify", help="fit the model's friction, mass, inertia, centre of mass and kappa to logged motion",
                          epilog=EXAMPLES_IDENTIFY, formatter_class=_HelpFormatter)
@@ -186,6 +190,13 @@ def _scene(args):
     scene = build_scene(args.object, mass=args.mass, density=getattr(args, "density", None), scale=getattr(args, "scale", 1.0),
                         start=start)
     return dataclasses.replace(scene, cf_model=args.model) if getattr(args, "model", None) else scene
+
+
+def _plan_device_option(p):
+    from cfjax.loops import devices
+
+    p.add_argument("--plan-device", default=devices.PLAN_DEVICES[0], help=" | ".join(devices.PLAN_DEVICES) + " (auto: one "
+                   "trial's plan on the CPU, where it is faster than on a GPU; a batch on the accelerator)")
 
 
 def _model_option(parser):
@@ -276,7 +287,7 @@ def run(args, extra=None, after=None) -> dict:
     from cfjax.faces import plots
     from cfjax.sim import render
     from cfjax import tasks
-    from cfjax.loops import sweep as engine
+    from cfjax.loops import devices, sweep as engine
 
     kind = tasks.get(args.task)
     preset = kind.presets[0] if args.preset is None else checks.one_of("preset", args.preset, kind.presets)
@@ -284,6 +295,7 @@ def run(args, extra=None, after=None) -> dict:
     if args.trials <= 0 or args.steps <= 0:
         raise checks.InvalidInput(f"--trials and --steps must be > 0, got {args.trials} and {args.steps}")
     checks.seeds("--seed", args.seed, args.trials)
+    devices.check(args.plan_device)
     _check_outputs(args, video=True)
     scene = _scene(args)
     fitted = (None if args.fitted is None else identify.check(args.fitted, "the sweep's fitted values")
@@ -296,7 +308,8 @@ def run(args, extra=None, after=None) -> dict:
     bar = tqdm(total=runs * args.steps, desc=f"{name}, {args.trials} trial(s), {scene.cf_model} model (the first step compiles)", unit="step")
     hooks = [lambda plants: bar.update(1)] + ([recorder] if recorder else [])
     try:
-        out = engine.trials(scene, planner, args.trials, args.seed, args.steps, args.realtime, hooks, fitted)
+        out = engine.trials(scene, planner, args.trials, args.seed, args.steps, args.realtime, hooks, fitted,
+                            plan_device=args.plan_device)
     finally:
         bar.close()
     out |= {"cf_model": scene.cf_model} | (extra or {})
@@ -304,7 +317,7 @@ def run(args, extra=None, after=None) -> dict:
     print(engine.outcomes_table(out))
     ms = out["plan_ms"]
     timing = f"plan {ms['median']:.2f} ms median [p10 {ms['p10']:.2f}, p90 {ms['p90']:.2f}]" if ms["n"] else "no plan after the first"
-    print(f"{timing}; the first step, with the plan's compilation, {out['compile_s']:.1f} s")
+    print(f"{timing} on {out['plan_device']}; the first step, with the plan's compilation, {out['compile_s']:.1f} s")
     if args.realtime:
         print(f"realtime: the plant ran on while each plan was computed; {out['late_plans']} plans took longer than "
               f"the {1000 * scene.period:.0f} ms period")
@@ -422,7 +435,7 @@ def replay(args) -> dict:
                             scale=sw.get("scale", 1.0), density=None if mass is not None or obj in OBJECTS else sw.get("density"),
                             seed=recorded["seed"], steps=sw["steps"], optimizer=sw.get("optimizer", optimizers.DEFAULT), json=args.json,
                             plot=args.plot, video=args.video, realtime=sw.get("realtime", False), fitted=sw.get("fitted"),
-                            model=sw.get("cf_model"))
+                            model=sw.get("cf_model"), plan_device="auto")
     errors = lambda o: f"{o.get('final_pos_err', float('nan')):.4f} m / {o.get('final_quat_err', float('nan')):.4f}"
     out = run(ns, extra={"replay": {"sweep": args.sweep_json, "row": name, "exact": exact, "recorded": recorded}},
               after=lambda out: print(f"final errors: recorded {errors(recorded)}, replayed {errors(out['rows'][0]['outcomes'][0])}"
@@ -439,6 +452,9 @@ def _replay_note(sw: dict, obj: str) -> tuple[bool, str]:
     if sw.get("backend") == "mjx":
         return False, ("The sweep ran it on the MJX plant; this replay runs MuJoCo's, alone: the motion is alike, not "
                        "the same, and its final errors can differ by centimetres.")
+    if sw.get("backend") == "threads":
+        return False, ("The sweep's plans used MJX's contact query, in float32, beside MuJoCo's plant; this replay "
+                       "queries MuJoCo's: the motion is alike, not the same.")
     if sw.get("realtime"):
         return False, "It ran in realtime, where the plans' own timing decides: this replay is like it, not exact."
     if batch != 1:
@@ -490,14 +506,16 @@ def view(args) -> dict:
     """``cfjax.view.view`` on the object, from the command line."""
     from cfjax.core import checks
     from cfjax.faces import view as live
+    from cfjax.loops import devices
     from cfjax.tasks import reorient
 
     checks.one_of("preset", args.preset, reorient.PRESETS)
+    devices.check(args.plan_device)
     if live.display_problem():
         raise checks.InvalidInput(live.display_problem())
     scene = _scene(args)
     targets = None if args.target is None else [t for t in args.target.split(";") if t]
-    stats = live.view(scene, targets, args.preset, args.steps, args.screenshot, fitted=args.fitted)
+    stats = live.view(scene, targets, args.preset, args.steps, args.screenshot, fitted=args.fitted, plan_device=args.plan_device)
     return {"stats": stats, "written": True}
 
 

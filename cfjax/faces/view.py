@@ -184,13 +184,13 @@ def _object_geom(m) -> int:
 
 def view(scene: Scene, targets=None, preset: str = reorient.PRESETS[0], steps: int | None = None,
          screenshot: str | None = None, keys=None, seed: int = 0, controller: Controller | None = None,
-         fitted=None) -> Stats:
+         fitted=None, plan_device: str = "auto") -> Stats:
     """Open MuJoCo's viewer on ``scene`` and run the controller in it until the window closes (or
     after ``steps`` control steps). ``targets``: the targets the N key cycles through (default: every
     resting pose of the object at yaw 0, then z+90); ``keys``: {control step: key code} pressed
     by the program (as if typed); ``screenshot``: a PNG of the window saved at the end;
     ``controller``: one built already for ``scene`` (default: one of ``preset``, its model
-    ``fitted`` as the Controller's). Returns the run's :class:`Stats` (printed too)."""
+    ``fitted`` as the Controller's, planning on ``plan_device``). Returns the run's :class:`Stats` (printed too)."""
     problem = display_problem()
     if problem:
         raise checks.InvalidInput(f"cfjax view: {problem}")
@@ -201,7 +201,7 @@ def view(scene: Scene, targets=None, preset: str = reorient.PRESETS[0], steps: i
     if targets is None:
         poses = resting.resting_poses(scene.vertices)
         targets = ["z+90"] + resting.targets(poses, scene.q_up, yaws_deg=(0.0,))[1:]
-    controller = controller or Controller(scene, targets[0], preset=preset, seed=seed, fitted=fitted)
+    controller = controller or Controller(scene, targets[0], preset=preset, seed=seed, fitted=fitted, plan_device=plan_device)
     for t in targets:  # each one the controller's preset can reach, before the window opens
         controller.preset.task(scene, t)
     return _show(Live(scene, controller, targets, seed), steps, screenshot, dict(keys or {}))

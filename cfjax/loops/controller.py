@@ -39,6 +39,7 @@ import numpy as np
 from cfjax.core import checks, model, observation, optimizers
 from cfjax import tasks
 from cfjax.core.observation import Command, Observation
+from cfjax.loops import devices
 from cfjax.loops.observer import Observer
 from cfjax.sim.queries import MujocoContacts
 from cfjax.sim.scene import Scene
@@ -61,12 +62,16 @@ class Controller:
         |‖q‖ − 1| renormalised rather than refused (in (0, 0.5)).
       fitted: the model's parameters from ``cfjax.identify`` (a :class:`cfjax.identify.Physical`,
         or the file ``cfjax identify --out`` wrote); poses stay those of the object's mesh frame.
+      plan_device: where the plans run (``cfjax.loops.devices``; ``auto``: the CPU, where one
+        trial's plan is faster than on a GPU); :attr:`device` is the one used.
       planner: overrides of the preset's planner (``cfjax.presets.PlannerPreset`` fields).
     """
 
     def __init__(self, scene: Scene, target=None, preset: str | None = None, optimizer: str = optimizers.DEFAULT, seed: int = 0,
                  predictor: str = "mujoco", pose_timeout: float = 0.25, gain: float = 1.0, velocity_gain: float = 0.5,
-                 jump=(0.03, 0.5), quat_tol: float = 0.05, fitted=None, task: str = tasks.DEFAULT, **planner):
+                 jump=(0.03, 0.5), quat_tol: float = 0.05, fitted=None, task: str = tasks.DEFAULT,
+                 plan_device: str = "auto", **planner):
+        self.device = devices.plan_device(plan_device)
         self.planner = tasks.make_planner(scene, target, preset, optimizer, fitted, task=task, **planner)
         scene = self.planner.scene  # the model's: the fit applied
         self.pose_timeout = checks.positive("pose_timeout", pose_timeout)
@@ -87,7 +92,7 @@ class Controller:
 
     def reset(self, target=None, seed: int = 0):
         """Start over (a new target, a fresh warm start); forgets the poses and the clock."""
-        with self._lock:
+        with self._lock, jax.default_device(self.device):
             self.task = self.planner.retarget(target).task
             self._plan_state = self.mpc.init(jax.random.PRNGKey(seed))
             self._t = self._t0 = -np.inf  # the last observation's time, and the first's (the task's clock)
@@ -102,7 +107,7 @@ class Controller:
     def prediction(self) -> model.State | None:
         """The planning model's states (stacked, H) along :attr:`plan` from :attr:`estimate`:
         what the last plan expected; None before the first plan."""
-        with self._lock:
+        with self._lock, jax.default_device(self.device):
             x = self.estimate
             if x is None:
                 return None
@@ -116,7 +121,7 @@ class Controller:
     def __call__(self, obs: Observation) -> Command:
         """The command for ``obs``; calls from several threads take turns."""
         try:
-            with self._lock:
+            with self._lock, jax.default_device(self.device):
                 return self._command(obs)
         except Exception as e:  # never raise on an observation: refuse it
             return Command(self._zero.copy(), False, f"observation refused: {type(e).__name__}: {e}")

@@ -25,6 +25,7 @@ import numpy as np
 
 from cfjax.core import model
 from cfjax.core.mpc import MPC
+from cfjax.loops import devices
 from cfjax.sim.plant import Plant
 from cfjax.sim.queries import contact_query
 from cfjax.sim.scene import Scene
@@ -64,6 +65,7 @@ class Run:
       policy_ms: (calls,) wall time of each policy call (ms), the first with its compilation.
       steps: control steps run. first_s: wall time of the first step (s); run_s: of the others.
       late: realtime: calls that took longer than a control period (also in each outcome).
+      plan_device: the JAX device the plans ran on (:class:`MPCPolicy`), where it was one.
     """
 
     outcomes: list
@@ -73,6 +75,7 @@ class Run:
     first_s: float
     run_s: float
     late: int = 0
+    plan_device: object = None
 
 
 def run(scene: Scene, plants: list[Plant], policy, tasks, steps: int, hooks=(), until_done=True,
@@ -138,16 +141,20 @@ def run(scene: Scene, plants: list[Plant], policy, tasks, steps: int, hooks=(), 
 class MPCPolicy:
     """The MPC as a policy for a batch of trials: a MuJoCo contact query per plant, then one
     vmapped plan call for all, or the plan itself for one trial (on a CPU a vmap of one plans
-    ~1.5× slower). ``tasks``: a batch of tasks; ``seeds``: the sampler's, one per trial."""
+    ~1.5× slower). ``tasks``: a batch of tasks; ``seeds``: the sampler's, one per trial.
+    ``plan_device``: where the plans run (``cfjax.loops.devices``; ``auto``: the CPU for one
+    trial, the accelerator for a batch); :attr:`device` is the one used."""
 
-    def __init__(self, scene: Scene, mpc: MPC, tasks, seeds):
+    def __init__(self, scene: Scene, mpc: MPC, tasks, seeds, plan_device: str = "auto"):
+        self.device = devices.plan_device(plan_device, len(seeds))
         self.query = contact_query(scene)
         self.one = len(seeds) == 1
-        keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
-        if self.one:  # both compiled once per MPC, not per trial
-            self.plan, self.state, self.tasks = mpc.plan, mpc.init(keys[0]), jax.tree.map(lambda a: a[0], tasks)
-        else:
-            self.plan, self.state, self.tasks = mpc.batched_plan, jax.vmap(mpc.init)(keys), tasks
+        with jax.default_device(self.device):
+            keys = jnp.stack([jax.random.PRNGKey(s) for s in seeds])
+            if self.one:  # both compiled once per MPC, not per trial
+                self.plan, self.state, self.tasks = mpc.plan, mpc.init(keys[0]), jax.tree.map(lambda a: a[0], tasks)
+            else:
+                self.plan, self.state, self.tasks = mpc.batched_plan, jax.vmap(mpc.init)(keys), tasks
 
     @property
     def plans(self):
@@ -156,11 +163,13 @@ class MPCPolicy:
 
     def _plan(self, k, qpos, qvel):
         k = np.int32(k)
-        if self.one:
-            u, state, info = self.plan(self.state, model.State.from_mujoco(qpos[0], qvel[0]), self.query(qpos[0]), self.tasks, k)
-            return u[None], state, info
-        x = model.State.from_mujoco(jnp.asarray(qpos), jnp.asarray(qvel))
-        return self.plan(self.state, x, stack([self.query(q) for q in qpos]), self.tasks, k)
+        with jax.default_device(self.device):
+            if self.one:
+                u, state, info = self.plan(self.state, model.State.from_mujoco(qpos[0], qvel[0]), self.query(qpos[0]),
+                                           self.tasks, k)
+                return u[None], state, info
+            x = model.State.from_mujoco(jnp.asarray(qpos), jnp.asarray(qvel))
+            return self.plan(self.state, x, stack([self.query(q) for q in qpos]), self.tasks, k)
 
     def __call__(self, k, qpos, qvel):
         u, self.state, _ = self._plan(k, qpos, qvel)
@@ -179,27 +188,29 @@ def start(scene: Scene, seeds) -> list[Plant]:
     return plants
 
 
-def run_trials(scene: Scene, mpc: MPC, tasks: list, seeds, steps: int, hooks=(), realtime=False) -> Run:
+def run_trials(scene: Scene, mpc: MPC, tasks: list, seeds, steps: int, hooks=(), realtime=False,
+               plan_device: str = "auto") -> Run:
     """Trials of the paper's protocol, one per (task, seed), from ``scene.start_qpos(seed)``:
     together (one batched plan a step), or with ``realtime`` one after another, each planning
-    alone with its plan compiled first (see :func:`run`)."""
+    alone with its plan compiled first (see :func:`run`); ``plan_device``: see :class:`MPCPolicy`."""
     if realtime and len(seeds) > 1:
-        runs = [run_trials(scene, mpc, [t], [s], steps, hooks, realtime) for t, s in zip(tasks, seeds)]
+        runs = [run_trials(scene, mpc, [t], [s], steps, hooks, realtime, plan_device) for t, s in zip(tasks, seeds)]
         cost = np.full((max(len(r.cost) for r in runs), len(runs)), np.nan)
         for i, r in enumerate(runs):
             cost[: len(r.cost), i] = r.cost[:, 0]
         return Run([o for r in runs for o in r.outcomes], cost, np.concatenate([r.policy_ms for r in runs]),
                    max(r.steps for r in runs), runs[0].first_s, sum(r.first_s + r.run_s for r in runs) - runs[0].first_s,
-                   sum(r.late for r in runs))
+                   sum(r.late for r in runs), runs[0].plan_device)
     plants = start(scene, seeds)
     batch = stack(tasks)
-    policy = MPCPolicy(scene, mpc, batch, seeds)
+    policy = MPCPolicy(scene, mpc, batch, seeds, plan_device)
     if not realtime:
-        return run(scene, plants, policy, batch, steps, hooks)
+        return dataclasses.replace(run(scene, plants, policy, batch, steps, hooks), plan_device=policy.device)
     t0 = time.perf_counter()
     policy.warm_up(np.stack([p.qpos for p in plants]), np.stack([p.qvel for p in plants]))
     r = run(scene, plants, policy, batch, steps, hooks, realtime=True)
-    return dataclasses.replace(r, policy_ms=np.r_[1000 * (time.perf_counter() - t0), r.policy_ms])  # the compiling call first
+    return dataclasses.replace(r, policy_ms=np.r_[1000 * (time.perf_counter() - t0), r.policy_ms],  # the compiling call first
+                               plan_device=policy.device)
 
 
 @dataclasses.dataclass
@@ -224,11 +235,12 @@ class Trial:
         return self.outcome | {"plan_ms_median": float(np.median(self.plan_ms)) if self.plan_ms else None}
 
 
-def run_trial(scene: Scene, task, mpc: MPC, seed: int = 0, steps: int = 500, hooks=(), realtime=False) -> Trial:
+def run_trial(scene: Scene, task, mpc: MPC, seed: int = 0, steps: int = 500, hooks=(), realtime=False,
+              plan_device: str = "auto") -> Trial:
     """One trial of ``steps`` control steps; it ends early once its task's tracker is done.
     ``hooks``: see :func:`run` (e.g. ``cfjax.render.Recorder``); ``realtime``: the plant does not
-    wait for the plans (see :func:`run`)."""
-    r = run_trials(scene, mpc, [task], [seed], steps, hooks, realtime)
+    wait for the plans (see :func:`run`); ``plan_device``: see :class:`MPCPolicy`."""
+    r = run_trials(scene, mpc, [task], [seed], steps, hooks, realtime, plan_device)
     return Trial(r.outcomes[0], r.policy_ms.tolist(), r.cost[:, 0].tolist())
 
 

@@ -12,11 +12,15 @@ preset (``cfjax.presets``) for every row → :func:`collect` (per-row summaries)
   stepped at once, each from a thread of its own, so that a device runs one batch's kernels while
   another's thread waits (``concurrent=False``: one after another, for a card that holds one
   batch at a time).
+* ``threads``: MuJoCo's C plants, a batch stepped in a pool of threads on the host's cores
+  (:class:`cfjax.plant.ThreadedPlants`), and one jit-compiled program per control step on the
+  accelerator: the success bookkeeping, the MJX contact query and the batch's plans. The plant
+  needs no XLA program, so a batch compiles the plan alone.
 * ``mujoco``: a CPU MuJoCo plant per trial and one vmapped plan call per step, through the CPU
   loop (:func:`cfjax.loop.run_trials`), on the same seeds as ``mjx``, for comparing the two.
 
-Without a backend named, a sweep runs ``mjx`` where JAX has an accelerator and ``mujoco`` where it
-has only the CPU (:func:`default_backend`).
+Without a backend named, a sweep runs ``threads`` where JAX has an accelerator and ``mujoco`` where
+it has only the CPU (:func:`default_backend`).
 """
 
 import contextlib
@@ -32,14 +36,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from cfjax.core import checks, identify, model, optimizers, report, resting
-from cfjax.loops import loop, programs
+from cfjax.loops import devices, loop, programs
 from cfjax import tasks
 from cfjax.core.mpc import MPC
-from cfjax.sim.plant import mjx_control_step, mjx_plant
+from cfjax.sim.plant import ThreadedPlants, mjx_control_step, mjx_plant
 from cfjax.sim.queries import mjx_contacts
 from cfjax.sim.scene import OBJECTS, Scene, build_scene
 
-BACKENDS = ("mjx", "mujoco")
+BACKENDS = ("mjx", "threads", "mujoco")
 #: Where a sweep's batches run: in this process, or as Ray tasks (``cfjax.ray_sweep``).
 EXECUTORS = ("local", "ray")
 #: The target word for every resting pose of the object at four yaws (``cfjax.resting.targets``).
@@ -60,10 +64,11 @@ _LOWERING = threading.Lock()
 
 
 def default_backend() -> str:
-    """``"mjx"`` where JAX runs on an accelerator, ``"mujoco"`` on a CPU: there the mjx program takes
-    about a minute to compile for one object and steps fewer trials a second than a MuJoCo plant
-    per trial (``benchmarks/compile.py``; RESULTS §7–8)."""
-    return "mujoco" if jax.default_backend() == "cpu" else "mjx"
+    """``"threads"`` where JAX runs on an accelerator: the plans there, the plant on the host's
+    cores, and no MJX plant to compile (``benchmarks/gpu_sweep.py``; RESULTS §8). ``"mujoco"`` on a
+    CPU: there the mjx program takes about a minute to compile for one object and steps fewer
+    trials a second than a MuJoCo plant per trial (``benchmarks/compile.py``; RESULTS §7–8)."""
+    return "mujoco" if jax.default_backend() == "cpu" else "threads"
 
 
 def selection(move: str | None = None, objects=None, targets=None, task: str = tasks.DEFAULT) -> list[tuple[str, str, str]]:
@@ -159,6 +164,29 @@ def mjx_trials(scene: Scene, mpc: MPC, solver_caps=MJX_SOLVER_CAPS):
     return init, step
 
 
+def host_plant_trials(scene: Scene, mpc: MPC):
+    """Pure ``(init, decide)`` of one trial whose plant is on the host (the ``threads`` backend), to
+    vmap over a batch.
+
+    ``init(seed, task) -> carry`` (the optimizer's state, the task's tracker); ``decide(carry, task,
+    t, qpos, qvel) -> (u, carry)``: observe MuJoCo's state, query the contacts with MJX, plan; ``u``
+    (n_r,) is zero once the trial is done.
+    """
+    query = mjx_contacts(scene)
+
+    def init(seed, task):
+        return mpc.init(jax.random.PRNGKey(seed)), task.tracker()
+
+    def decide(carry, task, t, qpos, qvel):
+        ps, tr = carry
+        x = model.State.from_mujoco(qpos, qvel)
+        tr = task.track(tr, t, x)
+        u, ps, _ = mpc.plan_fn(ps, x, query(qpos), task, t)
+        return jnp.where(tr.done, 0.0, u), (ps, tr)
+
+    return init, decide
+
+
 def _shard(tree, n):
     """Put a batch (leading axis ``n``) across all devices when there are several."""
     devices = jax.devices()
@@ -183,16 +211,25 @@ class CompiledBatch:
 
 
 def compile_batch(scene: Scene, mpc: MPC, task_batch, seeds, steps: int, chunk: int = 25,
-                  solver_caps=MJX_SOLVER_CAPS, recipe: tuple | None = None) -> CompiledBatch:
+                  solver_caps=MJX_SOLVER_CAPS, recipe: tuple | None = None, plant: str = "mjx") -> CompiledBatch:
     """Transfer the MJX model and compile the chunked scan for ``task_batch`` (one Task per trial)
-    and ``seeds``. ``recipe``: what ``mpc`` was made from (e.g. the preset and the optimizer's
+    and ``seeds``; ``plant="threads"``: the batch's decisions alone, its plant MuJoCo's on the host
+    (:func:`host_plant_trials`). ``recipe``: what ``mpc`` was made from (e.g. the preset and the optimizer's
     name), so that the programs are kept across processes (``cfjax.programs``); None compiles
     them in this process only."""
-    init, step = mjx_trials(scene, mpc, solver_caps)
     n = len(seeds)
     idx = np.r_[np.arange(n), np.full((-n) % len(jax.devices()), n - 1)]  # repeat the last trial to split evenly
     seeds = np.asarray(seeds)[idx]
     task_batch = jax.tree.map(lambda a: a[idx], task_batch)
+
+    def compiled(fn, args, name, **jit_kwargs):
+        parts = None if recipe is None else (name, scene, recipe, chunk, solver_caps)
+        return programs.compile(fn, args, parts, lowering=_LOWERING, compiler_options=COMPILER_OPTIONS, **jit_kwargs)
+
+    qpos = np.stack([scene.start_qpos(s) for s in seeds])
+    if plant == "threads":
+        return _threaded_batch(scene, mpc, task_batch, seeds, qpos, n, steps, chunk, compiled)
+    init, step = mjx_trials(scene, mpc, solver_caps)
 
     def advance(carry, tasks, t0, t_end):
         def body(carry, t):
@@ -201,17 +238,35 @@ def compile_batch(scene: Scene, mpc: MPC, task_batch, seeds, steps: int, chunk: 
 
         return jax.lax.scan(body, carry, t0 + jnp.arange(chunk))[0]
 
-    def compiled(fn, args, name, **jit_kwargs):
-        parts = None if recipe is None else (name, scene, recipe, chunk, solver_caps)
-        return programs.compile(fn, args, parts, lowering=_LOWERING, compiler_options=COMPILER_OPTIONS, **jit_kwargs)
-
-    start = jnp.asarray(np.stack([scene.start_qpos(s) for s in seeds])), jnp.asarray(seeds), task_batch
+    start = jnp.asarray(qpos), jnp.asarray(seeds), task_batch
     carry = compiled(jax.vmap(init), start, "start")(*start)
     carry, task_batch = _shard(carry, len(idx)), _shard(task_batch, len(idx))
     same = jax.tree.map(lambda a: a.sharding, carry)  # the carry keeps its sharding from chunk to chunk
     args = carry, task_batch, np.int32(0), np.int32(steps)
     return CompiledBatch(compiled(advance, args, "advance", out_shardings=same), jax.block_until_ready(carry),
                          task_batch, n, steps, chunk)
+
+
+def _threaded_batch(scene, mpc, task_batch, seeds, qpos, n, steps, chunk, compiled) -> CompiledBatch:
+    """:func:`compile_batch` for the ``threads`` backend: the carry is (the plants' states (n,
+    nstate), the optimizers' states, the trackers); ``advance`` runs ``chunk`` control steps, each
+    one compiled call of the batch's decisions and one step of the threaded plants."""
+    init, decide = host_plant_trials(scene, mpc)
+    plants = ThreadedPlants(scene, qpos)
+    start = jnp.asarray(seeds), task_batch
+    ps, tr = compiled(jax.vmap(init), start, "start")(*start)
+    args = (ps, tr), task_batch, np.int32(0), jnp.asarray(qpos), jnp.asarray(plants.qvel)
+    batched = compiled(jax.vmap(decide, in_axes=(0, 0, None, 0, 0)), args, "decide")
+
+    def advance(carry, tasks, t0, t_end):
+        state, *planner = carry
+        plants.state = state
+        for t in range(int(t0), min(int(t0) + chunk, int(t_end))):
+            u, planner = batched(planner, tasks, np.int32(t), plants.qpos, plants.qvel)
+            plants.step(np.asarray(u))
+        return plants.state, *planner
+
+    return CompiledBatch(advance, (plants.state, *jax.block_until_ready((ps, tr))), task_batch, n, steps, chunk)
 
 
 def step_batch(b: CompiledBatch, progress=None, stop=None):
@@ -447,7 +502,7 @@ def execute(sweep: Sweep, batches: list[Batch], scenes=None, progress=True, conc
         t0 = time.perf_counter()
         scene, mpc, task_list, seeds = inputs(b)
         compiled = compile_batch(scene, mpc, loop.stack(task_list), seeds, st.steps, st.chunk, st.solver_caps,
-                                 recipe=(planners[b.object_name].preset, st.optimizer, st.fitted))
+                                 recipe=(planners[b.object_name].preset, st.optimizer, st.fitted), plant=st.backend)
         return compiled, time.perf_counter() - t0
 
     def on_cpu(b):
@@ -506,16 +561,18 @@ def outcomes_table(result: dict) -> str:
 
 
 def trials(scene: Scene, planner: tasks.Planner, trials: int = 1, seed: int = 0, steps: int = 500,
-           realtime: bool = False, hooks=(), fitted=None, backend: str = "mujoco") -> dict:
+           realtime: bool = False, hooks=(), fitted=None, backend: str = "mujoco", plan_device: str = "auto") -> dict:
     """``trials`` closed-loop trials of ``planner`` (``cfjax.make_planner``) on ``scene``, seeds
     ``seed``.. from the paper's start, batched as a sweep batches a row: on MuJoCo's plant
     (``backend="mujoco"``; ``realtime``: one after another, the plant not waiting; ``hooks``: see
     ``cfjax.loop.run``) or on MJX's, compiled as one program (``"mjx"``). Returns the result of
     :func:`run` (one row); on ``mujoco`` with each step's running cost per trial (``cost``,
-    (steps, trials)) and the plan times after the first (``plan_ms``). ``fitted``: the fit the
+    (steps, trials)), the plan times after the first (``plan_ms``) and the device they ran on
+    (``plan_device``: ``cfjax.loops.devices``; ``auto``: the CPU for one trial). ``fitted``: the fit the
     planner was made with, recorded."""
     check_batch_size("trials", trials)
     solver_caps = _check(backend, trials, steps, seed, None, realtime)
+    devices.check(plan_device)
     if hooks and backend != "mujoco":
         raise checks.InvalidInput(f"hooks see MuJoCo's plants: the mujoco backend, not {backend!r}")
     move = planner.kind.move(scene, planner.target)
@@ -526,18 +583,19 @@ def trials(scene: Scene, planner: tasks.Planner, trials: int = 1, seed: int = 0,
     sw = Sweep(((move, obj, planner.target),), trials, seed, st)
     batches, seeds = sw.batches(), list(range(seed, seed + trials))
     t0 = time.perf_counter()
-    if backend == "mjx":
+    if backend != "mujoco":
         with _memory_errors(trials):
             compiled = compile_batch(scene, planner.mpc, loop.stack([planner.task] * trials), seeds, steps,
-                                     solver_caps=solver_caps)
+                                     solver_caps=solver_caps, plant=backend)
             compile_s = time.perf_counter() - t0
             outs, timing = step_batch(compiled)
         return summary(sw, batches, [outs], [timing | {"compile_s": compile_s}], compile_s, timing["run_s"],
                        time.perf_counter() - t0, concurrent=False, executor="local")
-    r = loop.run_trials(scene, planner.mpc, [planner.task] * trials, seeds, steps, hooks, realtime)
+    r = loop.run_trials(scene, planner.mpc, [planner.task] * trials, seeds, steps, hooks, realtime, plan_device)
     timing = {"compile_s": r.first_s, "run_s": r.run_s, "steps": r.steps}
     return summary(sw, batches, [r.outcomes], [timing], r.first_s, r.run_s, time.perf_counter() - t0, concurrent=False,
-                   executor="local", plan_ms=report.spread(r.policy_ms[1:]), late_plans=r.late, cost=r.cost.tolist())
+                   executor="local", plan_ms=report.spread(r.policy_ms[1:]), late_plans=r.late, cost=r.cost.tolist(),
+                   plan_device=devices.describe(r.plan_device))
 
 
 def run(move=None, objects=None, targets=None, trials=20, steps=500, backend=None, batch_size=None,
@@ -568,9 +626,9 @@ def run(move=None, objects=None, targets=None, trials=20, steps=500, backend=Non
     sw, scenes = prepare(move, objects, targets, trials, steps, backend, optimizer, chunk, assets, solver_caps, seed,
                          preset, realtime, fitted, task, scale, density, cf_model)
     backend = sw.settings.backend
-    if concurrent and backend != "mjx":
-        raise checks.InvalidInput(f"concurrent batches need the mjx backend, not {backend!r}")
-    concurrent = backend == "mjx" and concurrent is not False
+    if concurrent and backend == "mujoco":
+        raise checks.InvalidInput(f"concurrent batches need the mjx or threads backend, not {backend!r}")
+    concurrent = backend != "mujoco" and concurrent is not False
     batches = sw.batches(batch_size)
     t0 = time.perf_counter()
     outs, timings, compile_s, run_s = execute(sw, batches, scenes, progress, concurrent)

@@ -1,6 +1,8 @@
 """MuJoCo as the plant: the arm tracks joint-velocity commands through its velocity actuators.
 
 * :class:`Plant`: one CPU simulation, stepped one control period at a time;
+* :class:`ThreadedPlants`: a batch of them stepped together in a pool of threads
+  (``mujoco.rollout``), for sweeps whose plans run on an accelerator;
 * :func:`mjx_plant`, :func:`mjx_control_step`: the same plant in MJX, pure, to batch with vmap.
 
 A command is bounded here, at the plant: :class:`Plant` clips it to the robot's limits
@@ -9,6 +11,7 @@ actuators' ``ctrlrange`` (the same limits, ``Robot.mjcf_chain``) clamps it.
 """
 
 import copy
+import os
 import warnings
 
 import jax
@@ -88,6 +91,62 @@ class Plant:
 
     def state(self) -> State:
         return State.from_mujoco(self.qpos, self.qvel)
+
+
+class ThreadedPlants:
+    """A batch of MuJoCo simulations of ``scene``, stepped one control period at a time in a pool
+    of threads (``mujoco.rollout``, MuJoCo's C code with the GIL released), as a batch of
+    :class:`Plant` would be but without a Python loop per trial. The state is the array
+    :attr:`state` (n, nstate), MuJoCo's full physics state (``mjSTATE_FULLPHYSICS``) per trial.
+
+    The solver's warm start is not carried from one control period to the next (``mujoco.rollout``
+    does not return it); within a period it is. ``threads``: the pool's size (default: the cores
+    this process may run on)."""
+
+    SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+    def __init__(self, scene: Scene, qpos, threads: int | None = None):
+        from mujoco import rollout
+
+        self.scene, self.model = scene, scene.plant
+        threads = threads or len(os.sched_getaffinity(0))
+        self._pool = rollout.Rollout(nthread=threads)
+        self._datas = [mujoco.MjData(self.model) for _ in range(threads)]
+        self._substeps = max(1, round(scene.period / self.model.opt.timestep))
+        d, size = self._datas[0], mujoco.mj_stateSize(self.model, self.SPEC)
+        #: (n, nstate) every trial's state.
+        self.state = np.zeros((len(qpos), size))
+        for i, q in enumerate(np.asarray(qpos)):  # as Plant.reset: the positions, at rest
+            mujoco.mj_resetData(self.model, d)
+            d.qpos[:] = q
+            mujoco.mj_forward(self.model, d)
+            mujoco.mj_getState(self.model, d, self.state[i], self.SPEC)
+        nq, nv = self.model.nq, self.model.nv
+        self._q, self._v = slice(1, 1 + nq), slice(1 + nq, 1 + nq + nv)  # after the time
+
+    def step(self, u) -> np.ndarray:
+        """Command joint velocities ``u`` (n, n_r) for one control period (clipped as
+        :meth:`Plant.step` clips them); returns the new :attr:`state`."""
+        robot = self.scene.robot
+        ctrl = robot.ctrl(self.qpos[:, :robot.n], np.asarray(u, float), self.scene.period)
+        ctrl = np.repeat(ctrl[:, None], self._substeps, axis=1)
+        states, _ = self._pool.rollout(self.model, self._datas, self.state, ctrl, nstep=self._substeps)
+        self.state = states[:, -1]
+        return self.state
+
+    @property
+    def qpos(self) -> np.ndarray:
+        """(n, nq) MuJoCo's positions of every trial."""
+        return self.state[:, self._q]
+
+    @property
+    def qvel(self) -> np.ndarray:
+        """(n, nv) MuJoCo's velocities of every trial."""
+        return self.state[:, self._v]
+
+    def close(self):
+        """Stop the pool's threads."""
+        self._pool.close()
 
 
 def mjx_plant(scene: Scene, solver_caps=None):
