@@ -128,3 +128,28 @@ def test_the_planner_runs_on_the_hand_within_its_limits_and_the_object_stays_on_
     assert np.all(ctrl >= hand.q_min - 1e-9) and np.all(ctrl <= hand.q_max + 1e-9)
     assert np.abs(np.diff(ctrl, axis=0)).max() <= 2 * hand.dq_max.max() * scene.period + 1e-9
     assert np.isfinite(r.outcomes[0]["final_pos_err"]) and r.outcomes[0]["final_pos_err"] < 0.03
+
+
+def test_a_sweep_of_the_in_hand_task_turns_the_cube_90_degrees_within_80_steps():
+    """Seed 0 (a tuning seed), the default planner: within 10° and 2 cm of the yaw for 15 steps
+    running (the strict criterion) by step 80, 1.6 s."""
+    from cfjax.loops import sweep
+
+    out = sweep.run(task="in_hand", targets=["z-90"], trials=1, seed=0, steps=80, backend="mujoco", progress=False)
+    row, = out["rows"]
+    assert (row["task"], row["move"], row["object"], row["target"]) == ("in_hand", "yaw", "cube", "z-90")
+    trial, = row["outcomes"]
+    assert trial["success_strict"] and trial["steps_strict"] <= 80, trial
+
+
+def test_the_hands_protocol_labels_each_row_and_refuses_a_target_the_palm_cannot_hold():
+    from cfjax.faces import cli
+    from cfjax.loops import sweep
+
+    sw, _ = sweep.prepare(task="in_hand", move="all", trials=1, backend="mujoco")
+    assert [(m, t) for m, _, t in sw.rows] == [("yaw", t) for t in ("z+90", "z-90", "z180")] + [
+        ("roll_pitch", t) for t in ("x+90", "x-90", "y+90", "y-90")]
+    assert {o for _, o, _ in sw.rows} == {"cube"}
+    with pytest.raises(InvalidInput, match="cannot rest in target '0.9239,0.3827,0,0'"):
+        sweep.prepare(task="in_hand", targets=["0.9239,0.3827,0,0"], trials=1, backend="mujoco")
+    assert cli.main(["run", "--task", "in_hand", "--start", "1"]) == 2

@@ -178,17 +178,23 @@ def _object_options(parser, start=True):
 
 
 def _scene(args):
-    """The scene of the object options (:func:`_object_options`) and the CF model (:func:`_model_option`)."""
+    """The scene of the object options (:func:`_object_options`) and the CF model (:func:`_model_option`),
+    on the robot of the task (``--task``; the tray's where there is none)."""
+    from cfjax import tasks
     from cfjax.core import checks, model
-    from cfjax.sim.scene import build_scene
+    from cfjax.sim import scenes
 
     if getattr(args, "model", None):
         checks.one_of("--model", args.model, model.MODELS)
-
+    robot = tasks.get(getattr(args, "task", tasks.DEFAULT)).robot
     start = getattr(args, "start", None)
     start = int(start) if isinstance(start, str) and start.isdigit() else start
-    scene = build_scene(args.object, mass=args.mass, density=getattr(args, "density", None), scale=getattr(args, "scale", 1.0),
-                        start=start)
+    if start is not None and robot != "fr3":
+        raise checks.InvalidInput(f"--start picks a resting pose on the tray; the {args.task} task starts where the "
+                                  "object settles on the palm")
+    extra = {"start": start} if robot == "fr3" else {}
+    scene = scenes.build(robot, args.object, mass=args.mass, density=getattr(args, "density", None),
+                         scale=getattr(args, "scale", 1.0), **extra)
     return dataclasses.replace(scene, cf_model=args.model) if getattr(args, "model", None) else scene
 
 

@@ -40,8 +40,9 @@ from cfjax.loops import devices, loop, programs
 from cfjax import tasks
 from cfjax.core.mpc import MPC
 from cfjax.sim.plant import ThreadedPlants, mjx_control_step, mjx_plant
-from cfjax.sim.queries import mjx_contacts
-from cfjax.sim.scene import OBJECTS, Scene, build_scene
+from cfjax.sim import scenes
+from cfjax.sim.queries import pure_query
+from cfjax.sim.scene import OBJECTS, Scene
 
 BACKENDS = ("mjx", "threads", "mujoco")
 #: Where a sweep's batches run: in this process, or as Ray tasks (``cfjax.ray_sweep``).
@@ -145,7 +146,7 @@ def mjx_trials(scene: Scene, mpc: MPC, solver_caps=MJX_SOLVER_CAPS):
     from mujoco import mjx
 
     m = mjx_plant(scene, solver_caps)
-    query = mjx_contacts(scene)
+    query = pure_query(scene)
     plant_step = mjx_control_step(scene, m)
 
     def init(qpos, seed, task):
@@ -169,10 +170,10 @@ def host_plant_trials(scene: Scene, mpc: MPC):
     vmap over a batch.
 
     ``init(seed, task) -> carry`` (the optimizer's state, the task's tracker); ``decide(carry, task,
-    t, qpos, qvel) -> (u, carry)``: observe MuJoCo's state, query the contacts with MJX, plan; ``u``
+    t, qpos, qvel) -> (u, carry)``: observe MuJoCo's state, query the contacts (:func:`pure_query`), plan; ``u``
     (n_r,) is zero once the trial is done.
     """
-    query = mjx_contacts(scene)
+    query = pure_query(scene)
 
     def init(seed, task):
         return mpc.init(jax.random.PRNGKey(seed)), task.tracker()
@@ -424,11 +425,11 @@ class Settings:
     cf_model: str = model.MODELS[0]
 
     def scenes(self, names) -> dict[str, Scene]:
-        """The scene of each object name (or mesh path) in ``names``."""
-        kg = dict(self.masses)
+        """The scene of each object name (or mesh path) in ``names``, on the task's robot."""
+        kg, robot = dict(self.masses), tasks.get(self.task).robot
         mesh = lambda o: o not in OBJECTS  # a user's mesh path
-        scene = lambda o: build_scene(o, mass=kg.get(o), density=self.density if mesh(o) and o not in kg else None,
-                                      scale=self.scale if mesh(o) else 1.0, assets=self.assets)
+        scene = lambda o: scenes.build(robot, o, mass=kg.get(o), density=self.density if mesh(o) and o not in kg else None,
+                                       scale=self.scale if mesh(o) else 1.0, assets=self.assets)
         return {o: dataclasses.replace(scene(o), cf_model=self.cf_model) for o in dict.fromkeys(names)}
 
 
@@ -474,6 +475,8 @@ def prepare(move=None, objects=None, targets=None, trials=20, steps=500, backend
         settings = dataclasses.replace(settings, fitted=physical)
     if task == "reorient":
         rows = pick_moves(expand_resting(rows, scenes), scenes, kind)
+    else:  # each row under its goal's move word
+        rows = [(kind.move(scenes[o], t), o, t) for _, o, t in rows]
     for _, o, t in rows:
         kind.preset(preset, scenes[o]).task(scenes[o], t)  # refuses what the preset cannot reach
     return Sweep(tuple(rows), trials, seed, settings), scenes

@@ -3,6 +3,8 @@ configuration, handed to :func:`cfjax.contacts.assemble`, the one path that buil
 
 * :class:`MujocoContacts`: on the CPU, ``mj_collision`` and ``mj_jacBody``;
 * :func:`mjx_contacts`: the same with MJX, a pure ``qpos -> Contacts`` to jit and vmap;
+* :func:`pure_query`: a scene's pure query, to compile into a batch's program (an in-hand
+  scene's own, the tray's MJX one);
 * :func:`contact_query`: the one a scene's control step uses (an in-hand scene's own, pure).
 """
 
@@ -145,8 +147,15 @@ def mjx_contacts(scene: Scene, n_contacts: int = 8, n_d: int = 4):
     return query
 
 
+def pure_query(scene):
+    """The scene's pure ``qpos -> Contacts``, to jit and vmap: an in-hand scene's own
+    (``HandScene.query``: the hand's kinematics and the object's hull), the tray's with MJX
+    (:func:`mjx_contacts`)."""
+    return scene.query if isinstance(scene, HandScene) else mjx_contacts(scene)
+
+
 def contact_query(scene):
     """The scene's contact query at a control step: ``qpos -> Contacts``. An in-hand scene's is its
     pure query (``HandScene.query``: the hand's kinematics and the object's hull, no detector),
     compiled; the tray's is :class:`MujocoContacts`."""
-    return jax.jit(scene.query) if isinstance(scene, HandScene) else MujocoContacts(scene)
+    return jax.jit(pure_query(scene)) if isinstance(scene, HandScene) else MujocoContacts(scene)

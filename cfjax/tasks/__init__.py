@@ -36,6 +36,7 @@ from cfjax.core.presets import Preset
 REGISTRY = {
     "reorient": "cfjax.tasks.reorient",
     "carry": "cfjax.tasks.carry",
+    "in_hand": "cfjax.tasks.in_hand",
 }
 DEFAULT = "reorient"
 
@@ -69,6 +70,8 @@ class Definition:
 
     Attributes:
       name: its key in :data:`REGISTRY`.
+      robot: the robot it runs on, a key of ``cfjax.sim.scenes.BUILDERS`` (``"fr3"``: the arm and
+        its tray; ``"leap"``: the LEAP hand, palm up).
       preset: ``preset(name, scene) -> cfjax.presets.Preset``: the weights and planner of the
         preset ``name`` (one of ``presets``) for the scene's object.
       presets: the preset names, the default first.
@@ -83,6 +86,7 @@ class Definition:
     """
 
     name: str
+    robot: str
     preset: Callable
     presets: tuple
     protocol: dict

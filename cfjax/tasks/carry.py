@@ -314,6 +314,6 @@ def tracker(scene, task: Carry, gain: float = 10.0):
 
 
 DEFINITION = Definition(
-    name="carry", preset=preset, presets=PRESETS, protocol=PROTOCOL, objects={"carry": ("cube",)}, goal=DEFAULT_GOAL,
+    name="carry", robot="fr3", preset=preset, presets=PRESETS, protocol=PROTOCOL, objects={"carry": ("cube",)}, goal=DEFAULT_GOAL,
     move=lambda scene, goal: "carry", parse=parse, summarize=summarize, columns=COLUMNS, row=table_row,
 )

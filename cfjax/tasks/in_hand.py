@@ -8,7 +8,9 @@ turn. The planner is the same MPC over the same CF model, its palm's and fingert
 queried at every control step and re-queried at every predicted state (``cfjax.fingers``)::
 
     scene = cfjax.hand.build_hand_scene("cube")
-    task, mpc = in_hand.PRESET.task(scene, "z+90"), in_hand.PRESET.mpc(scene)
+    planner = cfjax.make_planner(scene, "z+90", task="in_hand")
+
+From the shell: ``cfjax run --task in_hand --target z-90``, ``cfjax sweep --task in_hand``.
 """
 
 import dataclasses
@@ -17,14 +19,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cfjax.core import checks, fingers, optimizers
+from cfjax.core import checks, fingers, optimizers, resting
 from cfjax.core._pytree import pytree_dataclass, static
 from cfjax.core.model import State
 from cfjax.core.presets import PlannerPreset, Preset
 from cfjax.core.rotations import axis_angle, quat_mul
-from cfjax.tasks.reorient import ROUTE_LENGTH, TERMINAL_SCALE, Reorient, Weights, parse_target, target_quaternion
+from cfjax.tasks import Definition
+from cfjax.tasks.reorient import (ROUTE_LENGTH, TABLE_HEADERS, TERMINAL_SCALE, Reorient, Weights, parse_target, summarize,
+                                  table_row, target_quaternion)
 
-#: The hand's protocol: the yaws, and the four 90° rolls and pitches.
+#: The hand's protocol: the yaws, and the four 90° rolls and pitches (the sweep's move words).
 PROTOCOL_TARGETS = {"yaw": ("z+90", "z-90", "z180"), "roll_pitch": ("x+90", "x-90", "y+90", "y-90")}
 DEFAULT_TARGET = "z+90"
 #: The cost's weights (w1..w6 of eq. 11): the object's place and orientation, a weak pull of the
@@ -52,11 +56,14 @@ PLANNER = PlannerPreset(horizon=6, horizon_contacts="requery", sampling="joint",
 def make_task(scene, target=None, weights=None, tip_weight=None) -> "InHand":
     """The task of turning the object of the in-hand ``scene`` (``cfjax.hand.HandScene``) from its
     start to ``target`` (a name of ``cfjax.resting.TARGETS``, rotating the start about the world's
-    axes, or a quaternion; default :data:`DEFAULT_TARGET`), with ``weights`` (6,; default :data:`WEIGHTS`), the fingertips' pull ``tip_weight`` (default :data:`TIP_WEIGHT`)."""
+    axes, or a quaternion; default :data:`DEFAULT_TARGET`), with ``weights`` (6,; default :data:`WEIGHTS`), the fingertips' pull ``tip_weight`` (default :data:`TIP_WEIGHT`).
+    A target the object cannot rest in on the palm (on an edge, say) is refused: the hand holds
+    it from below and beside, and cannot keep it there."""
     tip_weight = TIP_WEIGHT if tip_weight is None else checks.finite("tip_weight", tip_weight, ())
     target = DEFAULT_TARGET if target is None else target
     w = checks.finite("weights", dataclasses.astuple(WEIGHTS) if weights is None else weights, (6,))
     ref = target_quaternion(scene, target)
+    resting.match(resting.resting_poses(scene.vertices), ref, what=f"target {target!r}")
     route = [ref]
     t = parse_target(target)
     if not isinstance(t, np.ndarray) and abs(float(t[1])) > 90:  # through the quarter turn on the way
@@ -103,3 +110,24 @@ class InHand:
 
 
 PRESET = Preset("in_hand", WEIGHTS, PLANNER, lambda scene, goal, weights: make_task(scene, goal, weights))
+
+#: The task's presets, the default first.
+PRESETS = ("in_hand",)
+
+
+def move(scene, target) -> str:
+    """The protocol's move word of ``target``: ``"yaw"`` for a turn about the vertical, else ``"roll_pitch"``."""
+    turn = quat_mul(jnp.asarray(target_quaternion(scene, target)), jnp.asarray(scene.q_up) * jnp.array([1.0, -1, -1, -1]))
+    return "yaw" if np.linalg.norm(np.asarray(turn)[1:3]) < 1e-6 else "roll_pitch"  # the turn's axis is the vertical
+
+
+def preset(name: str, scene) -> Preset:
+    """The preset ``name`` (one of :data:`PRESETS`): the same for every object on the palm."""
+    checks.one_of("preset", name, PRESETS)
+    return PRESET
+
+
+DEFINITION = Definition(
+    name="in_hand", robot="leap", preset=preset, presets=PRESETS, protocol=PROTOCOL_TARGETS, objects={"yaw": ("cube",), "roll_pitch": ("cube",)}, goal=DEFAULT_TARGET,
+    move=move, parse=parse_target, summarize=summarize, columns=TABLE_HEADERS, row=table_row,
+)

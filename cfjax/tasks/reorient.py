@@ -415,7 +415,7 @@ def get(name: str, scene) -> Preset:
 
 
 DEFINITION = Definition(
-    name="reorient", preset=get, presets=PRESETS, protocol=PROTOCOL_TARGETS, objects={"sliding": None, "flipping": ("cube",), "auto": ("cube",)},
+    name="reorient", robot="fr3", preset=get, presets=PRESETS, protocol=PROTOCOL_TARGETS, objects={"sliding": None, "flipping": ("cube",), "auto": ("cube",)},
     goal=DEFAULT_TARGET, move=move,
     parse=parse_target, summarize=summarize, columns=TABLE_HEADERS, row=table_row,
 )
