@@ -100,6 +100,9 @@ class HandScene:
         that the fingers near the object do not weaken the palm's support.
     """
 
+    #: How far the offscreen camera stands from the object's start (m): the palm and the fingers in view.
+    view_distance = 0.3
+
     obj: ObjectSpec
     plant: mujoco.MjModel
     mass: float

@@ -55,9 +55,9 @@ class Recorder:
         import mujoco
 
         self.renderer = mujoco.Renderer(scene.plant, 360, 480)
-        self.camera = mujoco.MjvCamera()  # looking at the tray from the front, above
+        self.camera = mujoco.MjvCamera()  # looking at the object's start from the front, above
         self.camera.lookat[:] = scene.p_ref
-        self.camera.distance, self.camera.azimuth, self.camera.elevation = 0.75, -60.0, -35.0
+        self.camera.distance, self.camera.azimuth, self.camera.elevation = scene.view_distance, -60.0, -35.0
         self.every, self.k, self.frames = every, 0, []
 
     def __call__(self, plants):

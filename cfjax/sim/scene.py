@@ -170,6 +170,9 @@ class Scene:
     which rebuilds the plant from the same values the CF model reads.
     """
 
+    #: How far the offscreen camera stands from the object's start (m): the tray and the arm's wrist in view.
+    view_distance = 0.75
+
     obj: ObjectSpec
     plant: mujoco.MjModel
     mass: float
