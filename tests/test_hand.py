@@ -153,3 +153,17 @@ def test_the_hands_protocol_labels_each_row_and_refuses_a_target_the_palm_cannot
     with pytest.raises(InvalidInput, match="cannot rest in target '0.9239,0.3827,0,0'"):
         sweep.prepare(task="in_hand", targets=["0.9239,0.3827,0,0"], trials=1, backend="mujoco")
     assert cli.main(["run", "--task", "in_hand", "--start", "1"]) == 2
+
+
+def test_a_half_turn_runs_through_the_quarter_turn_the_grasp_makes(scene):
+    """From the start a z180 plan heads for z−90 (``in_hand.YAW_SENSE``), then for z180 once there;
+    z+90 and the rolls head straight for their targets."""
+    from cfjax.tasks.reorient import route_policy, target_quaternion
+
+    q = lambda t: jnp.asarray(target_quaternion(scene, t))
+    near = lambda a, b: quat_angle(a, b) < 1e-3
+    route = in_hand.make_task(scene, "z180").reorient.route
+    assert near(route_policy(route, jnp.asarray(scene.q_up)), q("z-90"))
+    assert near(route_policy(route, q("z-90")), q("z180"))
+    for t in ("z+90", "z-90", "x+90"):
+        assert near(route_policy(in_hand.make_task(scene, t).reorient.route, jnp.asarray(scene.q_up)), q(t))

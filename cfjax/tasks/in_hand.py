@@ -3,9 +3,10 @@
 The cost is reorientation's (eq. 11 toward the object's start position and the target
 orientation, eq. 12 at the horizon's end; ``cfjax.tasks.reorient.Reorient``), the hand's 16 joints
 the robot's, and so is its success measure (the paper's criterion and the strict one; dropping the
-object ends a trial). A 180° yaw runs through the 90° one, so that a plan always has a way to
-turn. The planner is the same MPC over the same CF model, its palm's and fingertips' contacts
-queried at every control step and re-queried at every predicted state (``cfjax.fingers``)::
+object ends a trial). A half turn runs as two quarter turns, the way the grasp turns the object
+(:data:`YAW_SENSE`), so that a plan always has a way to turn. The planner is the same MPC over
+the same CF model, its palm's and fingertips' contacts queried at every control step and
+re-queried at every predicted state (``cfjax.fingers``)::
 
     scene = cfjax.hand.build_hand_scene("cube")
     planner = cfjax.make_planner(scene, "z+90", task="in_hand")
@@ -41,6 +42,12 @@ WEIGHTS = Weights(position=20.0, orientation=4.0, joints=0.1, linear_velocity=0.
 #: TIP_GAP (m). Without it a finger that a turn leaves behind is out of reach and the turn stops
 #: (at 30 the fingers crowd the cube and push it off the palm).
 TIP_WEIGHT, TIP_GAP = 10.0, 0.005
+#: The sense in which the start grasp turns the object about the vertical: the index, middle and
+#: ring fingers on its +x face and the thumb on its −y face push it clockwise seen from above
+#: (−z), and a half turn goes that way, through z−90. Tuning seeds 0–9 (``cfjax sweep --task
+#: in_hand --targets z+90,z180 --trials 10 --seed 0``): z180 30 % (strict 10) against 0 % heading
+#: straight for it; z+90 as three quarter turns of −90° reached it in none of 10, against 1 the short way.
+YAW_SENSE = -1
 #: Sampling std of each of the hand's joints (rad/s).
 NOISE = 1.0
 #: The planner: 6 steps (0.12 s), the palm's and fingertips' contacts re-queried at every
@@ -64,11 +71,15 @@ def make_task(scene, target=None, weights=None, tip_weight=None) -> "InHand":
     w = checks.finite("weights", dataclasses.astuple(WEIGHTS) if weights is None else weights, (6,))
     ref = target_quaternion(scene, target)
     resting.match(resting.resting_poses(scene.vertices), ref, what=f"target {target!r}")
-    route = [ref]
+    route = [scene.q_up, ref]  # from the start: the route policy's first move begins there
     t = parse_target(target)
-    if not isinstance(t, np.ndarray) and abs(float(t[1])) > 90:  # through the quarter turn on the way
-        half = np.sign(float(t[1])) * np.pi / 2
-        route = [np.asarray(quat_mul(axis_angle(t[0], half), jnp.asarray(scene.q_up))), ref]
+    if not isinstance(t, np.ndarray):  # in quarter turns; a half turn about the vertical the grasp's way
+        deg = float(t[1])
+        if tuple(t[0]) == (0, 0, 1) and abs(deg) == 180:
+            deg = 180.0 * YAW_SENSE
+        quarter = np.sign(deg) * np.pi / 2
+        route = [np.asarray(quat_mul(axis_angle(t[0], k * quarter), jnp.asarray(scene.q_up)))
+                 for k in range(round(abs(deg) / 90))] + [ref]
     route += [ref] * (ROUTE_LENGTH - len(route))
     task = Reorient(
         p_ref=jnp.asarray(scene.p_ref), quat_ref=jnp.asarray(ref), q_ref=jnp.asarray(scene.q_ref),
