@@ -14,8 +14,8 @@ preset (``cfjax.presets``) for every row → :func:`collect` (per-row summaries)
   batch at a time).
 * ``threads``: MuJoCo's C plants, a batch stepped in a pool of threads on the host's cores
   (:class:`cfjax.plant.ThreadedPlants`), and one jit-compiled program per control step on the
-  accelerator: the success bookkeeping, the MJX contact query and the batch's plans. The plant
-  needs no XLA program, so a batch compiles the plan alone.
+  accelerator: the success bookkeeping, the contact query (MJX's on the tray, the hand's own) and
+  the batch's plans. The plant needs no XLA program, so a batch compiles the plan alone.
 * ``mujoco``: a CPU MuJoCo plant per trial and one vmapped plan call per step, through the CPU
   loop (:func:`cfjax.loop.run_trials`), on the same seeds as ``mjx``, for comparing the two.
 
