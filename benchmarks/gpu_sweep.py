@@ -1,12 +1,13 @@
 """The paper's protocol as a user runs it on a GPU host, and one trial's plan on its CPU and its GPU.
 
-    python benchmarks/gpu_sweep.py [--backends mjx,threads] [--trials 20] [--seed 100] [--steps 500]
-                                   [--plan-steps 150] [--out DIR] [--json PATH]
+    python benchmarks/gpu_sweep.py [--task reorient|in_hand] [--backends mjx,threads] [--trials 20] [--seed 100]
+                                   [--steps 500] [--plan-steps 150] [--out DIR] [--json PATH]
 
-For each backend, ``cfjax sweep --move all`` (the fifteen rows) runs twice in fresh processes
+For each backend, ``cfjax sweep --task T --move all`` (the paper's fifteen rows by default; the
+hand's seven with ``--task in_hand --steps 300``) runs twice in fresh processes
 sharing one cache folder: ``cold`` from an empty one, ``warm`` reading what the first wrote. Each
 process is timed whole (Python and JAX starting, the scenes, the compilation, the stepping): what a
-user waits for. Then ``cfjax run`` plans one trial (the cube's x+90, the default planner) with
+user waits for. Then ``cfjax run`` plans one trial (the cube's :data:`PLAN_TARGET` of the task, the default planner) with
 ``--plan-device cpu`` and with ``--plan-device gpu``, one after the other on the same machine.
 The sweeps' JSON files go to ``--out``; the per-row success of each run is printed beside the
 others, for parity with the MuJoCo plant on the CPU (``benchmarks/compare.py``).
@@ -24,8 +25,9 @@ from pathlib import Path
 import common
 from cfjax.core import report
 
-#: The cube's flip for the single-plan timing: the default planner at its longest horizon.
-PLAN_TARGET = "x+90"
+#: The cube's target per task for the single-plan timing: on the tray a flip (the default planner at
+#: its longest horizon), in the hand the quarter turn its grasp makes.
+PLAN_TARGET = {"reorient": "x+90", "in_hand": "z-90"}
 
 
 def cli(args: list[str], cache: str) -> float | None:
@@ -41,13 +43,13 @@ def cli(args: list[str], cache: str) -> float | None:
     return wall
 
 
-def plans(out_dir: Path, device: str, steps: int) -> list[dict]:
+def plans(out_dir: Path, device: str, steps: int, task: str) -> list[dict]:
     """One trial's plan times under ``cfjax run --plan-device cpu`` and ``gpu``, one after the other."""
     found = []
     with tempfile.TemporaryDirectory() as cache:
         for where in ("cpu", "gpu"):
-            path = out_dir / f"run_{device}_plan_{where}.json"
-            wall = cli(["run", "--object", "cube", "--target", PLAN_TARGET, "--steps", str(steps), "--plan-device", where,
+            path = out_dir / f"run_{task}_{device}_plan_{where}.json"
+            wall = cli(["run", "--task", task, "--object", "cube", "--target", PLAN_TARGET[task], "--steps", str(steps), "--plan-device", where,
                         "--json", str(path)], cache)
             if wall is None:
                 continue
@@ -64,8 +66,8 @@ def sweeps(backend: str, args, out_dir: Path, device: str, rows: dict) -> list[d
     found = []
     with tempfile.TemporaryDirectory() as cache:
         for mode in ("cold", "warm"):
-            path = out_dir / f"protocol_{device}_{backend}_seeds{args.seed}_{mode}.json"
-            wall = cli(["sweep", "--move", "all", "--trials", str(args.trials), "--seed", str(args.seed), "--steps",
+            path = out_dir / f"protocol_{args.task}_{device}_{backend}_seeds{args.seed}_{mode}.json"
+            wall = cli(["sweep", "--task", args.task, "--move", "all", "--trials", str(args.trials), "--seed", str(args.seed), "--steps",
                         str(args.steps), "--backend", backend, "--json", str(path)], cache)
             if wall is None:
                 return found
@@ -85,6 +87,7 @@ def sweeps(backend: str, args, out_dir: Path, device: str, rows: dict) -> list[d
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--task", default="reorient", choices=sorted(PLAN_TARGET))
     ap.add_argument("--backends", default="threads,mjx")
     ap.add_argument("--trials", type=int, default=20)
     ap.add_argument("--seed", type=int, default=100)
@@ -98,7 +101,7 @@ def main():
     out_dir.mkdir(parents=True, exist_ok=True)
     device = info["device"].replace(" ", "_").lower()
     rows, result = {}, {"machine": info, "args": vars(args)}
-    result["plans"] = plans(out_dir, device, args.plan_steps)
+    result["plans"] = plans(out_dir, device, args.plan_steps, args.task)
     result["sweeps"] = []
     for backend in args.backends.split(","):
         result["sweeps"] += sweeps(backend, args, out_dir, device, rows)
