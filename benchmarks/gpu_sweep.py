@@ -1,4 +1,5 @@
-"""The paper's protocol as a user runs it on a GPU host, and one trial's plan on its CPU and its GPU.
+"""A task's protocol (the paper's by default) as a user runs it on a GPU host, and one trial's plan
+on its CPU and its GPU.
 
     python benchmarks/gpu_sweep.py [--task reorient|in_hand] [--backends mjx,threads] [--trials 20] [--seed 100]
                                    [--steps 500] [--plan-steps 150] [--out DIR] [--json PATH]
@@ -7,10 +8,10 @@ For each backend, ``cfjax sweep --task T --move all`` (the paper's fifteen rows 
 hand's seven with ``--task in_hand --steps 300``) runs twice in fresh processes
 sharing one cache folder: ``cold`` from an empty one, ``warm`` reading what the first wrote. Each
 process is timed whole (Python and JAX starting, the scenes, the compilation, the stepping): what a
-user waits for. Then ``cfjax run`` plans one trial (the cube's :data:`PLAN_TARGET` of the task, the default planner) with
-``--plan-device cpu`` and with ``--plan-device gpu``, one after the other on the same machine.
-The sweeps' JSON files go to ``--out``; the per-row success of each run is printed beside the
-others, for parity with the MuJoCo plant on the CPU (``benchmarks/compare.py``).
+user waits for. Then ``cfjax run`` plans one trial (the cube, the task's :data:`PLAN_TARGET`, the
+default planner) with ``--plan-device cpu`` and with ``--plan-device gpu``, one after the other on
+the same machine. The sweeps' JSON files go to ``--out``; the per-row success of each run is
+printed beside the others, for parity with the MuJoCo plant on the CPU (``benchmarks/compare.py``).
 """
 
 import argparse
@@ -49,8 +50,8 @@ def plans(out_dir: Path, device: str, steps: int, task: str) -> list[dict]:
     with tempfile.TemporaryDirectory() as cache:
         for where in ("cpu", "gpu"):
             path = out_dir / f"run_{task}_{device}_plan_{where}.json"
-            wall = cli(["run", "--task", task, "--object", "cube", "--target", PLAN_TARGET[task], "--steps", str(steps), "--plan-device", where,
-                        "--json", str(path)], cache)
+            wall = cli(["run", "--task", task, "--object", "cube", "--target", PLAN_TARGET[task], "--steps", str(steps),
+                        "--plan-device", where, "--json", str(path)], cache)
             if wall is None:
                 continue
             r = json.loads(path.read_text())
@@ -67,8 +68,8 @@ def sweeps(backend: str, args, out_dir: Path, device: str, rows: dict) -> list[d
     with tempfile.TemporaryDirectory() as cache:
         for mode in ("cold", "warm"):
             path = out_dir / f"protocol_{args.task}_{device}_{backend}_seeds{args.seed}_{mode}.json"
-            wall = cli(["sweep", "--task", args.task, "--move", "all", "--trials", str(args.trials), "--seed", str(args.seed), "--steps",
-                        str(args.steps), "--backend", backend, "--json", str(path)], cache)
+            wall = cli(["sweep", "--task", args.task, "--move", "all", "--trials", str(args.trials), "--seed", str(args.seed),
+                        "--steps", str(args.steps), "--backend", backend, "--json", str(path)], cache)
             if wall is None:
                 return found
             r = json.loads(path.read_text())
