@@ -1,7 +1,8 @@
 """A preset's planner with other optimization budgets, side by side on the same trials.
 
     python benchmarks/budget.py [--preset reorient] [--budgets 256x2,128x1] [--weights "W;W"]
-        [--targets x+90,x-90,x180,y+90,y-90,y180] [--objects cube] [--trials 10] [--seed 0] [--realtime] [--json PATH]
+        [--targets x+90,x-90,x180,y+90,y-90,y180] [--objects cube] [--trials 10] [--seed 0] [--realtime] [--backend mujoco|threads]
+        [--json PATH]
 
 A budget is ``SxI`` (the sampler's samples × iterations), then optionally ``~T`` (its
 temperature), ``+N@R`` (the hybrid's N Adam steps at rate R after sampling; ``+Nn``: N damped
@@ -11,9 +12,11 @@ sampler is nearly all of a reorienting plan's time (``benchmarks/plan_profile.py
 budget sets the plan's speed; the refiner's sets how far a plan descends the model's cost
 (``benchmarks/ipopt.py``). Each budget
 runs the same trials (MuJoCo plant, the CPU loop, the plant waiting for each plan; with
-``--realtime`` not waiting, each trial planning alone, as ``cfjax sweep --realtime``) with everything
-else the preset's. ``--weights`` runs each budget with other cost weights too (sets of six,
-w1..w6 of eq. 11; default: the preset's). Tune on seeds 0–19; report on 100 and above.
+``--realtime`` not waiting, each trial planning alone, as ``cfjax sweep --realtime``; with
+``--backend threads`` as ``cfjax sweep`` runs them on a GPU host, the batch's plans on the card,
+and the time a batch's control step takes printed) with everything else the preset's.
+``--weights`` runs each budget with other cost weights too (sets of six, w1..w6 of eq. 11;
+default: the preset's). Tune on seeds 0–19; report on 100 and above.
 """
 
 import argparse
@@ -23,7 +26,7 @@ import common
 import numpy as np
 
 from cfjax.core import checks, optimizers, report
-from cfjax.loops import loop
+from cfjax.loops import loop, sweep
 from cfjax.tasks import reorient
 from cfjax.sim.scene import build_scene
 from cfjax.tasks.reorient import TABLE_HEADERS, summarize, table_row
@@ -79,8 +82,12 @@ def main():
     ap.add_argument("--seed", type=int, default=0, help="seed of each row's first trial (tune on 0-19, report on 100+)")
     ap.add_argument("--steps", type=int, default=500)
     ap.add_argument("--realtime", action="store_true", help="the plant does not wait for the plans")
+    ap.add_argument("--backend", default="mujoco", choices=("mujoco", "threads"),
+                    help="mujoco: the CPU loop; threads: cfjax sweep's, the batch's plans on the accelerator (a GPU host)")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
+    if args.backend != "mujoco" and (args.weights or args.realtime or "/" in args.budgets):
+        raise SystemExit(f"--backend {args.backend} runs budgets of the optimizer alone: no --weights, --realtime or /F")
     weight_sets = [None] if args.weights is None else [parse_weights(w) for w in args.weights.split(";")]
     info = common.header()
     targets, rows, out = args.targets.split(","), [], []
@@ -92,14 +99,21 @@ def main():
             task_list = [preset.task(scene, t, w) for t in targets for _ in range(args.trials)]
             label = ",".join(f"{v:g}" for v in (dataclasses.astuple(preset.weights) if w is None else w))
             for budget in args.budgets.split(","):
-                r = loop.run_trials(scene, preset.mpc(scene, **parse_budget(budget, preset.planner)), task_list, seeds, args.steps,
-                                   realtime=args.realtime)
-                for k, t in enumerate(targets):
-                    outcomes = r.outcomes[k * args.trials:(k + 1) * args.trials]
+                overrides = parse_budget(budget, preset.planner)
+                if args.backend == "mujoco":
+                    r = loop.run_trials(scene, preset.mpc(scene, **overrides), task_list, seeds, args.steps, realtime=args.realtime)
+                    per_row, run_s, steps = [r.outcomes[k * args.trials:(k + 1) * args.trials] for k in range(len(targets))], r.run_s, r.steps
+                else:
+                    r = sweep.run(sweep.AUTO, [name], targets, args.trials, args.steps, args.backend, optimizer=overrides["optimizer"],
+                                  seed=args.seed, preset=args.preset, progress=False)
+                    by_target = {row["target"]: row["outcomes"] for row in r["rows"]}
+                    per_row, run_s, steps = [by_target[t] for t in targets], r["run_s"], r["batches"][0]["steps"]
+                for t, outcomes in zip(targets, per_row):
                     row = summarize(outcomes) | {"object": scene.obj.name, "target": t, "budget": budget, "weights": label}
                     out.append(row | {"outcomes": outcomes})
                     rows.append((scene.obj.name, t, budget, label, *table_row(row)))
-                print(f"{scene.obj.name} {budget} w={label}: {r.run_s:.0f} s", flush=True)
+                print(f"{scene.obj.name} {budget} w={label}: {run_s:.1f} s, {steps} steps, {1e3 * run_s / max(steps, 1):.1f} ms a step",
+                      flush=True)
     if args.json:
         report.write_json(args.json, {"rows": out, "machine": info, "seed": args.seed, "trials": args.trials,
                                       "realtime": args.realtime})

@@ -73,6 +73,21 @@ def test_a_realtime_sweep_plans_each_trial_alone_and_counts_late_plans(cube):
     assert all(0 <= o["late"] <= 30 for o in outs)
 
 
+def test_a_sweep_takes_an_optimizer_config_as_it_takes_its_name(cube):
+    """The sliding preset's sampler given as a config plans what ``"mppi"`` (that sampler by name)
+    plans; a value that is neither is refused before any trial."""
+    from cfjax.core import checks
+    from cfjax.loops import sweep
+
+    run = lambda optimizer: sweep.run("sliding", ["cube"], ["z+90"], trials=2, steps=20, backend="mujoco", preset="sliding",
+                                      optimizer=optimizer, progress=False)["rows"][0]["outcomes"]
+    own = tasks.make_planner(cube, "z+90", preset="sliding").preset.planner.optimizer.sampler
+    by_name, by_config = run("mppi"), run(own)
+    assert [o["final_pos_err"] for o in by_config] == [o["final_pos_err"] for o in by_name]
+    with pytest.raises(checks.InvalidInput, match="optimizer must be a name .* got 3"):
+        run(3)
+
+
 def test_threaded_plants_step_as_a_plant_per_trial_does(cube):
     """Three trials, 30 periods of random commands (some past the limits, which both clip): the
     pool's states match a Plant each to 1e-8, though it does not carry the solver's warm start

@@ -463,6 +463,17 @@ def name_of(cfg) -> str:
     return next(name for name, kind in CONFIGS.items() if type(cfg) is kind)
 
 
+def check(optimizer):
+    """``optimizer`` as given where it is a name of :data:`OPTIMIZERS` or a config of
+    :data:`CONFIGS`; anything else is refused with its value."""
+    if isinstance(optimizer, str):
+        return checks.one_of("optimizer", optimizer, OPTIMIZERS)
+    if not isinstance(optimizer, tuple(CONFIGS.values())):
+        raise checks.InvalidInput(f"optimizer must be a name ({', '.join(OPTIMIZERS)}) or a config of "
+                                  f"cfjax.optimizers, got {optimizer!r}")
+    return optimizer
+
+
 def config(name: str, **fields):
     """The config of optimizer ``name`` (one of :data:`OPTIMIZERS`) with ``fields`` set."""
     kind = CONFIGS[checks.one_of("optimizer", name, OPTIMIZERS)]

@@ -49,9 +49,9 @@ class PlannerPreset:
         checks.one_of("sampling", self.sampling, SAMPLING)
         if not 0.0 < self.speed_fraction <= 1.0:
             raise checks.InvalidInput(f"speed_fraction must be in (0, 1], got {self.speed_fraction!r}")
-        if not isinstance(self.optimizer, tuple(optimizers.CONFIGS.values())):
-            raise checks.InvalidInput(f"optimizer must be a config of cfjax.optimizers ({', '.join(optimizers.OPTIMIZERS)}), "
-                                      f"got {self.optimizer!r}")
+        if isinstance(self.optimizer, str):
+            raise checks.InvalidInput(f"optimizer must be a config of cfjax.optimizers, not the name {self.optimizer!r}")
+        optimizers.check(self.optimizer)
 
     def optimizer_config(self, optimizer=None):
         """The config a plan runs: this preset's (None, or ``"hybrid"`` where it is a hybrid), its

@@ -397,7 +397,8 @@ class Settings:
 
     Attributes:
       task: the task every row runs (``cfjax.tasks.REGISTRY``). steps: control steps per trial.
-      backend: one of :data:`BACKENDS`. optimizer: one of ``cfjax.optimizers.OPTIMIZERS``.
+      backend: one of :data:`BACKENDS`. optimizer: one of ``cfjax.optimizers.OPTIMIZERS`` (the
+        preset's own config under that name) or a config of ``cfjax.optimizers``.
       preset: the planner of every row (one of the task's ``presets``; None: its first).
       chunk: ``mjx``: control steps per compiled call. solver_caps: ``mjx``: MJX's iteration caps
       (None for ``mujoco``). masses: ((mesh path, kg), ...). assets: the meshes' folder (None:
@@ -412,7 +413,7 @@ class Settings:
     task: str = tasks.DEFAULT
     steps: int = 500
     backend: str = "mjx"
-    optimizer: str = optimizers.DEFAULT
+    optimizer: object = optimizers.DEFAULT
     preset: str | None = None
     chunk: int = 25
     solver_caps: tuple | None = None
@@ -460,7 +461,7 @@ def prepare(move=None, objects=None, targets=None, trials=20, steps=500, backend
     solver_caps = _check(backend, trials, steps, seed, solver_caps, realtime)
     kind = tasks.get(task)
     preset = kind.presets[0] if preset is None else checks.one_of("preset", preset, kind.presets)
-    checks.one_of("optimizer", optimizer, optimizers.OPTIMIZERS)
+    optimizers.check(optimizer)
     objects = None if objects is None else _distinct("object", [o if isinstance(o, str) else tuple(o) for o in objects])
     masses = dict((o, None) if isinstance(o, str) else o for o in objects or ())  # object -> kg or None
     settings = Settings(task, steps, backend, optimizer, preset, chunk, solver_caps,
@@ -610,7 +611,8 @@ def run(move=None, objects=None, targets=None, trials=20, steps=500, backend=Non
     ``move``: the rows (see :func:`selection`). ``objects``: names, mesh paths, or (mesh path, mass
     in kg) pairs; ``scale``: the mesh paths' unit (m); ``density``: the mass (kg/m³) of those
     without one. ``backend``: one of :data:`BACKENDS` (None: :func:`default_backend`). ``preset``:
-    the planner for every row (one of the task's presets; None: its first). Trials of one object run as one batch (at most
+    the planner for every row (one of the task's presets; None: its first); ``optimizer``: a name of
+    ``cfjax.optimizers.OPTIMIZERS`` or a config of that module. Trials of one object run as one batch (at most
     ``batch_size`` trials at a time); trial i of a row uses seed ``seed + i``. A trial's outcome
     depends on its batch as well as its seed (a vmapped plan's floating-point rounding differs with
     the batch's size), so the same ``batch_size`` gives the same outcomes (``cfjax.ray_sweep``'s
