@@ -109,7 +109,8 @@ def main():
                     by_target = {row["target"]: row["outcomes"] for row in r["rows"]}
                     per_row, run_s, steps = [by_target[t] for t in targets], r["run_s"], r["batches"][0]["steps"]
                 for t, outcomes in zip(targets, per_row):
-                    row = summarize(outcomes) | {"object": scene.obj.name, "target": t, "budget": budget, "weights": label}
+                    row = summarize(outcomes) | {"object": scene.obj.name, "target": t, "budget": budget, "weights": label,
+                                                 "run_s": run_s, "steps_run": steps}
                     out.append(row | {"outcomes": outcomes})
                     rows.append((scene.obj.name, t, budget, label, *table_row(row)))
                 print(f"{scene.obj.name} {budget} w={label}: {run_s:.1f} s, {steps} steps, {1e3 * run_s / max(steps, 1):.1f} ms a step",
