@@ -5,6 +5,8 @@ most stable resting pose, turned z+90 and z180 and flipped onto its next resting
     python benchmarks/any_frame.py --seed 0 --flips-only --horizon 17   # the planner's horizon set, not scaled
     python benchmarks/any_frame.py --seed 0 --flips-only --tilt-weight 0   # without the tilt guard
     python benchmarks/any_frame.py --seed 0 --flips-only --model sticking   # planned with the sticking CF model
+    python benchmarks/any_frame.py --seed 0 --flips-only --budget 256x1+6@0.05   # another sampling budget
+    python benchmarks/any_frame.py --seed 0 --flips-only --speed-fraction 0.6   # slower plans
 
 The shapes (bricks, a wedge, prisms, irregular hulls, pebbles of 300 hull points on flattened
 ellipsoids; 4–15 cm, 0.05–0.3 kg) come from fixed seeds and are written as binary STL in a random
@@ -19,6 +21,7 @@ from pathlib import Path
 
 import common
 import numpy as np
+from budget import parse_budget
 from untuned import SHAPES, box, irregular, prism, write_stl
 
 import cfjax
@@ -87,6 +90,8 @@ def main():
     ap.add_argument("--shapes", default=",".join(ANY_FRAME))
     ap.add_argument("--flips-only", action="store_true", help="run the flips alone")
     ap.add_argument("--horizon", type=int, default=None, help="the planner's horizon in steps (default: scaled to the object)")
+    ap.add_argument("--speed-fraction", type=float, default=None, help="the plans' command bound, a fraction of the arm's limits")
+    ap.add_argument("--budget", default=None, help="the planner's budget, as benchmarks/budget.py reads it (e.g. 256x2+6@0.05)")
     ap.add_argument("--tilt-weight", type=float, default=None,
                     help="the tilt guard's weight (cfjax.tasks.reorient.TILT_WEIGHT; 0: none; default: the preset's)")
     ap.add_argument("--model", default=model.MODELS[0], choices=model.MODELS, help="the CF model that plans")
@@ -99,7 +104,10 @@ def main():
         vertices, kg = ANY_FRAME[name]
         path = write_stl(folder / f"{name}.stl", rotated(vertices, list(ANY_FRAME).index(name)))  # each shape its own frame
         scene = dataclasses.replace(cfjax.build_scene(str(path), mass=kg), cf_model=args.model)
-        planner = cfjax.make_planner(scene, **({} if args.horizon is None else {"horizon": args.horizon}))
+        overrides = {k: v for k, v in (("horizon", args.horizon), ("speed_fraction", args.speed_fraction)) if v is not None}
+        planner = cfjax.make_planner(scene, **overrides)
+        if args.budget:
+            planner = cfjax.make_planner(scene, **overrides, **parse_budget(args.budget, planner.preset.planner))
         flip = next_pose_target(scene)
         for target in ([] if args.flips_only else ["z+90", "z180"]) + ([flip] if flip else []):
             aimed = planner.retarget(target)
