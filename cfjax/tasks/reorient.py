@@ -366,21 +366,13 @@ def scaled(planner: PlannerPreset, scene) -> PlannerPreset:
 SLIDING_PLANNER = PlannerPreset(optimizer=optimizers.HybridConfig(optimizers.MPPIConfig(256, n_iters=1, temperature=0.05),
                                                                   optimizers.GradientConfig(10, 0.2), n_starts=1))
 
-#: Reorienting an object nobody tuned for (a user's mesh): the reorienting planner's sampler drawing
-#: 256 samples in each of 2 iterations where the cube's draws 64 once. A flat object's launch over
-#: a long edge is rare among 64 sampled tray motions. Eight generated shapes in random frames,
-#: flipped onto their nearest other pose, tuning seeds 0–19 (``benchmarks/any_frame.py
-#: --flips-only [--budget 256x2+6@0.05]``): 79.4 % (strict 68.8) against 60.0 % (48.8); the 12 cm
-#: brick 10 -> 50 % on seeds 0–9; 256 samples once tipped it in 4 of 10, strict 1.
-UNTUNED_PLANNER = REORIENT_PLANNER.with_sampler(n_samples=256, n_iters=2)
-
 #: The sliding preset's task: a turn about the vertical, a target that flips refused.
 SLIDING_ONLY = functools.partial(along_route, flips=False, tilt_weight=0.0)
 #: Any target, without the tilt guard.
 UNGUARDED = functools.partial(along_route, tilt_weight=0.0)
 #: Per preset, for objects nobody tuned.
 FALLBACK = {
-    "reorient": Preset("reorient", REORIENT_WEIGHTS, UNTUNED_PLANNER, along_route),
+    "reorient": Preset("reorient", REORIENT_WEIGHTS, REORIENT_PLANNER, along_route),
     "sliding": Preset("sliding", SLIDING_WEIGHTS, SLIDING_PLANNER, SLIDING_ONLY),
 }
 #: The presets that beat the fallback in the protocol (benchmarks/RESULTS.md).
@@ -389,10 +381,6 @@ TUNED = {
     # seeds 0–9, 60 / 60 without and 57 / 60 with it (``cfjax sweep --move flipping --trials 10 --seed 0``,
     # b018616 and 6cd98c4)
     ("reorient", "cube"): Preset("reorient", REORIENT_WEIGHTS, REORIENT_PLANNER, UNGUARDED),
-    # the paper's duck and teapot: the reorienting planner as the cube's, scaled to each (their
-    # protocol rows, all slides, 100 % on fresh seeds with it; benchmarks/RESULTS.md, Section 3)
-    ("reorient", "duck"): Preset("reorient", REORIENT_WEIGHTS, REORIENT_PLANNER, along_route),
-    ("reorient", "teapot"): Preset("reorient", REORIENT_WEIGHTS, REORIENT_PLANNER, along_route),
     # Table II's cube weights, damping v_o and ω_o
     ("sliding", "cube"): Preset("sliding", Weights(6.0, 2.0, 0.8, 0.05, 1e-3, 9e-3), SLIDING_PLANNER, SLIDING_ONLY),
     # ω_o damped (w5 = 1e-2, was 3e-3) and the joints firmer (w3 = 9, was 6): the duck no longer turns
@@ -420,10 +408,10 @@ def move(scene, target) -> str:
 
 def get(name: str, scene) -> Preset:
     """The preset ``name`` (one of :data:`PRESETS`) for the scene's object: tuned, or the fallback;
-    the reorienting planner scaled to the object (:func:`scaled`; the cube's is as tuned)."""
+    the reorienting planner scaled to the object (:func:`scaled`)."""
     checks.one_of("preset", name, PRESETS)
     p = TUNED.get((name, scene.obj.name), FALLBACK[name])
-    return dataclasses.replace(p, planner=scaled(p.planner, scene)) if name == "reorient" else p
+    return dataclasses.replace(p, planner=scaled(p.planner, scene)) if p is FALLBACK["reorient"] else p
 
 
 DEFINITION = Definition(
