@@ -107,7 +107,7 @@ def main():
         overrides = {k: v for k, v in (("horizon", args.horizon), ("speed_fraction", args.speed_fraction)) if v is not None}
         planner = cfjax.make_planner(scene, **overrides)
         if args.budget:
-            planner = cfjax.make_planner(scene, **overrides, **parse_budget(args.budget, planner.preset.planner))
+            planner = cfjax.make_planner(scene, **(overrides | parse_budget(args.budget, planner.preset.planner)))
         flip = next_pose_target(scene)
         for target in ([] if args.flips_only else ["z+90", "z180"]) + ([flip] if flip else []):
             aimed = planner.retarget(target)
