@@ -10,6 +10,7 @@ yaw about the vertical is free. Pure numpy and SciPy's convex hull: the body fra
 """
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -76,10 +77,17 @@ class RestingPose:
 def resting_poses(vertices) -> list[RestingPose]:
     """The resting poses of the convex hull of ``vertices`` (V, 3) (m, body frame, centre of mass at
     the origin), the most stable (largest tipping tilt) first. Raises ``InvalidInput`` when there
-    is none (a sphere, a needle)."""
+    is none (a sphere, a needle). Computed once per shape: a sweep asks for each row's route and
+    move, 16 ms each on a 2-core CPU."""
+    v = np.asarray(vertices, float)
+    return list(_resting_poses(v.tobytes(), v.shape))
+
+
+@functools.lru_cache(maxsize=64)
+def _resting_poses(data: bytes, shape: tuple) -> tuple[RestingPose, ...]:
     from scipy.spatial import ConvexHull
 
-    v = np.asarray(vertices, float)
+    v = np.frombuffer(data).reshape(shape)
     hull = ConvexHull(v)
     normals, areas = hull.equations[:, :3], np.array([_area(v[t]) for t in hull.simplices])
     clusters = []  # facet indices whose normals are within COPLANAR_DEG of the cluster's first
@@ -102,7 +110,7 @@ def resting_poses(vertices) -> list[RestingPose]:
         raise InvalidInput(f"the object has no stable resting face on a flat tray (none is {100 * MIN_AREA_FRACTION:g} % of "
                            f"its surface, holds its centre of mass {MIN_MARGIN * 1000:g} mm inside its edges and needs "
                            f"{MIN_TIP_DEG:g}° to tip): a sphere or a needle?")
-    return sorted(poses, key=lambda p: -p.tip_deg)
+    return tuple(sorted(poses, key=lambda p: -p.tip_deg))
 
 
 #: Resting poses whose normals are this close (deg) are one pose, the most stable kept: each of a

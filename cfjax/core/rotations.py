@@ -1,14 +1,25 @@
 """Rotations: quaternions (w, x, y, z) and small matrix helpers, written with jax.numpy so they
-trace and run on numpy input."""
+trace. The ones host-side geometry calls (routes, targets, resting poses: :func:`quat_mul`,
+:func:`quat_conj`, :func:`axis_angle`, :func:`quat_to_mat`, :func:`quat_angle`) run in NumPy on
+NumPy input: as eager JAX each operation is a device dispatch, and a GPU host spent seconds of a
+sweep's start on them."""
 
+import jax
 import jax.numpy as jnp
+import numpy as np
+
+
+def _xp(*arrays):
+    """``jax.numpy`` where any input is a JAX array (traced or on a device), else NumPy."""
+    return jnp if any(isinstance(a, jax.Array) for a in arrays) else np
 
 
 def quat_mul(a, b):
     """Hamilton product a ⊗ b of (..., 4) quaternions."""
-    aw, ax, ay, az = jnp.moveaxis(a, -1, 0)
-    bw, bx, by, bz = jnp.moveaxis(b, -1, 0)
-    return jnp.stack(
+    xp = _xp(a, b)
+    aw, ax, ay, az = xp.moveaxis(xp.asarray(a), -1, 0)
+    bw, bx, by, bz = xp.moveaxis(xp.asarray(b), -1, 0)
+    return xp.stack(
         [
             aw * bw - ax * bx - ay * by - az * bz,
             aw * bx + ax * bw + ay * bz - az * by,
@@ -20,14 +31,15 @@ def quat_mul(a, b):
 
 
 def quat_conj(q):
-    return q * jnp.array([1.0, -1.0, -1.0, -1.0])
+    return q * _xp(q).array([1.0, -1.0, -1.0, -1.0])
 
 
 def axis_angle(axis, angle):
     """Quaternion of a rotation by ``angle`` (rad) about ``axis`` (3,)."""
-    axis = jnp.asarray(axis, dtype=float)
-    axis = axis / jnp.linalg.norm(axis)
-    return jnp.concatenate([jnp.cos(angle / 2)[None], jnp.sin(angle / 2) * axis])
+    xp = _xp(axis, angle)
+    axis = xp.asarray(axis, dtype=float)
+    axis = axis / xp.linalg.norm(axis)
+    return xp.concatenate([xp.reshape(xp.cos(angle / 2), (1,)), xp.sin(angle / 2) * axis])
 
 
 def quat_integrate(q, omega_body, dt):
@@ -46,7 +58,7 @@ def quat_integrate(q, omega_body, dt):
 def quat_to_mat(q):
     """(3, 3) rotation matrix of a unit quaternion."""
     w, x, y, z = q
-    return jnp.array(
+    return _xp(q).array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
             [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -62,8 +74,9 @@ def quat_distance(q, q_ref):
 
 def quat_angle(q, q_ref):
     """Angle (rad) of the rotation between two unit quaternions."""
-    c = jnp.clip(jnp.abs(jnp.sum(q * q_ref, axis=-1)), 0.0, 1.0)
-    return 2.0 * jnp.arccos(c)
+    xp = _xp(q, q_ref)
+    c = xp.clip(xp.abs(xp.sum(q * q_ref, axis=-1)), 0.0, 1.0)
+    return 2.0 * xp.arccos(c)
 
 
 def skew(r):
