@@ -7,6 +7,7 @@ most stable resting pose, turned z+90 and z180 and flipped onto its next resting
     python benchmarks/any_frame.py --seed 0 --flips-only --model sticking   # planned with the sticking CF model
     python benchmarks/any_frame.py --seed 0 --flips-only --budget 256x1+6@0.05   # another sampling budget
     python benchmarks/any_frame.py --seed 0 --flips-only --speed-fraction 0.6   # slower plans
+    python benchmarks/any_frame.py --seed 0 --slides-only --preset sliding   # another preset
 
 The shapes (bricks, a wedge, prisms, irregular hulls, pebbles of 300 hull points on flattened
 ellipsoids; 4–15 cm, 0.05–0.3 kg) come from fixed seeds and are written as binary STL in a random
@@ -89,6 +90,8 @@ def main():
     ap.add_argument("--steps", type=int, default=500)
     ap.add_argument("--shapes", default=",".join(ANY_FRAME))
     ap.add_argument("--flips-only", action="store_true", help="run the flips alone")
+    ap.add_argument("--slides-only", action="store_true", help="run the slides alone")
+    ap.add_argument("--preset", default=None, help="the planner's preset (cfjax.tasks.reorient.PRESETS; default: its first)")
     ap.add_argument("--horizon", type=int, default=None, help="the planner's horizon in steps (default: scaled to the object)")
     ap.add_argument("--speed-fraction", type=float, default=None, help="the plans' command bound, a fraction of the arm's limits")
     ap.add_argument("--budget", default=None, help="the planner's budget, as benchmarks/budget.py reads it (e.g. 256x2+6@0.05)")
@@ -105,16 +108,15 @@ def main():
         path = write_stl(folder / f"{name}.stl", rotated(vertices, list(ANY_FRAME).index(name)))  # each shape its own frame
         scene = dataclasses.replace(cfjax.build_scene(str(path), mass=kg), cf_model=args.model)
         overrides = {k: v for k, v in (("horizon", args.horizon), ("speed_fraction", args.speed_fraction)) if v is not None}
-        planner = cfjax.make_planner(scene, **overrides)
-        if args.budget:
-            planner = cfjax.make_planner(scene, **(overrides | parse_budget(args.budget, planner.preset.planner)))
         flip = next_pose_target(scene)
-        for target in ([] if args.flips_only else ["z+90", "z180"]) + ([flip] if flip else []):
-            aimed = planner.retarget(target)
+        for target in ([] if args.flips_only else ["z+90", "z180"]) + ([flip] if flip and not args.slides_only else []):
+            aimed = cfjax.make_planner(scene, target, args.preset, **overrides)
+            if args.budget:
+                aimed = cfjax.make_planner(scene, target, args.preset, **(overrides | parse_budget(args.budget, aimed.preset.planner)))
             if args.tilt_weight is not None:
                 aimed = dataclasses.replace(aimed, task=aimed.task.replace(tilt_weight=args.tilt_weight))
             r = cfjax.run(scene, aimed, trials=args.trials, seed=args.seed, steps=args.steps)
-            row = r["rows"][0] | {"object": name, "kg": kg, "horizon": planner.mpc.horizon, "tilt_weight": aimed.task.tilt_weight,
+            row = r["rows"][0] | {"object": name, "kg": kg, "horizon": aimed.mpc.horizon, "tilt_weight": aimed.task.tilt_weight,
                                   "cf_model": args.model}
             rows.append(row)
             print(report.table(["shape", "move", "target", *TABLE_HEADERS], [(name, row["move"], target, *table_row(row))]),

@@ -122,7 +122,7 @@ def main():
     log_targets = tuple(args.log_targets.split(","))
     try:
         for t in log_targets:
-            reorient.get(reorient.PRESETS[0], scene).task(scene, t)  # refuses a target the object cannot rest in
+            reorient.get("reorient", scene).task(scene, t)  # refuses a target the object cannot rest in
     except checks.InvalidInput as e:
         ap.error(f"--log-targets: {e}")
     nominal = identify.Physical.nominal(scene)

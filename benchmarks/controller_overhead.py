@@ -20,7 +20,7 @@ from cfjax.core import report
 from cfjax.loops.controller import Controller, Observation
 from cfjax.loops.observer import PREDICTORS
 from cfjax.sim.plant import Plant
-from cfjax.core.presets import PRESETS
+from cfjax.tasks.reorient import PRESETS
 from cfjax.loops.robustness import Camera
 from cfjax.sim.scene import build_scene
 

@@ -1,11 +1,12 @@
 """A task's protocol (the paper's by default) as a user runs it on a GPU host, and one trial's plan
 on its CPU and its GPU.
 
-    python benchmarks/gpu_sweep.py [--task reorient|in_hand] [--backends mjx,threads] [--trials 20] [--seed 100]
-                                   [--steps 500] [--plan-steps 150] [--out DIR] [--json PATH]
+    python benchmarks/gpu_sweep.py [--task reorient|in_hand] [--backends mjx,threads] [--presets auto,reorient]
+                                   [--trials 20] [--seed 100] [--steps 500] [--plan-steps 150] [--out DIR] [--json PATH]
 
 For each backend, ``cfjax sweep --task T --move all`` (the paper's fifteen rows by default; the
-hand's seven with ``--task in_hand --steps 300``) runs twice in fresh processes
+hand's seven with ``--task in_hand --steps 300``), for each of ``--presets`` (default: the task's
+first), runs twice in fresh processes
 sharing one cache folder: ``cold`` from an empty one, ``warm`` reading what the first wrote. Each
 process is timed whole (Python and JAX starting, the scenes, the compilation, the stepping): what a
 user waits for. Then ``cfjax run`` plans one trial (the cube, the task's :data:`PLAN_TARGET`, the
@@ -62,26 +63,28 @@ def plans(out_dir: Path, device: str, steps: int, task: str) -> list[dict]:
     return found
 
 
-def sweeps(backend: str, args, out_dir: Path, device: str, rows: dict) -> list[dict]:
-    """The protocol on ``backend`` from an empty cache, then warm; each row's success into ``rows``."""
-    found = []
+def sweeps(backend: str, preset: str | None, args, out_dir: Path, device: str, rows: dict) -> list[dict]:
+    """The protocol on ``backend`` with ``preset`` (None: the task's first) from an empty cache,
+    then warm; each row's success into ``rows``."""
+    found, named = [], "" if preset is None else f"_{preset}"
     with tempfile.TemporaryDirectory() as cache:
         for mode in ("cold", "warm"):
-            path = out_dir / f"protocol_{args.task}_{device}_{backend}_seeds{args.seed}_{mode}.json"
+            path = out_dir / f"protocol_{args.task}{named}_{device}_{backend}_seeds{args.seed}_{mode}.json"
             wall = cli(["sweep", "--task", args.task, "--move", "all", "--trials", str(args.trials), "--seed", str(args.seed),
-                        "--steps", str(args.steps), "--backend", backend, "--json", str(path)], cache)
+                        "--steps", str(args.steps), "--backend", backend, "--json", str(path),
+                        *(() if preset is None else ("--preset", preset))], cache)
             if wall is None:
                 return found
             r = json.loads(path.read_text())
             count = lambda key: sum(round(x[key] * x["trials"]) for x in r["rows"])
             ok, strict, n = count("success_rate"), count("success_rate_strict"), sum(x["trials"] for x in r["rows"])
-            found.append({"backend": backend, "cache": mode, "process_s": wall, "compile_s": r["compile_s"], "run_s": r["run_s"],
+            found.append({"backend": backend, "preset": r["preset"], "cache": mode, "process_s": wall, "compile_s": r["compile_s"], "run_s": r["run_s"],
                           "trials_per_s": r["trials_per_s"], "successes": ok, "strict": strict, "trials": n,
                           "batches": r["batches"], "json": str(path)})
             for x in r["rows"]:
-                rows.setdefault((x["move"], x["object"], x["target"]), {})[f"{backend} {mode}"] = (
+                rows.setdefault((x["move"], x["object"], x["target"]), {})[f"{backend} {r['preset']} {mode}"] = (
                     f"{round(x['success_rate'] * x['trials'])}/{round(x['success_rate_strict'] * x['trials'])}")
-            print(f"{backend}, {mode} cache: process {wall:.1f} s, compile {r['compile_s']:.1f} s, stepping {r['run_s']:.1f} s, "
+            print(f"{backend}, {r['preset']}, {mode} cache: process {wall:.1f} s, compile {r['compile_s']:.1f} s, stepping {r['run_s']:.1f} s, "
                   f"{r['trials_per_s']:.1f} trials/s, {ok}/{n} (strict {strict})", flush=True)
     return found
 
@@ -90,6 +93,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--task", default="reorient", choices=sorted(PLAN_TARGET))
     ap.add_argument("--backends", default="threads,mjx")
+    ap.add_argument("--presets", default=None, help="comma-separated presets of the task (default: its first)")
     ap.add_argument("--trials", type=int, default=20)
     ap.add_argument("--seed", type=int, default=100)
     ap.add_argument("--steps", type=int, default=500)
@@ -105,14 +109,15 @@ def main():
     result["plans"] = plans(out_dir, device, args.plan_steps, args.task)
     result["sweeps"] = []
     for backend in args.backends.split(","):
-        result["sweeps"] += sweeps(backend, args, out_dir, device, rows)
+        for preset in [None] if args.presets is None else args.presets.split(","):
+            result["sweeps"] += sweeps(backend, preset, args, out_dir, device, rows)
         result["rows"] = [{"row": list(k), **v} for k, v in rows.items()]
         report.write_json(args.json, result)  # each backend's figures kept as they come
     print(report.table(["plan device", "plan ms: median [p10, p90]", "process s"],
                        [(p["plan_device"], f"{p['plan_ms']['median']:.2f} [{p['plan_ms']['p10']:.2f}, {p['plan_ms']['p90']:.2f}]",
                          f"{p['process_s']:.1f}") for p in result["plans"]]))
-    print(report.table(["backend", "cache", "process s", "compile s", "stepping s", "trials/s", "success / strict"],
-                       [(r["backend"], r["cache"], f"{r['process_s']:.1f}", f"{r['compile_s']:.1f}", f"{r['run_s']:.1f}",
+    print(report.table(["backend", "preset", "cache", "process s", "compile s", "stepping s", "trials/s", "success / strict"],
+                       [(r["backend"], r["preset"], r["cache"], f"{r['process_s']:.1f}", f"{r['compile_s']:.1f}", f"{r['run_s']:.1f}",
                          f"{r['trials_per_s']:.1f}", f"{r['successes']}/{r['trials']} ({r['strict']})") for r in result["sweeps"]]))
     columns = list(dict.fromkeys(k for v in rows.values() for k in v))
     print(report.table(["move", "object", "target", *columns], [(*k, *(v.get(c, "") for c in columns)) for k, v in rows.items()]))

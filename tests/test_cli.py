@@ -38,7 +38,7 @@ def test_cli_writes_json_and_equal_seeds_give_equal_results(tmp_path):
         (["run", "--mass", "-1"], "mass must be > 0"),
         (["run", "--optimizer", "adam"], "accepted: mppi"),
         (["run", "--model", "stick"], "unknown --model 'stick'; accepted: paper, sticking"),
-        (["run", "--preset", "juggling"], "accepted: reorient, sliding"),
+        (["run", "--preset", "juggling"], "accepted: auto, reorient, sliding"),
         (["run", "--plan-device", "tpu"], "plan device 'tpu'; accepted: auto, cpu, gpu"),
         (["run", "--plan-device", "gpu"], "plan device 'gpu': JAX sees no accelerator here"),
         (["view", "--plan-device", "gpu"], "plan device 'gpu': JAX sees no accelerator here"),
@@ -262,11 +262,11 @@ def test_poses_refuses_a_needle(tmp_path, box_stl, capsys):
 
 
 @pytest.mark.parametrize("target, move", [("0,0,0,1", "sliding"), ("0,1,0,0", "flipping")])
-def test_one_preset_runs_any_target_and_the_json_names_its_move(tmp_path, target, move):
+def test_the_default_preset_runs_any_target_and_the_json_names_its_move(tmp_path, target, move):
     out = tmp_path / "r.json"
     assert cli.main(["run", "--target", target, "--json", str(out)] + QUICK) == 0
     r = json.loads(out.read_text())
-    assert (r["task"], r["rows"][0]["move"], r["preset"]) == ("reorient", move, "reorient")
+    assert (r["task"], r["rows"][0]["move"], r["preset"]) == ("reorient", move, "auto")
 
 
 def test_json_holds_null_not_nan_respects_the_umask_and_an_overwrite_is_said(tmp_path, capsys):

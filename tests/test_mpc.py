@@ -338,20 +338,44 @@ def test_one_preset_for_every_target_and_the_sliding_one_refuses_a_flip(cube):
     assert [reorient.move(cube, t) for t in ("z180", "x+90", "0,0,0,1", "0,1,0,0")] == ["sliding", "flipping", "sliding", "flipping"]
 
 
-def test_objects_nobody_tuned_get_the_reorienting_planner_scaled_to_their_size(cube, tmp_path, box_stl):
+def test_the_auto_preset_plans_each_target_with_its_moves_preset_and_keeps_the_mpc_within_a_move(cube):
+    """A slide gets the sliding preset, a flip the reorienting one; retargeting within a move keeps
+    the MPC (nothing compiles again), across moves makes the other move's planner."""
+    from cfjax import tasks
+
+    slide = tasks.make_planner(cube, "z+90")
+    assert (slide.asked, slide.preset.name) == ("auto", "sliding")
+    assert slide.retarget("z180").mpc is slide.mpc
+    flip = slide.retarget("x+90")
+    assert (flip.asked, flip.preset, flip.target) == ("auto", reorient.get("reorient", cube), "x+90")
+    assert flip.mpc is not slide.mpc and flip.mpc.horizon == reorient.REORIENT_PLANNER.horizon
+    assert flip.retarget("y-90").mpc is flip.mpc and flip.retarget("z-90").preset.name == "sliding"
+    one = tasks.make_planner(cube, "z+90", preset="reorient")
+    assert one.retarget("x+90").mpc is one.mpc  # one planner for every target
+    kind = tasks.get("reorient")
+    assert [kind.resolve(p, m) for p in (None, "reorient") for m in reorient.MOVES] == ["sliding", "reorient", "reorient", "reorient"]
+    with pytest.raises(InvalidInput, match="preset"):
+        reorient.get("auto", cube)  # an alias, resolved per move before a preset is made
+
+
+def test_objects_nobody_tuned_get_the_reorienting_planner_scaled_to_their_size(cube, duck, tmp_path, box_stl):
     """Froude similarity: a box of a quarter of the cube's size tips in half the time, so its plan
-    is half as long, its sampled tray-point speeds halved and its sampled rates doubled."""
+    is half as long, its sampled tray-point speeds halved and its sampled rates doubled. It samples
+    as the untuned planner does; the paper's duck, as the cube's does."""
     from cfjax.sim.scene import CUBE_SIDE, build_scene
 
     box_stl(tmp_path / "small.stl", (CUBE_SIDE / 4,) * 3)
     small = build_scene(str(tmp_path / "small.stl"), mass=0.02)
     assert reorient.pendulum_length(cube) == pytest.approx(reorient.TUNED_LENGTH, rel=1e-4)
     assert reorient.get("reorient", cube).planner == reorient.REORIENT_PLANNER  # tuned at the cube's size
-    p, ref = reorient.get("reorient", small).planner, reorient.REORIENT_PLANNER
+    p, ref = reorient.get("reorient", small).planner, reorient.UNTUNED_PLANNER
     assert p.horizon == ref.horizon // 2
     noise = lambda planner: planner.optimizer.sampler.noise
     np.testing.assert_allclose(noise(p), [v * (0.5 if i < 3 else 2.0) for i, v in enumerate(noise(ref))], rtol=1e-3)
-    for name in reorient.PRESETS:
+    budget = lambda planner: (planner.optimizer.sampler.n_samples, planner.optimizer.sampler.n_iters)
+    assert budget(p) == budget(ref) != budget(reorient.REORIENT_PLANNER)
+    assert budget(reorient.get("reorient", duck).planner) == budget(reorient.REORIENT_PLANNER)
+    for name in reorient.FALLBACK:
         assert reorient.get(name, small).weights == reorient.FALLBACK[name].weights
     assert reorient.get("sliding", small).planner.horizon_contacts == "first_order"
 

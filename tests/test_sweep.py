@@ -134,6 +134,15 @@ def test_batches_cut_each_group_and_collect_gives_the_rows_back():
     assert [r["success_rate"] for r in out] == [2 / 3, 2 / 3, 2 / 3, 2 / 3]
 
 
+@pytest.mark.parametrize("preset, groups", [(None, [("sliding", 6), ("reorient", 4)]), ("reorient", [("reorient", 10)])])
+def test_a_sweep_batches_each_object_by_the_preset_that_plans_each_rows_move(preset, groups):
+    sw, _ = sweep.prepare(objects=["cube"], targets=["z+90", "z180", "x+90", "y180", "z-90"], move="auto", trials=2, preset=preset,
+                          backend="mujoco")
+    assert [(b.object_name, b.preset, len(b.jobs)) for b in sw.batches()] == [("cube", p, n) for p, n in groups]
+    kind = tasks.get("reorient")
+    assert all(kind.resolve(preset, m) == b.preset for b in sw.batches() for m, _, _ in b.jobs)
+
+
 def test_capped_mjx_solver_follows_the_default_plant():
     """MuJoCo stops its Newton solver after at most 7 iterations on these trials (RESULTS §8), so
     the mjx backend's caps (10, line search 10) leave a pushed, tilted cube's motion as it was."""

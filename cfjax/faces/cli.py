@@ -72,7 +72,8 @@ def _parser():
     run.add_argument("--target", default=None, help="reorient: z+90 | z-90 | z180 | x+90 | ... | w,x,y,z, any resting "
                                                     "orientation (one that starts with '-' as --target=-0.5,...); carry: "
                                                     "line@SECONDS | circle@SECONDS (default: the task's, z+90 and line@1.5)")
-    run.add_argument("--preset", default=None, help="reorient: reorient (any target) | sliding (faster, turns about the "
+    run.add_argument("--preset", default=None, help="reorient: auto (each target its move's: sliding's or reorient's) | "
+                                                    "reorient (any target, one planner) | sliding (faster, turns about the "
                                                     "vertical only); carry: carry (default: the task's first)")
     run.add_argument("--trials", type=int, default=1)
     run.add_argument("--seed", type=int, default=0, help="seed of the first trial (trial i uses seed + i)")
@@ -374,7 +375,7 @@ def sweep(args) -> dict:
               f"[p10 {walls['p10']:.1f}, p90 {walls['p90']:.1f}] in its worker")
     else:
         for b in out["batches"]:
-            print(f"  {b['object']}, {b['trials']} trials: compile {b['compile_s']:.1f} s, "
+            print(f"  {b['object']}{'' if b['preset'] is None else ', ' + b['preset']}, {b['trials']} trials: compile {b['compile_s']:.1f} s, "
                   f"{b['steps']} steps in {b['run_s']:.1f} s")
     for f in out.get("failed_shards", []):
         print(f"  shard {f['shard']} ({f['object']}, {f['trials']} trials) FAILED: {f['error']}")

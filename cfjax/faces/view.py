@@ -203,7 +203,7 @@ def view(scene: Scene, targets=None, preset: str = reorient.PRESETS[0], steps: i
         targets = ["z+90"] + resting.targets(poses, scene.q_up, yaws_deg=(0.0,))[1:]
     controller = controller or Controller(scene, targets[0], preset=preset, seed=seed, fitted=fitted, plan_device=plan_device)
     for t in targets:  # each one the controller's preset can reach, before the window opens
-        controller.preset.task(scene, t)
+        controller.planner.retarget(t)
     return _show(Live(scene, controller, targets, seed), steps, screenshot, dict(keys or {}))
 
 

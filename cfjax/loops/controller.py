@@ -52,8 +52,9 @@ class Controller:
       scene: the scene (object, tray, arm). target: the task's goal: for ``"reorient"`` a resting
         orientation (a name in ``cfjax.resting.TARGETS`` or a quaternion; default z+90), for
         ``"carry"`` a path (``cfjax.tasks.carry``).
-      preset: the planner's (one of the task's presets; None: its first): reorient's
-        ``"reorient"`` reaches any target; ``"sliding"``, faster, only turns about the vertical.
+      preset: the planner's (one of the task's presets; None: its first): reorient's ``"auto"``
+        plans each target with its move's preset, ``"reorient"`` reaches any target with one,
+        ``"sliding"``, faster, only turns about the vertical.
       task: a name of ``cfjax.tasks.REGISTRY``; its clock (control steps) starts at the first
         observation after a reset.
       optimizer: one of ``cfjax.optimizers.OPTIMIZERS`` (``"mppi"``: the preset's sampler alone). seed: the sampler's PRNG seed.
@@ -72,28 +73,39 @@ class Controller:
                  jump=(0.03, 0.5), quat_tol: float = 0.05, fitted=None, task: str = tasks.DEFAULT,
                  plan_device: str = "auto", **planner):
         self.device = devices.plan_device(plan_device)
-        self.planner = tasks.make_planner(scene, target, preset, optimizer, fitted, task=task, **planner)
-        scene = self.planner.scene  # the model's: the fit applied
+        made = tasks.make_planner(scene, target, preset, optimizer, fitted, task=task, **planner)
+        scene = made.scene  # the model's: the fit applied
         self.pose_timeout = checks.positive("pose_timeout", pose_timeout)
         self.quat_tol = checks.positive("quat_tol", quat_tol)
         if self.quat_tol >= 0.5:
             raise checks.InvalidInput(f"quat_tol must be < 0.5, got {quat_tol}")
-        self.scene, self.preset, self.mpc = scene, self.planner.preset, self.planner.mpc
+        self.scene = scene
         self._query = MujocoContacts(scene)
-        self._plan = jax.jit(lambda ps, x, frames, task, k: _packed(*self.mpc.plan_fn(ps, x, self._query.from_frames(frames), task, k)))
+        self._use(made)
         self.period = scene.period
         self.observer = Observer(scene, self.mpc.params, self.mpc.body, self._query.from_frames, predictor, gain,
                                  velocity_gain, jump)
-        self.limit = np.asarray(self.mpc.limit)
         self._zero = np.zeros(len(self.limit))  # the command that stops the arm
         self.renormalised = 0
         self._lock = threading.RLock()  # one call at a time: MuJoCo's data is not for two threads
         warm_up(self, target, seed)
 
+    def _use(self, planner: tasks.Planner):
+        """Plan with ``planner``: its preset, MPC and command bound."""
+        self.planner, self.preset, self.mpc = planner, planner.preset, planner.mpc
+        self._plan = jax.jit(lambda ps, x, frames, task, k: _packed(*planner.mpc.plan_fn(ps, x, self._query.from_frames(frames), task, k)))
+        self.limit = np.asarray(planner.mpc.limit)
+
     def reset(self, target=None, seed: int = 0):
-        """Start over (a new target, a fresh warm start); forgets the poses and the clock."""
+        """Start over (a new target, a fresh warm start); forgets the poses and the clock. A target
+        whose move another preset plans (the ``"auto"`` preset) switches to that one's planner,
+        compiled here, not in the loop."""
         with self._lock, jax.default_device(self.device):
-            self.task = self.planner.retarget(target).task
+            planner = self.planner.retarget(target)
+            if planner.mpc is not self.mpc:
+                self._use(planner)
+                return warm_up(self, target, seed)  # which resets to the target again
+            self.planner, self.task = planner, planner.task
             self._plan_state = self.mpc.init(jax.random.PRNGKey(seed))
             self._t = self._t0 = -np.inf  # the last observation's time, and the first's (the task's clock)
             self._lost = None  # why the object is lost, until a pose near the tray comes back

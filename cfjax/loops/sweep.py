@@ -2,8 +2,9 @@
 
 A sweep runs one task (``cfjax.tasks``: reorient by default, carry) in four stages:
 :func:`selection` (the rows: the task's move word, object, target) → :func:`make_batches` (the
-trials of each object, cut to ``batch_size``) → execute each batch on a backend, with one planner
-preset (``cfjax.presets``) for every row → :func:`collect` (per-row summaries). Backends:
+trials of each object and of each preset that plans their moves, cut to ``batch_size``) → execute
+each batch on a backend with its planner preset (``cfjax.presets``) → :func:`collect` (per-row
+summaries). Backends:
 
 * ``mjx``: the MJX plant (``mjx.step``), the MJX contact query, the MPC plan and the success
   bookkeeping, one pure control step (:func:`mjx_trials`) vmapped over the batch and scanned over
@@ -120,20 +121,23 @@ def pick_moves(rows, scenes, kind: tasks.Definition) -> list[tuple[str, str, str
 
 @dataclasses.dataclass(frozen=True)
 class Batch:
-    """Trials that advance together: one object and its (move, target, seed) jobs."""
+    """Trials that advance together: one object, its (move, target, seed) jobs and the preset
+    that plans them all (None: the sweep's)."""
 
     object_name: str
     jobs: tuple
+    preset: str | None = None
 
 
-def make_batches(rows, trials: int, batch_size: int | None = None, seed: int = 0) -> list[Batch]:
-    """The trials of ``rows`` (seeds ``seed``..``seed + trials − 1`` per row) grouped by object,
-    each group cut into batches of at most ``batch_size`` trials (default: the whole group)."""
+def make_batches(rows, trials: int, batch_size: int | None = None, seed: int = 0, preset_of=lambda move: None) -> list[Batch]:
+    """The trials of ``rows`` (seeds ``seed``..``seed + trials − 1`` per row) grouped by object
+    and by the preset that plans their move (``preset_of(move)``), each group cut into batches of
+    at most ``batch_size`` trials (default: the whole group)."""
     groups = {}
     for name, obj, tgt in rows:
-        groups.setdefault(obj, []).extend((name, tgt, s) for s in range(seed, seed + trials))
-    return [Batch(obj, tuple(jobs[b : b + (batch_size or len(jobs))]))
-            for obj, jobs in groups.items() for b in range(0, len(jobs), batch_size or len(jobs))]
+        groups.setdefault((obj, preset_of(name)), []).extend((name, tgt, s) for s in range(seed, seed + trials))
+    return [Batch(obj, tuple(jobs[b : b + (batch_size or len(jobs))]), preset)
+            for (obj, preset), jobs in groups.items() for b in range(0, len(jobs), batch_size or len(jobs))]
 
 
 def mjx_trials(scene: Scene, mpc: MPC, solver_caps=MJX_SOLVER_CAPS):
@@ -399,7 +403,8 @@ class Settings:
       task: the task every row runs (``cfjax.tasks.REGISTRY``). steps: control steps per trial.
       backend: one of :data:`BACKENDS`. optimizer: one of ``cfjax.optimizers.OPTIMIZERS`` (the
         preset's own config under that name) or a config of ``cfjax.optimizers``.
-      preset: the planner of every row (one of the task's ``presets``; None: its first).
+      preset: the planner of every row (one of the task's ``presets``; None: its first; an
+        alias of its ``by_move`` plans each row with its move's preset).
       chunk: ``mjx``: control steps per compiled call. solver_caps: ``mjx``: MJX's iteration caps
       (None for ``mujoco``). masses: ((mesh path, kg), ...). assets: the meshes' folder (None:
       ``CFJAX_ASSETS``). realtime: ``mujoco``: the plants do not wait for the plans (each trial
@@ -445,8 +450,9 @@ class Sweep:
     settings: Settings
 
     def batches(self, batch_size: int | None = None) -> list[Batch]:
-        """Its trials in batches of at most ``batch_size`` (see :func:`make_batches`)."""
-        return make_batches(self.rows, self.trials, batch_size, self.seed)
+        """Its trials in batches of at most ``batch_size``, one preset each (see :func:`make_batches`)."""
+        kind, preset = tasks.get(self.settings.task), self.settings.preset
+        return make_batches(self.rows, self.trials, batch_size, self.seed, lambda move: kind.resolve(preset, move))
 
 
 def prepare(move=None, objects=None, targets=None, trials=20, steps=500, backend=None, optimizer=optimizers.DEFAULT,
@@ -478,8 +484,8 @@ def prepare(move=None, objects=None, targets=None, trials=20, steps=500, backend
         rows = pick_moves(expand_resting(rows, scenes), scenes, kind)
     else:  # each row under its goal's move word
         rows = [(kind.move(scenes[o], t), o, t) for _, o, t in rows]
-    for _, o, t in rows:
-        kind.preset(preset, scenes[o]).task(scenes[o], t)  # refuses what the preset cannot reach
+    for n, o, t in rows:
+        kind.preset(kind.resolve(preset, n), scenes[o]).task(scenes[o], t)  # refuses what the preset cannot reach
     return Sweep(tuple(rows), trials, seed, settings), scenes
 
 
@@ -489,24 +495,26 @@ def execute(sweep: Sweep, batches: list[Batch], scenes=None, progress=True, conc
     per batch, timing per batch, compile_s, run_s)."""
     st = sweep.settings
     scenes = scenes or st.scenes(b.object_name for b in batches)
-    planners = {o: tasks.make_planner(s, preset=st.preset, optimizer=st.optimizer, fitted=st.fitted, task=st.task)
-                for o, s in scenes.items()}
+    planners = {(b.object_name, b.preset): tasks.make_planner(scenes[b.object_name], b.jobs[0][1], preset=b.preset or st.preset,
+                                                              optimizer=st.optimizer, fitted=st.fitted, task=st.task)
+                for b in batches}
     runs = lambda b: len(b.jobs) if st.realtime else 1  # realtime: a batch's trials run one after another
     shown = _Progress(sum(map(runs, batches)) * st.steps,
                       f"{sum(len(b.jobs) for b in batches)} trials, {len(batches)} batches", progress)
 
-    rows = dict.fromkeys((b.object_name, t) for b in batches for _, t, _ in b.jobs)
-    task_of = {(o, t): planners[o].retarget(t).task for o, t in rows}  # one route search per row, not per trial
+    rows = dict.fromkeys((b.object_name, b.preset, t) for b in batches for _, t, _ in b.jobs)
+    # one route search per row, not per trial; a row that its batch's preset cannot reach is refused
+    task_of = {(o, p, t): planners[o, p].preset.task(planners[o, p].scene, t) for o, p, t in rows}
 
     def inputs(b: Batch):
-        o = b.object_name
-        return scenes[o], planners[o].mpc, [task_of[o, t] for _, t, _ in b.jobs], [s for _, _, s in b.jobs]
+        o, p = b.object_name, b.preset
+        return scenes[o], planners[o, p].mpc, [task_of[o, p, t] for _, t, _ in b.jobs], [s for _, _, s in b.jobs]
 
     def build(b):
         t0 = time.perf_counter()
         scene, mpc, task_list, seeds = inputs(b)
         compiled = compile_batch(scene, mpc, loop.stack(task_list), seeds, st.steps, st.chunk, st.solver_caps,
-                                 recipe=(planners[b.object_name].preset, st.optimizer, st.fitted), plant=st.backend)
+                                 recipe=(planners[b.object_name, b.preset].preset, st.optimizer, st.fitted), plant=st.backend)
         return compiled, time.perf_counter() - t0
 
     def on_cpu(b):
@@ -542,7 +550,7 @@ def summary(sweep: Sweep, batches: list[Batch], outcomes, timings, compile_s, ru
     st = sweep.settings
     n_trials = sum(len(b.jobs) for b in batches)
     return {"task": st.task, "rows": collect(batches, outcomes, st.task), "wall_s": wall_s, "compile_s": compile_s, "run_s": run_s,
-            "batches": [{"object": b.object_name, "trials": len(b.jobs), **tm} for b, tm in zip(batches, timings)],
+            "batches": [{"object": b.object_name, "preset": b.preset, "trials": len(b.jobs), **tm} for b, tm in zip(batches, timings)],
             "trials_per_s": n_trials / max(run_s, 1e-9), "device": info["device"], "devices": len(jax.devices()),
             "backend": st.backend, "solver_caps": st.solver_caps, "peak_memory_bytes": stats.get("peak_bytes_in_use"),
             "steps": st.steps, "seed": sweep.seed, "optimizer": st.optimizer, "preset": st.preset, "realtime": st.realtime,
@@ -582,7 +590,7 @@ def trials(scene: Scene, planner: tasks.Planner, trials: int = 1, seed: int = 0,
     move = planner.kind.move(scene, planner.target)
     builtin = scene.obj.name in OBJECTS
     obj = scene.obj.name if builtin else str(scene.obj.mesh)  # what cfjax replay builds it from
-    st = Settings(planner.kind.name, steps, backend, planner.optimizer, planner.preset.name, solver_caps=solver_caps,
+    st = Settings(planner.kind.name, steps, backend, planner.optimizer, planner.asked, solver_caps=solver_caps,
                   realtime=realtime, masses=() if builtin else ((obj, scene.obj.mass),), fitted=fitted, scale=scene.obj.scale)
     sw = Sweep(((move, obj, planner.target),), trials, seed, st)
     batches, seeds = sw.batches(), list(range(seed, seed + trials))

@@ -22,6 +22,7 @@ controller and the CLI use only that protocol and the task's :class:`Definition`
 """
 
 import dataclasses
+import functools
 import importlib
 from collections.abc import Callable
 
@@ -73,7 +74,7 @@ class Definition:
       robot: the robot it runs on, a key of ``cfjax.sim.scenes.BUILDERS`` (``"fr3"``: the arm and
         its tray; ``"leap"``: the LEAP hand, palm up).
       preset: ``preset(name, scene) -> cfjax.presets.Preset``: the weights and planner of the
-        preset ``name`` (one of ``presets``) for the scene's object.
+        preset ``name`` (one of ``presets`` that ``by_move`` does not alias) for the scene's object.
       presets: the preset names, the default first.
       protocol: the sweep's rows: each move word and its goal words.
       objects: each move's objects by default (None: every built-in object).
@@ -83,6 +84,8 @@ class Definition:
       summarize: ``summarize(outcomes) -> dict``: one row of the task's table (``trials`` and
         ``success_rate`` at least) from trial outcomes.
       columns, row: the table's headers after (move, object, goal), and ``row(summary) -> tuple``.
+      by_move: presets that stand for another per move: ``{alias: {move: preset}}`` (a move it
+        does not name keeps the alias's own preset).
     """
 
     name: str
@@ -97,6 +100,13 @@ class Definition:
     summarize: Callable
     columns: tuple
     row: Callable
+    by_move: dict = dataclasses.field(default_factory=dict)
+
+    def resolve(self, preset: str | None, move: str) -> str:
+        """The preset that plans a goal of ``move`` under ``preset`` (None: the first of
+        ``presets``): the one ``by_move`` names for it, else ``preset`` itself."""
+        preset = self.presets[0] if preset is None else checks.one_of("preset", preset, self.presets)
+        return self.by_move.get(preset, {}).get(move, preset)
 
 
 def get(name: str) -> Definition:
@@ -115,6 +125,9 @@ class Planner:
       mpc: the MPC. target: the goal's word (a target orientation, a path). task: the goal's task.
       optimizer: the name of its optimizer (``cfjax.optimizers.CONFIGS``).
       weights: the cost's weights where they override the preset's.
+      asked: the preset's name as asked for (an alias of ``kind.by_move`` resolves per goal).
+      remake: ``remake(target) -> Planner``: this planner made again for ``target`` (what
+        :meth:`retarget` returns where the goal's move needs another preset).
     """
 
     kind: Definition
@@ -125,10 +138,15 @@ class Planner:
     task: object
     optimizer: str = optimizers.DEFAULT
     weights: tuple | None = None
+    asked: str | None = None
+    remake: Callable | None = dataclasses.field(default=None, repr=False, compare=False)
 
     def retarget(self, target) -> "Planner":
-        """The planner of another goal: its task, the same MPC (nothing compiles again)."""
+        """The planner of another goal: its task and the same MPC (nothing compiles again), or,
+        where the goal's move needs another preset (``kind.by_move``), the planner of that one."""
         target = self.kind.goal if target is None else target
+        if self.asked in self.kind.by_move and self.kind.resolve(self.asked, self.kind.move(self.scene, target)) != self.preset.name:
+            return self.remake(target)
         return dataclasses.replace(self, target=target, task=self.preset.task(self.scene, target, self.weights))
 
 
@@ -140,12 +158,16 @@ def make_planner(scene, target=None, preset: str | None = None, optimizer=None, 
     config; None: the preset's), ``planner`` overriding :class:`PlannerPreset` fields and
     ``weights`` the preset's; ``fitted``: the model's parameters from ``cfjax.identify`` (a
     :class:`cfjax.identify.Physical` or the file ``cfjax identify --out`` wrote, checked against
-    the scene's object)."""
+    the scene's object). A preset that ``by_move`` aliases (the reorient task's ``"auto"``) gives
+    the planner of the target's move."""
     kind = get(task)
     model_scene = identify.fitted_scene(scene, fitted)
-    p = kind.preset(kind.presets[0] if preset is None else preset, model_scene)
-    weights = None if weights is None else tuple(weights)
     target = kind.goal if target is None else target
+    asked = kind.presets[0] if preset is None else checks.one_of("preset", preset, kind.presets)
+    p = kind.preset(kind.resolve(asked, kind.move(model_scene, target)) if asked in kind.by_move else asked, model_scene)
+    weights = None if weights is None else tuple(weights)
     name = optimizers.name_of(p.planner.optimizer_config(optimizer))
+    remake = functools.partial(make_planner, scene, preset=asked, optimizer=optimizer, fitted=fitted, weights=weights,
+                               task=task, **planner)
     return Planner(kind, p, model_scene, p.mpc(model_scene, optimizer, **planner), target,
-                   p.task(model_scene, target, weights), name, weights)
+                   p.task(model_scene, target, weights), name, weights, asked, remake)

@@ -6,8 +6,8 @@ at a time. Its success measure is the paper's criterion and a strict one (:class
 presets (weights and planner per object) that reach every resting orientation are at the end, in
 :data:`DEFINITION`; every figure that chose them is in ``benchmarks/RESULTS.md``::
 
-    planner = cfjax.make_planner(scene, "x180")                     # preset "reorient"
-    planner = cfjax.make_planner(scene, "z+90", preset="sliding")   # the paper's faster sliding
+    planner = cfjax.make_planner(scene, "x180")                     # preset "auto": the flip's planner
+    planner = cfjax.make_planner(scene, "z+90", preset="reorient")  # one planner for every target
 """
 
 import dataclasses
@@ -32,9 +32,13 @@ MOVES = ("sliding", "flipping")
 PROTOCOL_TARGETS = {"sliding": ("z+90", "z-90", "z180"), "flipping": ("x+90", "x-90", "x180", "y+90", "y-90", "y180")}
 #: The target when none is given.
 DEFAULT_TARGET = "z+90"
-#: The presets, the default first: "reorient" reaches every resting orientation, "sliding" turns
-#: about the vertical alone, faster.
-PRESETS = ("reorient", "sliding")
+#: The presets, the default first: "auto" plans each target with its move's preset
+#: (:data:`BY_MOVE`), "reorient" reaches every resting orientation, "sliding" turns about the
+#: vertical alone, in a tenth of the reorienting plan's time.
+PRESETS = ("auto", "reorient", "sliding")
+#: "auto": a turn about the vertical slides with the sliding preset, as fast as the paper's and as
+#: often as the reorienting one; a flip runs the reorienting one (benchmarks/RESULTS.md, Sections 3, 8, 17).
+BY_MOVE = {"auto": {"sliding": "sliding", "flipping": "reorient"}}
 TERMINAL_SCALE = 25.0
 #: A task's route holds this many orientations (padded with its target).
 ROUTE_LENGTH = 8
@@ -261,7 +265,7 @@ def target_quaternion(scene, target) -> np.ndarray:
     if isinstance(t, np.ndarray):
         return t
     axis, deg = t
-    return np.asarray(quat_mul(axis_angle(axis, np.deg2rad(float(deg))), jnp.asarray(scene.q_up)))
+    return np.asarray(quat_mul(axis_angle(axis, np.deg2rad(float(deg))), np.asarray(scene.q_up)))
 
 
 def make_task(scene, target, weights, route=None, tilt_weight=0.0) -> Reorient:
@@ -366,13 +370,22 @@ def scaled(planner: PlannerPreset, scene) -> PlannerPreset:
 SLIDING_PLANNER = PlannerPreset(optimizer=optimizers.HybridConfig(optimizers.MPPIConfig(256, n_iters=1, temperature=0.05),
                                                                   optimizers.GradientConfig(10, 0.2), n_starts=1))
 
+#: Reorienting an object nobody tuned for (a user's mesh): the reorienting planner's sampler drawing
+#: 256 samples in each of 2 iterations where the cube's draws 64 once. A flat object's launch over
+#: a long edge is rare among 64 sampled tray motions. Eight generated shapes in random frames,
+#: flipped onto their nearest other pose, tuning seeds 0–19 (``benchmarks/any_frame.py
+#: --flips-only [--budget 256x2+6@0.05]``): 79.4 % (strict 68.8) against 60.0 % (48.8); 256 samples
+#: once tipped the 12 cm brick in 4 of 10, strict 1. Its plans take about ten times the cube's
+#: (benchmarks/RESULTS.md, Section 17), which the "auto" preset pays for flips alone.
+UNTUNED_PLANNER = REORIENT_PLANNER.with_sampler(n_samples=256, n_iters=2)
+
 #: The sliding preset's task: a turn about the vertical, a target that flips refused.
 SLIDING_ONLY = functools.partial(along_route, flips=False, tilt_weight=0.0)
 #: Any target, without the tilt guard.
 UNGUARDED = functools.partial(along_route, tilt_weight=0.0)
 #: Per preset, for objects nobody tuned.
 FALLBACK = {
-    "reorient": Preset("reorient", REORIENT_WEIGHTS, REORIENT_PLANNER, along_route),
+    "reorient": Preset("reorient", REORIENT_WEIGHTS, UNTUNED_PLANNER, along_route),
     "sliding": Preset("sliding", SLIDING_WEIGHTS, SLIDING_PLANNER, SLIDING_ONLY),
 }
 #: The presets that beat the fallback in the protocol (benchmarks/RESULTS.md).
@@ -381,6 +394,10 @@ TUNED = {
     # seeds 0–9, 60 / 60 without and 57 / 60 with it (``cfjax sweep --move flipping --trials 10 --seed 0``,
     # b018616 and 6cd98c4)
     ("reorient", "cube"): Preset("reorient", REORIENT_WEIGHTS, REORIENT_PLANNER, UNGUARDED),
+    # the paper's duck and teapot: the reorienting planner as the cube's, scaled to each (their
+    # other poses, 100 % on fresh seeds with it; benchmarks/RESULTS.md, Section 12)
+    ("reorient", "duck"): Preset("reorient", REORIENT_WEIGHTS, REORIENT_PLANNER, along_route),
+    ("reorient", "teapot"): Preset("reorient", REORIENT_WEIGHTS, REORIENT_PLANNER, along_route),
     # Table II's cube weights, damping v_o and ω_o
     ("sliding", "cube"): Preset("sliding", Weights(6.0, 2.0, 0.8, 0.05, 1e-3, 9e-3), SLIDING_PLANNER, SLIDING_ONLY),
     # ω_o damped (w5 = 1e-2, was 3e-3) and the joints firmer (w3 = 9, was 6): the duck no longer turns
@@ -407,15 +424,16 @@ def move(scene, target) -> str:
 
 
 def get(name: str, scene) -> Preset:
-    """The preset ``name`` (one of :data:`PRESETS`) for the scene's object: tuned, or the fallback;
-    the reorienting planner scaled to the object (:func:`scaled`)."""
-    checks.one_of("preset", name, PRESETS)
+    """The preset ``name`` (one of :data:`FALLBACK`'s; an alias of :data:`BY_MOVE` resolves first,
+    ``Definition.resolve``) for the scene's object: tuned, or the fallback; the reorienting planner
+    scaled to the object (:func:`scaled`; the cube's is as tuned)."""
+    checks.one_of("preset", name, tuple(FALLBACK))
     p = TUNED.get((name, scene.obj.name), FALLBACK[name])
-    return dataclasses.replace(p, planner=scaled(p.planner, scene)) if p is FALLBACK["reorient"] else p
+    return dataclasses.replace(p, planner=scaled(p.planner, scene)) if name == "reorient" else p
 
 
 DEFINITION = Definition(
     name="reorient", robot="fr3", preset=get, presets=PRESETS, protocol=PROTOCOL_TARGETS, objects={"sliding": None, "flipping": ("cube",), "auto": ("cube",)},
     goal=DEFAULT_TARGET, move=move,
-    parse=parse_target, summarize=summarize, columns=TABLE_HEADERS, row=table_row,
+    parse=parse_target, summarize=summarize, columns=TABLE_HEADERS, row=table_row, by_move=BY_MOVE,
 )
