@@ -324,3 +324,22 @@ def test_a_plant_whose_centre_of_mass_moved_is_seen_by_its_mesh(cube, ctrl):
     mesh = start[7:10] - np.asarray(quat_to_mat(start[10:14])) @ np.array([0.006, 0.0, 0.0])
     np.testing.assert_allclose(rec.poses[0][1][:3], mesh, atol=1e-9)  # the camera sees the mesh's frame
     assert np.linalg.norm(mesh - cube.start_qpos(3)[7:10]) < 1e-3  # where the nominal object starts, within its yaw
+
+
+def test_a_reset_to_another_moves_target_switches_planner_and_compiles_it_there(cube):
+    """The default preset slides with the sliding planner (a fifth of the arm's speed) and flips
+    with the reorienting one (its full speed); the switch compiles in reset, not in the loop."""
+    import jax
+
+    ctrl = Controller(cube, "z+90")
+    assert ctrl.preset.name == "sliding"
+    np.testing.assert_allclose(ctrl.limit, 0.2 * np.asarray(robot.FR3.dq_max), rtol=1e-6)
+    ctrl.reset("x+90")
+    assert (ctrl.preset.name, ctrl.planner.target) == ("reorient", "x+90")
+    np.testing.assert_allclose(ctrl.limit, robot.FR3.dq_max, rtol=1e-6)
+    compiles = []
+    jax.monitoring.register_event_duration_secs_listener(
+        lambda event, secs, **kw: compiles.append(event) if event == "/jax/core/compile/backend_compile_duration" else None)
+    commands = [ctrl(_obs(cube, t=k * ctrl.period, pose_t=k * ctrl.period)) for k in range(3)]
+    assert compiles == [] and all(c.ok for c in commands), [c.reason for c in commands]
+    assert all(np.all(np.abs(c.u) <= robot.FR3.dq_max) for c in commands)
