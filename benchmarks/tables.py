@@ -23,8 +23,12 @@ PAPER = {("sliding", "cube"): "98.3 %", ("sliding", "duck"): "90.0 %", ("sliding
 
 
 def _load(name: str) -> dict:
-    with open(HERE / "data" / name) as f:
-        return json.load(f)
+    """The data file ``name``; ``A+B``: A's fields, with the rows of both."""
+    parts = []
+    for part in name.split("+"):
+        with open(HERE / "data" / part) as f:
+            parts.append(json.load(f))
+    return parts[0] if len(parts) == 1 else parts[0] | {"rows": [r for d in parts for r in d["rows"]]}
 
 
 def _move(r: dict) -> str:
@@ -102,7 +106,7 @@ TABLES = {
     "untuned": (untuned, "untuned_cpu_mujoco_seeds100.json"),
     "carry": (carry, "carry_cpu_seeds100.json"),
     "carry_speeds": (carry_speeds, "carry_speeds_cpu_seeds0.json"),
-    "any_frame": (any_frame, "any_frame_cpu_seeds100.json"),
+    "any_frame": (any_frame, "any_frame_slides_cpu_seeds100.json+any_frame_flips_cpu_seeds100.json"),
 }
 BLOCK = re.compile(r"^(<!-- table (\w+) -->\n)(.*?)^(<!-- end -->)$", re.S | re.M)
 
@@ -116,7 +120,8 @@ def render(text: str) -> tuple[str, list[str]]:
         if name not in TABLES:
             raise SystemExit(f"RESULTS.md names a table {name!r} that tables.py does not make ({', '.join(TABLES)})")
         how, data = TABLES[name]
-        new = f"Rendered from `benchmarks/data/{data}` by `benchmarks/tables.py`.\n\n{how(data)}\n"
+        files = " and ".join(f"`benchmarks/data/{part}`" for part in data.split("+"))
+        new = f"Rendered from {files} by `benchmarks/tables.py`.\n\n{how(data)}\n"
         if new != m.group(3):
             changed.append(name)
         return m.group(1) + new + m.group(4)
