@@ -328,7 +328,8 @@ def test_a_plant_whose_centre_of_mass_moved_is_seen_by_its_mesh(cube, ctrl):
 
 def test_a_reset_to_another_moves_target_switches_planner_and_compiles_it_there(cube):
     """The default preset slides with the sliding planner (a fifth of the arm's speed) and flips
-    with the reorienting one (its full speed); the switch compiles in reset, not in the loop."""
+    with the reorienting one (its full speed); a switch compiles in reset, not in the loop, and a
+    preset switched back to is not compiled again."""
     import jax
 
     ctrl = Controller(cube, "z+90")
@@ -341,5 +342,7 @@ def test_a_reset_to_another_moves_target_switches_planner_and_compiles_it_there(
     jax.monitoring.register_event_duration_secs_listener(
         lambda event, secs, **kw: compiles.append(event) if event == "/jax/core/compile/backend_compile_duration" else None)
     commands = [ctrl(_obs(cube, t=k * ctrl.period, pose_t=k * ctrl.period)) for k in range(3)]
+    ctrl.reset("z180")  # back to the sliding planner, compiled already
+    commands += [ctrl(_obs(cube, t=k * ctrl.period, pose_t=k * ctrl.period)) for k in range(3)]
     assert compiles == [] and all(c.ok for c in commands), [c.reason for c in commands]
-    assert all(np.all(np.abs(c.u) <= robot.FR3.dq_max) for c in commands)
+    assert ctrl.preset.name == "sliding" and all(np.all(np.abs(c.u) <= robot.FR3.dq_max) for c in commands)

@@ -202,8 +202,8 @@ def view(scene: Scene, targets=None, preset: str = reorient.PRESETS[0], steps: i
         poses = resting.resting_poses(scene.vertices)
         targets = ["z+90"] + resting.targets(poses, scene.q_up, yaws_deg=(0.0,))[1:]
     controller = controller or Controller(scene, targets[0], preset=preset, seed=seed, fitted=fitted, plan_device=plan_device)
-    for t in targets:  # each one the controller's preset can reach, before the window opens
-        controller.planner.retarget(t)
+    for t in targets:  # each one the controller's preset reaches, and each planner compiled, before the window opens
+        controller.reset(t)
     return _show(Live(scene, controller, targets, seed), steps, screenshot, dict(keys or {}))
 
 

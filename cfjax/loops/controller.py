@@ -81,6 +81,7 @@ class Controller:
             raise checks.InvalidInput(f"quat_tol must be < 0.5, got {quat_tol}")
         self.scene = scene
         self._query = MujocoContacts(scene)
+        self._compiled = {}  # preset name -> (its planner, its jitted plan)
         self._use(made)
         self.period = scene.period
         self.observer = Observer(scene, self.mpc.params, self.mpc.body, self._query.from_frames, predictor, gain,
@@ -91,21 +92,29 @@ class Controller:
         warm_up(self, target, seed)
 
     def _use(self, planner: tasks.Planner):
-        """Plan with ``planner``: its preset, MPC and command bound."""
-        self.planner, self.preset, self.mpc = planner, planner.preset, planner.mpc
-        self._plan = jax.jit(lambda ps, x, frames, task, k: _packed(*planner.mpc.plan_fn(ps, x, self._query.from_frames(frames), task, k)))
-        self.limit = np.asarray(planner.mpc.limit)
+        """Plan with ``planner``: its preset, MPC and command bound, its plan jitted once per preset
+        (kept in ``_compiled`` with the planner, for a switch back)."""
+        if planner.preset.name not in self._compiled:
+            mpc = planner.mpc
+            self._compiled[planner.preset.name] = planner, jax.jit(
+                lambda ps, x, frames, task, k: _packed(*mpc.plan_fn(ps, x, self._query.from_frames(frames), task, k)))
+        self._plan = self._compiled[planner.preset.name][1]
+        self.planner, self.preset, self.mpc, self.limit = planner, planner.preset, planner.mpc, np.asarray(planner.mpc.limit)
 
     def reset(self, target=None, seed: int = 0):
         """Start over (a new target, a fresh warm start); forgets the poses and the clock. A target
         whose move another preset plans (the ``"auto"`` preset) switches to that one's planner,
-        compiled here, not in the loop."""
+        compiled here the first time, not in the loop."""
         with self._lock, jax.default_device(self.device):
-            planner = self.planner.retarget(target)
-            if planner.mpc is not self.mpc:
-                self._use(planner)
+            name = self.planner.preset_of(target)
+            if name == self.preset.name:
+                self.planner = self.planner.retarget(target)
+            elif name in self._compiled:  # planned with before: the same MPC, compiled
+                self._use(self._compiled[name][0].retarget(target))
+            else:
+                self._use(self.planner.retarget(target))
                 return warm_up(self, target, seed)  # which resets to the target again
-            self.planner, self.task = planner, planner.task
+            self.task = self.planner.task
             self._plan_state = self.mpc.init(jax.random.PRNGKey(seed))
             self._t = self._t0 = -np.inf  # the last observation's time, and the first's (the task's clock)
             self._lost = None  # why the object is lost, until a pose near the tray comes back

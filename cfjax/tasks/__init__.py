@@ -141,11 +141,18 @@ class Planner:
     asked: str | None = None
     remake: Callable | None = dataclasses.field(default=None, repr=False, compare=False)
 
+    def preset_of(self, target) -> str:
+        """The name of the preset that plans ``target`` (None: the task's goal): this planner's,
+        unless ``asked`` is an alias of ``kind.by_move`` that names another for its move."""
+        if self.asked not in self.kind.by_move:
+            return self.preset.name
+        return self.kind.resolve(self.asked, self.kind.move(self.scene, self.kind.goal if target is None else target))
+
     def retarget(self, target) -> "Planner":
         """The planner of another goal: its task and the same MPC (nothing compiles again), or,
-        where the goal's move needs another preset (``kind.by_move``), the planner of that one."""
+        where the goal's move needs another preset (:meth:`preset_of`), the planner of that one."""
         target = self.kind.goal if target is None else target
-        if self.asked in self.kind.by_move and self.kind.resolve(self.asked, self.kind.move(self.scene, target)) != self.preset.name:
+        if self.preset_of(target) != self.preset.name:
             return self.remake(target)
         return dataclasses.replace(self, target=target, task=self.preset.task(self.scene, target, self.weights))
 
