@@ -371,13 +371,15 @@ SLIDING_PLANNER = PlannerPreset(optimizer=optimizers.HybridConfig(optimizers.MPP
                                                                   optimizers.GradientConfig(10, 0.2), n_starts=1))
 
 #: Reorienting an object nobody tuned for (a user's mesh): the reorienting planner's sampler drawing
-#: 256 samples in each of 2 iterations where the cube's draws 64 once. A flat object's launch over
-#: a long edge is rare among 64 sampled tray motions. Eight generated shapes in random frames,
-#: flipped onto their nearest other pose, tuning seeds 0–19 (``benchmarks/any_frame.py
-#: --flips-only [--budget 256x2+6@0.05]``): 79.4 % (strict 68.8) against 60.0 % (48.8); 256 samples
-#: once tipped the 12 cm brick in 4 of 10, strict 1. Its plans take about ten times the cube's
-#: (benchmarks/RESULTS.md, Section 17), which the "auto" preset pays for flips alone.
-UNTUNED_PLANNER = REORIENT_PLANNER.with_sampler(n_samples=256, n_iters=2)
+#: 256 samples in each of 2 iterations where the cube's draws 64 once, weighted at temperature 0.1
+#: where the cube's is 0.3. A flat object's launch over a long edge is rare among 64 sampled tray
+#: motions, and at 0.3 the rare launch is averaged away. Eight generated shapes in random frames,
+#: flipped onto their nearest other pose, tuning seeds 0–19 (``benchmarks/any_frame.py --flips-only
+#: --trials 20 --seed 0 [--budget 256x2~0.3+6@0.05]``): 64 × 1 at 0.3: 60.0 % (strict 48.8); 256 × 2 at 0.3: 79.4 %
+#: (68.8); at 0.1: 88.1 % (79.4), the 12 cm brick 10 -> 20 of 20, irregular_b 19 -> 18. Its plans
+#: take about five times the cube's (benchmarks/RESULTS.md, Section 17), which the "auto" preset
+#: pays for flips alone.
+UNTUNED_PLANNER = REORIENT_PLANNER.with_sampler(n_samples=256, n_iters=2, temperature=0.1)
 
 #: The sliding preset's task: a turn about the vertical, a target that flips refused.
 SLIDING_ONLY = functools.partial(along_route, flips=False, tilt_weight=0.0)
