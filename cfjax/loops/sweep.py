@@ -495,9 +495,11 @@ def execute(sweep: Sweep, batches: list[Batch], scenes=None, progress=True, conc
     per batch, timing per batch, compile_s, run_s)."""
     st = sweep.settings
     scenes = scenes or st.scenes(b.object_name for b in batches)
-    planners = {(b.object_name, b.preset): tasks.make_planner(scenes[b.object_name], b.jobs[0][1], preset=b.preset or st.preset,
-                                                              optimizer=st.optimizer, fitted=st.fitted, task=st.task)
-                for b in batches}
+    first = {}  # a target of each (object, preset): one planner each, however many batches
+    for b in batches:
+        first.setdefault((b.object_name, b.preset), b.jobs[0][1])
+    planners = {(o, p): tasks.make_planner(scenes[o], t, preset=p or st.preset, optimizer=st.optimizer, fitted=st.fitted, task=st.task)
+                for (o, p), t in first.items()}
     runs = lambda b: len(b.jobs) if st.realtime else 1  # realtime: a batch's trials run one after another
     shown = _Progress(sum(map(runs, batches)) * st.steps,
                       f"{sum(len(b.jobs) for b in batches)} trials, {len(batches)} batches", progress)
