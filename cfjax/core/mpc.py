@@ -1,7 +1,8 @@
 """The contact-implicit MPC: a receding-horizon plan over the CF model, one pure call per control step.
 
 :class:`MPC` holds the planning model, the optimizer and how the contacts evolve along the
-horizon; a plan optimises any task of ``cfjax.tasks``. ``cfjax.presets`` builds it for a scene.
+horizon; a plan optimises any task of ``cfjax.tasks``. :class:`Handoff` runs two of them in one
+trial, the second once the task hands the trial on. ``cfjax.presets`` builds them for a scene.
 """
 
 import dataclasses
@@ -12,7 +13,10 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
+import numpy as np
+
 from cfjax.core import model
+from cfjax.core._pytree import pytree_dataclass
 from cfjax.core.model import Contacts
 from cfjax.core.optimizers import Optimizer, Problem, hybrid
 from cfjax.core.robot import FR3
@@ -39,8 +43,23 @@ def trajectory_cost(task, state: model.State, t, traj: model.State, plan):
     return running + task.terminal_cost(last, plan[-1], t + len(plan))
 
 
+class _Compiled:
+    """The jit-compiled forms of a planner's ``plan_fn`` (one trial, and a vmapped batch)."""
+
+    @functools.cached_property
+    def plan(self):
+        """jit-compiled :attr:`plan_fn`."""
+        return jax.jit(self.plan_fn)
+
+    @functools.cached_property
+    def batched_plan(self):
+        """jit-compiled :attr:`plan_fn` vmapped over a batch of trials (every argument batched but
+        the control step, which they share)."""
+        return jax.jit(jax.vmap(self.plan_fn, in_axes=(0, 0, 0, 0, None)))
+
+
 @dataclasses.dataclass(frozen=True)
-class MPC:
+class MPC(_Compiled):
     """Receding-horizon planner.
 
     Attributes:
@@ -68,17 +87,6 @@ class MPC:
     def init(self, key) -> Any:
         """The optimizer's state for a first plan (see ``cfjax.optimizers``)."""
         return self.optimizer.init(key, self.horizon, len(self.limit))
-
-    @functools.cached_property
-    def plan(self):
-        """jit-compiled :attr:`plan_fn`."""
-        return jax.jit(self.plan_fn)
-
-    @functools.cached_property
-    def batched_plan(self):
-        """jit-compiled :attr:`plan_fn` vmapped over a batch of trials (every argument batched but
-        the control step, which they share)."""
-        return jax.jit(jax.vmap(self.plan_fn, in_axes=(0, 0, 0, 0, None)))
 
     @functools.cached_property
     def predict(self):
@@ -122,6 +130,73 @@ class MPC:
             ok = jnp.isfinite(c) & jnp.all(jnp.isfinite(ps.plan))
             ps = ps.with_plan(jnp.where(ok, ps.plan, 0.0))
             return ps.plan[0], ps, {"cost": c, "ok": ok}
+
+        return plan
+
+
+@pytree_dataclass
+class HandoffState:
+    """A :class:`Handoff`'s state: each planner's optimizer state, and ``handed`` (bool): whether
+    the last plan was the second planner's."""
+
+    first: Any
+    then: Any
+    handed: jax.Array
+
+    @property
+    def plan(self):
+        """(..., H, n) the last plan, of the planner that made it; the shorter one padded with zero
+        commands to the longer horizon H."""
+        h = max(self.first.plan.shape[-2], self.then.plan.shape[-2])
+        pad = lambda p: jnp.pad(p, [(0, 0)] * (p.ndim - 2) + [(0, h - p.shape[-2]), (0, 0)])
+        return jnp.where(self.handed[..., None, None], pad(self.then.plan), pad(self.first.plan))
+
+
+@dataclasses.dataclass(frozen=True)
+class Handoff(_Compiled):
+    """Two planners in one trial: ``first`` plans until the task hands the trial on, then ``then``
+    plans the task it is handed (the task's ``handoff(x) -> (handed, task)``, ``cfjax.tasks``),
+    each from its own warm start. The reorienting planner thus tips an object onto its target face
+    and the sliding one turns it there. One trial runs the branch in charge; a batch (vmapped)
+    computes both. The model (``params``, ``body``) is the first's, as are :attr:`horizon` and
+    :attr:`predict`; :attr:`limit` bounds both."""
+
+    first: MPC
+    then: MPC
+
+    params = property(lambda self: self.first.params)
+    body = property(lambda self: self.first.body)
+    horizon = property(lambda self: self.first.horizon)
+
+    @property
+    def limit(self) -> tuple:
+        return tuple(np.maximum(self.first.limit, self.then.limit))
+
+    @property
+    def predict(self):
+        """The first planner's :attr:`MPC.predict` (of a plan of either)."""
+        return self.first.predict
+
+    def init(self, key) -> HandoffState:
+        k1, k2 = jax.random.split(key)
+        return HandoffState(self.first.init(k1), self.then.init(k2), jnp.asarray(False))
+
+    @functools.cached_property
+    def plan_fn(self):
+        """As :attr:`MPC.plan_fn`, over a :class:`HandoffState`."""
+
+        def plan(ps: HandoffState, state: model.State, contacts: Contacts, task, t=0):
+            handed, then_task = task.handoff(state)
+
+            def by_first():
+                u, first, info = self.first.plan_fn(ps.first, state, contacts, task, t)
+                return u, ps.replace(first=first, handed=jnp.asarray(False)), info
+
+            def by_then():
+                u, then, info = self.then.plan_fn(ps.then, state, contacts, then_task, t)
+                return u, ps.replace(then=then, handed=jnp.asarray(True)), info
+
+            return jax.lax.cond(handed, by_then, by_first)
 
         return plan
 

@@ -11,7 +11,7 @@ from collections.abc import Callable
 import numpy as np
 
 from cfjax.core import checks, model, optimizers
-from cfjax.core.mpc import MPC, tray_space_basis
+from cfjax.core.mpc import MPC, Handoff, tray_space_basis
 
 HORIZON_CONTACTS = ("first_order", "frozen", "requery")
 SAMPLING = ("joint", "tray")
@@ -86,23 +86,28 @@ class Preset:
     Attributes:
       name: its name among its task's ``presets``. weights: the cost's (a dataclass of floats).
       planner: the planner's settings. make: ``make(scene, goal, weights) -> task``, weights a tuple.
+      then: the planner a trial is handed to when its task hands it on (a :class:`Handoff`; the
+        task then has ``handoff``, ``cfjax.tasks``); None: ``planner`` alone.
     """
 
     name: str
     weights: object
     planner: PlannerPreset
     make: Callable
+    then: PlannerPreset | None = None
 
     def task(self, scene, goal=None, weights=None):
         """The task for ``goal`` (None: the task's default); ``weights``, if given, win over the
         preset's. A goal the task refuses raises ``cfjax.checks.InvalidInput``."""
         return self.make(scene, goal, dataclasses.astuple(self.weights) if weights is None else weights)
 
-    def mpc(self, scene, optimizer=None, **planner) -> MPC:
+    def mpc(self, scene, optimizer=None, **planner) -> MPC | Handoff:
         """The planner with ``optimizer`` (see :meth:`PlannerPreset.optimizer_config`);
-        ``planner`` overrides fields of :class:`PlannerPreset`."""
+        ``planner`` overrides fields of :class:`PlannerPreset` (the first planner's, where it
+        hands off)."""
         fields = {f.name for f in dataclasses.fields(PlannerPreset)}
         unknown = sorted(set(planner) - fields)
         if unknown:
             raise checks.InvalidInput(f"unknown planner setting {unknown[0]!r}; accepted: {', '.join(sorted(fields))}")
-        return dataclasses.replace(self.planner, **planner).make(scene, optimizer)
+        first = dataclasses.replace(self.planner, **planner).make(scene, optimizer)
+        return first if self.then is None else Handoff(first, self.then.make(scene))
