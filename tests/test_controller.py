@@ -336,7 +336,7 @@ def test_a_reset_to_another_moves_target_switches_planner_and_compiles_it_there(
     assert ctrl.preset.name == "sliding"
     np.testing.assert_allclose(ctrl.limit, 0.2 * np.asarray(robot.FR3.dq_max), rtol=1e-6)
     ctrl.reset("x+90")
-    assert (ctrl.preset.name, ctrl.planner.target) == ("reorient", "x+90")
+    assert (ctrl.preset.name, ctrl.planner.target) == ("flip", "x+90")
     np.testing.assert_allclose(ctrl.limit, robot.FR3.dq_max, rtol=1e-6)
     compiles = []
     jax.monitoring.register_event_duration_secs_listener(
@@ -346,3 +346,29 @@ def test_a_reset_to_another_moves_target_switches_planner_and_compiles_it_there(
     commands += [ctrl(_obs(cube, t=k * ctrl.period, pose_t=k * ctrl.period)) for k in range(3)]
     assert compiles == [] and all(c.ok for c in commands), [c.reason for c in commands]
     assert ctrl.preset.name == "sliding" and all(np.all(np.abs(c.u) <= robot.FR3.dq_max) for c in commands)
+
+
+def test_a_flip_of_an_object_nobody_tuned_is_handed_to_the_sliding_planner_once_it_lands(tmp_path, box_stl):
+    """A brick's flip plans with the reorienting planner on its start face and with the sliding
+    one on its target's face, both compiled at construction; each command is within its planner's
+    bound, and the plan shows the planner in charge."""
+    import jax
+
+    from cfjax.sim.scene import build_scene
+
+    brick = build_scene(str(box_stl(tmp_path / "brick.stl", (0.08, 0.05, 0.04))), mass=0.15)
+    ctrl = Controller(brick, "y+90")
+    first, then = ctrl.mpc.first, ctrl.mpc.then
+    compiles = []
+    jax.monitoring.register_event_duration_secs_listener(
+        lambda event, secs, **kw: compiles.append(event) if event == "/jax/core/compile/backend_compile_duration" else None)
+    start = [ctrl(_obs(brick, t=k * ctrl.period, pose_t=k * ctrl.period)) for k in range(2)]
+    handed = [bool(ctrl._plan_state.handed)]
+    ctrl.reset("y+90")
+    landed = (brick.p_ref, np.asarray(ctrl.task.quat_ref))
+    on_face = [ctrl(_obs(brick, t=k * ctrl.period, pose=(k * ctrl.period, *landed))) for k in range(2)]
+    handed.append(bool(ctrl._plan_state.handed))
+    assert compiles == [] and all(c.ok for c in start + on_face), [c.reason for c in start + on_face]
+    assert handed == [False, True] and ctrl.plan.shape == (first.horizon, 7)
+    assert np.all(ctrl.plan[then.horizon:] == 0.0) and ctrl.prediction() is not None
+    assert np.all(np.abs(on_face[-1].u) <= np.asarray(then.limit) + 1e-9)

@@ -10,7 +10,8 @@ from cfjax.core import model, optimizers, presets, robot
 from cfjax.tasks import reorient
 from cfjax.core.checks import InvalidInput
 from cfjax.loops.loop import run_trial
-from cfjax.core.mpc import MPC, horizon_cost
+from cfjax.core.mpc import MPC, Handoff, horizon_cost
+from cfjax.core.rotations import axis_angle, quat_mul, quat_to_mat
 from cfjax.sim.plant import Plant
 from cfjax.sim.queries import MujocoContacts
 
@@ -347,15 +348,82 @@ def test_the_auto_preset_plans_each_target_with_its_moves_preset_and_keeps_the_m
     assert (slide.asked, slide.preset.name) == ("auto", "sliding")
     assert slide.retarget("z180").mpc is slide.mpc
     flip = slide.retarget("x+90")
-    assert (flip.asked, flip.preset, flip.target) == ("auto", reorient.get("reorient", cube), "x+90")
+    assert (flip.asked, flip.preset, flip.target) == ("auto", dataclasses.replace(reorient.get("reorient", cube), name="flip"), "x+90")
     assert flip.mpc is not slide.mpc and flip.mpc.horizon == reorient.REORIENT_PLANNER.horizon
     assert flip.retarget("y-90").mpc is flip.mpc and flip.retarget("z-90").preset.name == "sliding"
     one = tasks.make_planner(cube, "z+90", preset="reorient")
     assert one.retarget("x+90").mpc is one.mpc  # one planner for every target
     kind = tasks.get("reorient")
-    assert [kind.resolve(p, m) for p in (None, "reorient") for m in reorient.MOVES] == ["sliding", "reorient", "reorient", "reorient"]
+    assert [kind.resolve(p, m) for p in (None, "reorient") for m in reorient.MOVES] == ["sliding", "flip", "reorient", "reorient"]
     with pytest.raises(InvalidInput, match="preset"):
         reorient.get("auto", cube)  # an alias, resolved per move before a preset is made
+
+
+def test_a_reorient_task_hands_on_where_the_object_rests_on_its_targets_face(cube):
+    """Turned about the vertical the object rests on its target's face; tipped past LANDED, or
+    tipping faster than SETTLED, it does not. Handed on, the task has the second weights and no
+    tilt guard."""
+    task = reorient.along_route(cube, "x+90", (9, 4, 5, 0, 1e-4, 5e-3), then_weights=(6, 2, 4, 0, 1e-5, 9e-3))
+    def at(q, w=(0.0, 0.0, 0.0)):  # at rest, or turning at w (rad/s, the object's frame)
+        qpos = jnp.concatenate([jnp.asarray(cube.q_ref), jnp.asarray(cube.p_ref), jnp.asarray(q)])
+        return model.State.from_mujoco(qpos, jnp.zeros(13).at[10:13].set(jnp.asarray(w)))
+
+    turn = lambda axis, deg: quat_mul(axis_angle(np.asarray(axis, float), np.deg2rad(deg)), np.asarray(task.quat_ref))
+    handed = [bool(task.handoff(at(turn(axis, deg)))[0]) for axis, deg in
+              (((0, 0, 1), 0), ((0, 0, 1), 120), ((1, 0, 0), 8), ((0, 1, 0), -12), ((1, 0, 0), 90))]
+    assert handed == [True, True, True, False, False]
+    up = np.asarray(quat_to_mat(task.quat_ref))[2]  # the world's z in the object's frame
+    side = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    side /= np.linalg.norm(side)
+    speeds = [(3 * up, True), (0.9 * side, True), (1.2 * side, False), (3 * up + 1.2 * side, False)]
+    assert [bool(task.handoff(at(task.quat_ref, w))[0]) for w, _ in speeds] == [ok for _, ok in speeds]  # a yaw, or tipping
+    then = task.handoff(at(task.quat_ref))[1]
+    np.testing.assert_allclose(then.weights, (6, 2, 4, 0, 1e-5, 9e-3))
+    assert (then.tilt_weight, task.tilt_weight) == (0.0, reorient.TILT_WEIGHT) and then.route is task.route
+
+
+def test_a_handoff_plans_with_its_first_planner_until_the_task_hands_on_then_with_the_second(cube):
+    """One trial and a batch: the command is the first planner's where the object is not on its
+    target's face, the second's where it is, each from its own warm start; the plan shows the
+    planner in charge, the shorter padded with zero commands."""
+    params, body = model.Params.of(cube), model.Body.of(cube)
+    first = MPC(params, body, optimizer=optimizers.mppi(8, 1), horizon=4, limit=tuple(robot.FR3.dq_max))
+    then = MPC(params, body, optimizer=optimizers.mppi(8, 1), horizon=3, limit=tuple(0.2 * np.asarray(robot.FR3.dq_max)))
+    both = Handoff(first, then)
+    assert both.horizon == 4 and both.limit == first.limit and both.params is params
+    x = model.State.from_mujoco(jnp.asarray(cube.initial_qpos()), jnp.zeros(13))
+    contacts = MujocoContacts(cube)(cube.initial_qpos())
+    weights = dataclasses.astuple(reorient.SLIDING_WEIGHTS)
+    key, k = jax.random.PRNGKey(3), jax.random.split(jax.random.PRNGKey(3))
+    for target, handed in (("z+90", True), ("x+90", False)):
+        task = reorient.along_route(cube, target, weights, then_weights=weights)
+        u, ps, info = both.plan(both.init(key), x, contacts, task)
+        alone, i = (then, 1) if handed else (first, 0)
+        u_alone, ps_alone, _ = alone.plan(alone.init(k[i]), x, contacts, task.handoff(x)[1] if handed else task)
+        np.testing.assert_allclose(u, u_alone, rtol=1e-5, atol=1e-7)
+        assert bool(ps.handed) == handed and bool(info["ok"]) and ps.plan.shape == (4, 7)
+        np.testing.assert_allclose(ps.plan[: alone.horizon], ps_alone.plan, rtol=1e-5, atol=1e-7)
+        assert not handed or np.all(np.asarray(ps.plan[3:]) == 0.0)
+    tasks_ = jax.tree.map(lambda *a: jnp.stack(a), *(reorient.along_route(cube, t, weights, then_weights=weights) for t in ("z+90", "x+90")))
+    stack = lambda tree: jax.tree.map(lambda a: jnp.stack([a, a]), tree)
+    u, ps, _ = both.batched_plan(jax.vmap(both.init)(jnp.stack([key, key])), stack(x), stack(contacts), tasks_, 0)
+    assert np.asarray(ps.handed).tolist() == [True, False] and ps.plan.shape == (2, 4, 7)
+    for j in range(2):
+        one = both.plan(both.init(key), x, contacts, jax.tree.map(lambda a: a[j], tasks_))[0]
+        np.testing.assert_allclose(u[j], one, rtol=1e-4, atol=1e-6)
+
+
+def test_the_auto_preset_flips_an_object_nobody_tuned_with_a_handoff_and_the_cube_without(cube, tmp_path, box_stl):
+    from cfjax.sim.scene import build_scene
+
+    box_stl(tmp_path / "brick.stl", (0.08, 0.05, 0.04))
+    brick = build_scene(str(tmp_path / "brick.stl"), mass=0.15)
+    flip = tasks.make_planner(brick, "y+90")
+    assert flip.preset.name == "flip" and isinstance(flip.mpc, Handoff) and flip.task.then_weights is not None
+    assert flip.mpc.first.horizon == reorient.get("reorient", brick).planner.horizon
+    assert not isinstance(tasks.make_planner(brick, "y+90", preset="reorient").mpc, Handoff)
+    cube_flip = tasks.make_planner(cube, "x+90")
+    assert cube_flip.preset.name == "flip" and isinstance(cube_flip.mpc, MPC) and cube_flip.task.then_weights is None
 
 
 def test_objects_nobody_tuned_get_the_reorienting_planner_scaled_to_their_size(cube, duck, tmp_path, box_stl):

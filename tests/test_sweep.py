@@ -134,7 +134,7 @@ def test_batches_cut_each_group_and_collect_gives_the_rows_back():
     assert [r["success_rate"] for r in out] == [2 / 3, 2 / 3, 2 / 3, 2 / 3]
 
 
-@pytest.mark.parametrize("preset, groups", [(None, [("sliding", 6), ("reorient", 4)]), ("reorient", [("reorient", 10)])])
+@pytest.mark.parametrize("preset, groups", [(None, [("sliding", 6), ("flip", 4)]), ("reorient", [("reorient", 10)])])
 def test_a_sweep_batches_each_object_by_the_preset_that_plans_each_rows_move(preset, groups):
     sw, _ = sweep.prepare(objects=["cube"], targets=["z+90", "z180", "x+90", "y180", "z-90"], move="auto", trials=2, preset=preset,
                           backend="mujoco")

@@ -498,7 +498,7 @@ def execute(sweep: Sweep, batches: list[Batch], scenes=None, progress=True, conc
     first = {}  # a target of each (object, preset): one planner each, however many batches
     for b in batches:
         first.setdefault((b.object_name, b.preset), b.jobs[0][1])
-    planners = {(o, p): tasks.make_planner(scenes[o], t, preset=p or st.preset, optimizer=st.optimizer, fitted=st.fitted, task=st.task)
+    planners = {(o, p): tasks.make_planner(scenes[o], t, preset=st.preset, optimizer=st.optimizer, fitted=st.fitted, task=st.task)
                 for (o, p), t in first.items()}
     runs = lambda b: len(b.jobs) if st.realtime else 1  # realtime: a batch's trials run one after another
     shown = _Progress(sum(map(runs, batches)) * st.steps,

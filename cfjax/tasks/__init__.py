@@ -7,6 +7,8 @@ A task is a pytree (a batch of trials' tasks is a batch of arrays) with, all pur
 * ``terminal_cost(x, u, t) -> ()``: the cost of a horizon's last state ``x`` (``u`` its last command);
 * ``heading(x, t) -> task``: the task a plan from ``x`` at step ``t`` optimises (a route policy's
   pick of the next waypoint; a task without one returns itself);
+* ``handoff(x) -> (handed, task)``, only where a preset hands trials on (``cfjax.core.mpc.Handoff``):
+  whether a trial at ``x`` is the second planner's, and the task that planner optimises;
 * ``tracker() -> tracker`` and ``track(tracker, t, x) -> tracker``: the success measure, updated
   with the true state before each control step. A tracker is a pytree with ``done`` (a trial that
   is done gets zero commands) and, on the host, ``outcome() -> dict`` (at least ``success`` and
@@ -74,7 +76,8 @@ class Definition:
       robot: the robot it runs on, a key of ``cfjax.sim.scenes.BUILDERS`` (``"fr3"``: the arm and
         its tray; ``"leap"``: the LEAP hand, palm up).
       preset: ``preset(name, scene) -> cfjax.presets.Preset``: the weights and planner of the
-        preset ``name`` (one of ``presets`` that ``by_move`` does not alias) for the scene's object.
+        preset ``name`` (one of ``presets`` that ``by_move`` does not alias, or one it names) for
+        the scene's object.
       presets: the preset names, the default first.
       protocol: the sweep's rows: each move word and its goal words.
       objects: each move's objects by default (None: every built-in object).

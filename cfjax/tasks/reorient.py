@@ -23,7 +23,7 @@ from cfjax.core.model import State
 from cfjax.core.presets import PlannerPreset, Preset
 from cfjax.core.resting import TARGETS
 from cfjax.core.robot import FR3, Robot
-from cfjax.core.rotations import axis_angle, quat_angle, quat_distance, quat_mul
+from cfjax.core.rotations import axis_angle, quat_angle, quat_distance, quat_mul, quat_to_mat
 from cfjax.tasks import LOST, RUNNING, Definition, keep_when_done, lost
 
 #: The paper's two protocols: sliding turns on the same face, flipping puts another face down.
@@ -37,8 +37,10 @@ DEFAULT_TARGET = "z+90"
 #: vertical alone, in a tenth of the reorienting plan's time.
 PRESETS = ("auto", "reorient", "sliding")
 #: "auto": a turn about the vertical slides with the sliding preset, as fast as the paper's and as
-#: often as the reorienting one; a flip runs the reorienting one (benchmarks/RESULTS.md, Sections 3, 8, 17).
-BY_MOVE = {"auto": {"sliding": "sliding", "flipping": "reorient"}}
+#: often as the reorienting one; a flip runs "flip": the reorienting preset, which hands an object
+#: nobody tuned to the sliding planner once it lands on its target's face (:data:`FALLBACK`)
+#: (benchmarks/RESULTS.md, Sections 3, 8, 17).
+BY_MOVE = {"auto": {"sliding": "sliding", "flipping": "flip"}}
 TERMINAL_SCALE = 25.0
 #: A task's route holds this many orientations (padded with its target).
 ROUTE_LENGTH = 8
@@ -52,6 +54,12 @@ ARRIVED = np.deg2rad(15.0)
 #: 46.2 -> 58.8 % (``benchmarks/any_frame.py --seed 0 --flips-only [--tilt-weight 0]``). The cube,
 #: whose planner was tuned without it, keeps its own preset (:data:`TUNED`).
 TILT_WEIGHT = 100.0
+#: An object whose up direction is within LANDED (rad) of its target's and which tips at less than
+#: SETTLED (rad/s, the angular velocity off the vertical) rests on the target's face: a task with
+#: ``then_weights`` hands the trial on there (:meth:`Reorient.handoff`). A landing flip passes
+#: through its face at up to 13 rad/s and can tip on over the far edge, which the reorienting
+#: planner, at the arm's full speed, still catches.
+LANDED, SETTLED = np.deg2rad(10.0), 1.0
 
 
 def route_policy(route, quat):
@@ -81,6 +89,8 @@ class Reorient:
       tilt_cos: cos of the friction angle, 1 / √(1 + μ²). tilt_weight: what a plan pays per unit
         of ``tilt_cos`` − cos(the tray's tilt) past it (0: nothing, and no kinematics in the cost;
         :data:`TILT_WEIGHT`).
+      then_weights: (6,) the weights once the object rests on its target's face, where a preset
+        hands the trial to another planner (:meth:`handoff`); None: no handoff.
     """
 
     p_ref: jnp.ndarray
@@ -93,12 +103,22 @@ class Reorient:
     base: jnp.ndarray
     flange: jnp.ndarray
     tilt_cos: jnp.ndarray
+    then_weights: jnp.ndarray | None = None
     robot: Robot = static(FR3)
     tilt_weight: float = static(0.0)
 
     def heading(self, x: State, t=0) -> "Reorient":
         """The task a plan from ``x`` optimises: toward :func:`route_policy`'s orientation."""
         return self.replace(quat_ref=route_policy(self.route, x.q_o[3:]))
+
+    def handoff(self, x: State):
+        """(handed, task): whether the object at ``x`` rests on its target's face (:data:`LANDED`,
+        :data:`SETTLED`), and the task there: ``then_weights``, no tilt guard."""
+        up, up_ref = (quat_to_mat(q)[2] for q in (x.q_o[3:], self.quat_ref))  # the world's z in the object's frame
+        w = x.v_o[3:]
+        tipping = w - (w @ up) * up
+        landed = (up @ up_ref >= np.cos(LANDED)) & (tipping @ tipping <= SETTLED**2)
+        return landed, self.replace(weights=self.then_weights, tilt_weight=0.0)
 
     def terms(self, x: State, u):
         """(6,) the cost terms of eq. (11) at state ``x`` with command ``u``."""
@@ -268,11 +288,12 @@ def target_quaternion(scene, target) -> np.ndarray:
     return np.asarray(quat_mul(axis_angle(axis, np.deg2rad(float(deg))), np.asarray(scene.q_up)))
 
 
-def make_task(scene, target, weights, route=None, tilt_weight=0.0) -> Reorient:
+def make_task(scene, target, weights, route=None, tilt_weight=0.0, then_weights=None) -> Reorient:
     """A Reorient for ``scene`` and ``target`` with ``weights`` (6,); ``route``: the orientations
     (4,) to turn through on the way, ending at the target (``cfjax.resting.route``; None: straight);
-    ``tilt_weight``: the tilt guard's (:class:`Reorient`)."""
+    ``tilt_weight``, ``then_weights``: see :class:`Reorient`."""
     w = checks.finite("weights", weights, (6,))
+    then = None if then_weights is None else jnp.asarray(checks.finite("then_weights", then_weights, (6,)))
     ref = target_quaternion(scene, target)
     route = [np.asarray(q, float) for q in route] if route is not None else [ref]
     if len(route) > ROUTE_LENGTH or abs(float(route[-1] @ ref)) < 1 - 1e-6:
@@ -284,21 +305,22 @@ def make_task(scene, target, weights, route=None, tilt_weight=0.0) -> Reorient:
         q_ref=jnp.asarray(scene.q_ref), weights=jnp.asarray(w), terminal_scale=jnp.asarray(TERMINAL_SCALE),
         route=jnp.asarray(np.stack(route)), tray_top=jnp.asarray(scene.tray_top),
         base=base, flange=flange, tilt_cos=jnp.asarray(1.0 / np.hypot(1.0, scene.friction)), robot=scene.robot,
-        tilt_weight=float(tilt_weight),
+        then_weights=then, tilt_weight=float(tilt_weight),
     )
 
 
-def along_route(scene, target, weights, flips=True, tilt_weight=TILT_WEIGHT) -> Reorient:
+def along_route(scene, target, weights, flips=True, tilt_weight=TILT_WEIGHT, then_weights=None) -> Reorient:
     """The task for ``target`` (default :data:`DEFAULT_TARGET`) from the upright start, along its
-    route (``cfjax.resting.route``), with the tilt guard's ``tilt_weight``. A target the object
-    cannot rest in is refused, and without ``flips`` one that puts another face down."""
+    route (``cfjax.resting.route``), with the tilt guard's ``tilt_weight`` and ``then_weights``
+    (:class:`Reorient`). A target the object cannot rest in is refused, and without ``flips`` one
+    that puts another face down."""
     target = DEFAULT_TARGET if target is None else target
     if not flips and move(scene, target) != "sliding":
         raise checks.InvalidInput(f"the 'sliding' preset turns the object about the vertical only; target "
                                   f"{target!r} puts another face down (use the 'reorient' preset)")
     poses = resting.resting_poses(scene.vertices)
     route = resting.route(poses, scene.q_up, _resting_target(scene, target, poses))
-    return make_task(scene, target, weights, route, tilt_weight)
+    return make_task(scene, target, weights, route, tilt_weight, then_weights)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -385,11 +407,20 @@ UNTUNED_PLANNER = REORIENT_PLANNER.with_sampler(n_samples=256, n_iters=2, temper
 SLIDING_ONLY = functools.partial(along_route, flips=False, tilt_weight=0.0)
 #: Any target, without the tilt guard.
 UNGUARDED = functools.partial(along_route, tilt_weight=0.0)
-#: Per preset, for objects nobody tuned.
+#: Per preset, for objects nobody tuned. "flip" ("auto"'s flips) is "reorient" until the object
+#: lands on its target's face, then the sliding preset's planner and weights: the reorienting
+#: planner lands a flip but leaves the object up to 57° off its target's yaw, which costs it less
+#: than moving the tray. Eight shapes' flips, tuning seeds 0–19 (``benchmarks/any_frame.py
+#: --flips-only --trials 20 --seed 0``): strict 79.4 -> 83.8 %, irregular_c 8 -> 15 of 20; success
+#: 88.1 -> 86.9 % (benchmarks/RESULTS.md, Section 17).
 FALLBACK = {
     "reorient": Preset("reorient", REORIENT_WEIGHTS, UNTUNED_PLANNER, along_route),
     "sliding": Preset("sliding", SLIDING_WEIGHTS, SLIDING_PLANNER, SLIDING_ONLY),
+    "flip": Preset("flip", REORIENT_WEIGHTS, UNTUNED_PLANNER,
+                   functools.partial(along_route, then_weights=dataclasses.astuple(SLIDING_WEIGHTS)), then=SLIDING_PLANNER),
 }
+#: The presets whose planner is the reorienting one, scaled to each object (:func:`scaled`).
+REORIENTING = ("reorient", "flip")
 #: The presets that beat the fallback in the protocol (benchmarks/RESULTS.md).
 TUNED = {
     # the reorienting planner as tuned on the cube, without the tilt guard: its six flips on tuning
@@ -407,6 +438,8 @@ TUNED = {
     # seeds 0–19: 100 % both; ``benchmarks/budget.py --preset sliding --weights``)
     ("sliding", "duck"): Preset("sliding", Weights(12.0, 4.0, 9.0, 1e-4, 1e-2, 1.2e-2), SLIDING_PLANNER, SLIDING_ONLY),
 }
+#: The tuned objects' flips under "auto" are their reorienting preset's, without a handoff.
+TUNED |= {("flip", obj): dataclasses.replace(p, name="flip") for (name, obj), p in list(TUNED.items()) if name == "reorient"}
 
 
 def _resting_target(scene, target, poses):
@@ -431,7 +464,7 @@ def get(name: str, scene) -> Preset:
     scaled to the object (:func:`scaled`; the cube's is as tuned)."""
     checks.one_of("preset", name, tuple(FALLBACK))
     p = TUNED.get((name, scene.obj.name), FALLBACK[name])
-    return dataclasses.replace(p, planner=scaled(p.planner, scene)) if name == "reorient" else p
+    return dataclasses.replace(p, planner=scaled(p.planner, scene)) if name in REORIENTING else p
 
 
 DEFINITION = Definition(
