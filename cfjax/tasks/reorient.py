@@ -56,9 +56,9 @@ ARRIVED = np.deg2rad(15.0)
 TILT_WEIGHT = 100.0
 #: An object whose up direction is within LANDED (rad) of its target's and which tips at less than
 #: SETTLED (rad/s, the angular velocity off the vertical) rests on the target's face: a task with
-#: ``then_weights`` hands the trial on there (:meth:`Reorient.handoff`). A landing flip passes
-#: through its face at up to 13 rad/s and can tip on over the far edge, which the reorienting
-#: planner, at the arm's full speed, still catches.
+#: ``then_weights`` hands the trial on there (:meth:`Reorient.handoff`). A landing flip can pass
+#: through its face fast and tip on over the far edge, which the reorienting planner, at the
+#: arm's full speed, may still catch.
 LANDED, SETTLED = np.deg2rad(10.0), 1.0
 
 
