@@ -12,7 +12,6 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
-
 import numpy as np
 
 from cfjax.core import model
@@ -170,6 +169,7 @@ class Handoff(_Compiled):
 
     @property
     def limit(self) -> tuple:
+        """(n,) the larger of the two planners' command bounds (rad/s), joint by joint."""
         return tuple(np.maximum(self.first.limit, self.then.limit))
 
     @property
