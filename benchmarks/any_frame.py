@@ -8,6 +8,7 @@ most stable resting pose, turned z+90 and z180 and flipped onto its next resting
     python benchmarks/any_frame.py --seed 0 --flips-only --budget 256x1+6@0.05   # another sampling budget
     python benchmarks/any_frame.py --seed 0 --flips-only --speed-fraction 0.6   # slower plans
     python benchmarks/any_frame.py --seed 0 --slides-only --preset sliding   # another preset
+    python benchmarks/any_frame.py --seed 0 --flips-only --settled 3   # the handoff at another tipping speed
 
 The shapes (bricks, a wedge, prisms, irregular hulls, pebbles of 300 hull points on flattened
 ellipsoids; 4–15 cm, 0.05–0.3 kg) come from fixed seeds and are written as binary STL in a random
@@ -29,6 +30,7 @@ import cfjax
 from cfjax.core import model, report, resting
 from cfjax.core.checks import InvalidInput
 from cfjax.core.rotations import quat_to_mat
+from cfjax.tasks import reorient
 from cfjax.tasks.reorient import TABLE_HEADERS, table_row, target_quaternion
 
 
@@ -97,9 +99,13 @@ def main():
     ap.add_argument("--budget", default=None, help="the planner's budget, as benchmarks/budget.py reads it (e.g. 256x2+6@0.05)")
     ap.add_argument("--tilt-weight", type=float, default=None,
                     help="the tilt guard's weight (cfjax.tasks.reorient.TILT_WEIGHT; 0: none; default: the preset's)")
+    ap.add_argument("--settled", type=float, default=None,
+                    help="the handoff's tipping speed, rad/s (cfjax.tasks.reorient.SETTLED; default: its value)")
     ap.add_argument("--model", default=model.MODELS[0], choices=model.MODELS, help="the CF model that plans")
     ap.add_argument("--json", default="benchmarks/out/any_frame.json")
     args = ap.parse_args()
+    if args.settled is not None:
+        reorient.SETTLED = args.settled  # read where a plan is traced
     info = common.header()
     folder = Path(tempfile.mkdtemp(prefix="cfjax-any-frame-"))
     rows = []
@@ -117,6 +123,7 @@ def main():
                 aimed = dataclasses.replace(aimed, task=aimed.task.replace(tilt_weight=args.tilt_weight))
             r = cfjax.run(scene, aimed, trials=args.trials, seed=args.seed, steps=args.steps)
             row = r["rows"][0] | {"object": name, "kg": kg, "horizon": aimed.mpc.horizon, "tilt_weight": aimed.task.tilt_weight,
+                                  "settled": reorient.SETTLED,
                                   "cf_model": args.model}
             rows.append(row)
             print(report.table(["shape", "move", "target", *TABLE_HEADERS], [(name, row["move"], target, *table_row(row))]),
