@@ -9,6 +9,8 @@ most stable resting pose, turned z+90 and z180 and flipped onto its next resting
     python benchmarks/any_frame.py --seed 0 --flips-only --speed-fraction 0.6   # slower plans
     python benchmarks/any_frame.py --seed 0 --slides-only --preset sliding   # another preset
     python benchmarks/any_frame.py --seed 0 --flips-only --settled 3   # the handoff at another tipping speed
+    python benchmarks/any_frame.py --seed 0 --flips-only --tipped-off 0   # handed back at each swing off the face
+    python benchmarks/any_frame.py --seed 0 --flips-only --then-speed-fraction 0.2   # the landed object turned faster
 
 The shapes (bricks, a wedge, prisms, irregular hulls, pebbles of 300 hull points on flattened
 ellipsoids; 4–15 cm, 0.05–0.3 kg) come from fixed seeds and are written as binary STL in a random
@@ -101,11 +103,19 @@ def main():
                     help="the tilt guard's weight (cfjax.tasks.reorient.TILT_WEIGHT; 0: none; default: the preset's)")
     ap.add_argument("--settled", type=float, default=None,
                     help="the handoff's tipping speed, rad/s (cfjax.tasks.reorient.SETTLED; default: its value)")
+    ap.add_argument("--tipped-off", type=float, default=None,
+                    help="the tilt (deg) off the target's face past which a trial is handed back (cfjax.tasks.reorient.TIPPED_OFF; "
+                         "0: handed on only while landed; default: its value)")
+    ap.add_argument("--then-speed-fraction", type=float, default=None,
+                    help="the command bound of the planner a landed flip is handed to, a fraction of the arm's limits "
+                         "(default: its preset's, cfjax.tasks.reorient.LANDED_PLANNER)")
     ap.add_argument("--model", default=model.MODELS[0], choices=model.MODELS, help="the CF model that plans")
     ap.add_argument("--json", default="benchmarks/out/any_frame.json")
     args = ap.parse_args()
     if args.settled is not None:
         reorient.SETTLED = args.settled  # read where a plan is traced
+    if args.tipped_off is not None:
+        reorient.TIPPED_OFF = np.deg2rad(args.tipped_off)
     info = common.header()
     folder = Path(tempfile.mkdtemp(prefix="cfjax-any-frame-"))
     rows = []
@@ -119,11 +129,16 @@ def main():
             aimed = cfjax.make_planner(scene, target, args.preset, **overrides)
             if args.budget:
                 aimed = cfjax.make_planner(scene, target, args.preset, **(overrides | parse_budget(args.budget, aimed.preset.planner)))
+            then = aimed.preset.then
+            if then is not None and args.then_speed_fraction is not None:
+                then = dataclasses.replace(then, speed_fraction=args.then_speed_fraction)
+                aimed = dataclasses.replace(aimed, mpc=dataclasses.replace(aimed.mpc, then=then.make(scene)))
             if args.tilt_weight is not None:
                 aimed = dataclasses.replace(aimed, task=aimed.task.replace(tilt_weight=args.tilt_weight))
             r = cfjax.run(scene, aimed, trials=args.trials, seed=args.seed, steps=args.steps)
             row = r["rows"][0] | {"object": name, "kg": kg, "horizon": aimed.mpc.horizon, "tilt_weight": aimed.task.tilt_weight,
-                                  "settled": reorient.SETTLED,
+                                  "settled": reorient.SETTLED, "tipped_off_deg": float(np.rad2deg(reorient.TIPPED_OFF)),
+                                  "then_speed_fraction": then and then.speed_fraction,
                                   "cf_model": args.model}
             rows.append(row)
             print(report.table(["shape", "move", "target", *TABLE_HEADERS], [(name, row["move"], target, *table_row(row))]),

@@ -361,8 +361,8 @@ def test_the_auto_preset_plans_each_target_with_its_moves_preset_and_keeps_the_m
 
 def test_a_reorient_task_hands_on_where_the_object_rests_on_its_targets_face(cube):
     """Turned about the vertical the object rests on its target's face; tipped past LANDED, or
-    tipping faster than SETTLED, it does not. Handed on, the task has the second weights and no
-    tilt guard."""
+    tipping faster than SETTLED, it does not, unless handed on at the last step and tipped less
+    than TIPPED_OFF. Handed on, the task has the second weights and no tilt guard."""
     task = reorient.along_route(cube, "x+90", (9, 4, 5, 0, 1e-4, 5e-3), then_weights=(6, 2, 4, 0, 1e-5, 9e-3))
     def at(q, w=(0.0, 0.0, 0.0)):  # at rest, or turning at w (rad/s, the object's frame)
         qpos = jnp.concatenate([jnp.asarray(cube.q_ref), jnp.asarray(cube.p_ref), jnp.asarray(q)])
@@ -377,6 +377,9 @@ def test_a_reorient_task_hands_on_where_the_object_rests_on_its_targets_face(cub
     side /= np.linalg.norm(side)
     speeds = [(3 * up, True), (0.9 * side, True), (1.2 * side, False), (3 * up + 1.2 * side, False)]
     assert [bool(task.handoff(at(task.quat_ref, w))[0]) for w, _ in speeds] == [ok for _, ok in speeds]  # a yaw, or tipping
+    kept = [bool(task.handoff(at(turn(axis, deg), w), handed=True)[0]) for axis, deg, w in
+            (((1, 0, 0), 15, 3 * side), ((0, 1, 0), -19, (0, 0, 0)), ((1, 0, 0), 21, (0, 0, 0)), ((0, 1, 0), 90, (0, 0, 0)))]
+    assert np.rad2deg(reorient.TIPPED_OFF) == 20.0 and kept == [True, True, False, False]  # rocking on its face, or off it
     then = task.handoff(at(task.quat_ref))[1]
     np.testing.assert_allclose(then.weights, (6, 2, 4, 0, 1e-5, 9e-3))
     assert (then.tilt_weight, task.tilt_weight) == (0.0, reorient.TILT_WEIGHT) and then.route is task.route
@@ -404,6 +407,12 @@ def test_a_handoff_plans_with_its_first_planner_until_the_task_hands_on_then_wit
         assert bool(ps.handed) == handed and bool(info["ok"]) and ps.plan.shape == (4, 7)
         np.testing.assert_allclose(ps.plan[: alone.horizon], ps_alone.plan, rtol=1e-5, atol=1e-7)
         assert not handed or np.all(np.asarray(ps.plan[3:]) == 0.0)
+    tipping = x.replace(v_o=x.v_o.at[3].set(2.0))  # on the target's face, tipping at 2 rad/s: not settled
+    task = reorient.along_route(cube, "z+90", weights, then_weights=weights)
+    assert not bool(both.plan(both.init(key), tipping, contacts, task)[1].handed)
+    u, ps, _ = both.plan(both.init(key).replace(handed=jnp.asarray(True)), tipping, contacts, task)  # handed on at the last step
+    np.testing.assert_allclose(u, then.plan(then.init(k[1]), tipping, contacts, task.handoff(tipping, True)[1])[0], rtol=1e-5, atol=1e-7)
+    assert bool(ps.handed)
     tasks_ = jax.tree.map(lambda *a: jnp.stack(a), *(reorient.along_route(cube, t, weights, then_weights=weights) for t in ("z+90", "x+90")))
     stack = lambda tree: jax.tree.map(lambda a: jnp.stack([a, a]), tree)
     u, ps, _ = both.batched_plan(jax.vmap(both.init)(jnp.stack([key, key])), stack(x), stack(contacts), tasks_, 0)

@@ -154,9 +154,10 @@ class HandoffState:
 @dataclasses.dataclass(frozen=True)
 class Handoff(_Compiled):
     """Two planners in one trial: ``first`` plans until the task hands the trial on, then ``then``
-    plans the task it is handed (the task's ``handoff(x) -> (handed, task)``, ``cfjax.tasks``),
-    each from its own warm start. The reorienting planner thus tips an object onto its target face
-    and the sliding one turns it there. One trial runs the branch in charge; a batch (vmapped)
+    plans the task it is handed (the task's ``handoff(x, handed) -> (handed, task)``,
+    ``cfjax.tasks``, told whether the last plan was the second's), each from its own warm start.
+    The reorienting planner thus tips an object onto its target face and the sliding one turns it
+    there. One trial runs the branch in charge; a batch (vmapped)
     computes both. The model (``params``, ``body``) is the first's, as are :attr:`horizon` and
     :attr:`predict`; :attr:`limit` bounds both."""
 
@@ -186,7 +187,7 @@ class Handoff(_Compiled):
         """As :attr:`MPC.plan_fn`, over a :class:`HandoffState`."""
 
         def plan(ps: HandoffState, state: model.State, contacts: Contacts, task, t=0):
-            handed, then_task = task.handoff(state)
+            handed, then_task = task.handoff(state, ps.handed)
 
             def by_first():
                 u, first, info = self.first.plan_fn(ps.first, state, contacts, task, t)

@@ -7,8 +7,9 @@ A task is a pytree (a batch of trials' tasks is a batch of arrays) with, all pur
 * ``terminal_cost(x, u, t) -> ()``: the cost of a horizon's last state ``x`` (``u`` its last command);
 * ``heading(x, t) -> task``: the task a plan from ``x`` at step ``t`` optimises (a route policy's
   pick of the next waypoint; a task without one returns itself);
-* ``handoff(x) -> (handed, task)``, only where a preset hands trials on (``cfjax.core.mpc.Handoff``):
-  whether a trial at ``x`` is the second planner's, and the task that planner optimises;
+* ``handoff(x, handed) -> (handed, task)``, only where a preset hands trials on
+  (``cfjax.core.mpc.Handoff``): whether a trial at ``x``, the second planner's at the last step or
+  not (``handed``), is the second planner's now, and the task that planner optimises;
 * ``tracker() -> tracker`` and ``track(tracker, t, x) -> tracker``: the success measure, updated
   with the true state before each control step. A tracker is a pytree with ``done`` (a trial that
   is done gets zero commands) and, on the host, ``outcome() -> dict`` (at least ``success`` and

@@ -58,8 +58,12 @@ TILT_WEIGHT = 100.0
 #: SETTLED (rad/s, the angular velocity off the vertical) rests on the target's face: a task with
 #: ``then_weights`` hands the trial on there (:meth:`Reorient.handoff`). A landing flip can pass
 #: through its face fast and tip on over the far edge, which the reorienting planner, at the
-#: arm's full speed, may still catch.
-LANDED, SETTLED = np.deg2rad(10.0), 1.0
+#: arm's full speed, may still catch. A trial handed on stays so while the object's up is within
+#: TIPPED_OFF (rad) of its target's: an object rocking on a small face would otherwise pass from
+#: one planner to the other and back, at each swing (irregular_c, tuning seeds 0–19, strict 19 of
+#: 20 against 13 without, both with :data:`LANDED_PLANNER`; ``benchmarks/any_frame.py --shapes
+#: irregular_c --trials 20 --seed 0 --tipped-off 0``).
+LANDED, SETTLED, TIPPED_OFF = np.deg2rad(10.0), 1.0, np.deg2rad(20.0)
 
 
 def route_policy(route, quat):
@@ -111,14 +115,16 @@ class Reorient:
         """The task a plan from ``x`` optimises: toward :func:`route_policy`'s orientation."""
         return self.replace(quat_ref=route_policy(self.route, x.q_o[3:]))
 
-    def handoff(self, x: State):
-        """(handed, task): whether the object at ``x`` rests on its target's face (:data:`LANDED`,
-        :data:`SETTLED`), and the task there: ``then_weights``, no tilt guard."""
+    def handoff(self, x: State, handed=False):
+        """(handed, task): whether the trial is handed on at ``x``: where the object has landed on
+        its target's face (:data:`LANDED`, :data:`SETTLED`) or, ``handed`` on at the last step, has
+        not tipped off it (:data:`TIPPED_OFF`); and the task there: ``then_weights``, no tilt guard."""
         up, up_ref = (quat_to_mat(q)[2] for q in (x.q_o[3:], self.quat_ref))  # the world's z in the object's frame
         w = x.v_o[3:]
         tipping = w - (w @ up) * up
         landed = (up @ up_ref >= np.cos(LANDED)) & (tipping @ tipping <= SETTLED**2)
-        return landed, self.replace(weights=self.then_weights, tilt_weight=0.0)
+        on_face = up @ up_ref >= np.cos(TIPPED_OFF)
+        return landed | (handed & on_face), self.replace(weights=self.then_weights, tilt_weight=0.0)
 
     def terms(self, x: State, u):
         """(6,) the cost terms of eq. (11) at state ``x`` with command ``u``."""
@@ -403,21 +409,29 @@ SLIDING_PLANNER = PlannerPreset(optimizer=optimizers.HybridConfig(optimizers.MPP
 #: pays for flips alone.
 UNTUNED_PLANNER = REORIENT_PLANNER.with_sampler(n_samples=256, n_iters=2, temperature=0.1)
 
+#: The sliding planner at half its speed, for an object just landed on its target's face (the
+#: "flip" preset's second planner, :data:`FALLBACK`). At the sliding planner's own speed the tray
+#: bobs up and down at ±0.3 m/s as it turns the object, which throws an object resting on a small
+#: face off it (irregular_c, tuning seeds 0–19, with :data:`TIPPED_OFF`: strict 19 of 20 against
+#: 12; ``benchmarks/any_frame.py --shapes irregular_c --trials 20 --seed 0 --then-speed-fraction 0.2``).
+LANDED_PLANNER = dataclasses.replace(SLIDING_PLANNER, speed_fraction=SLIDING_PLANNER.speed_fraction / 2)
+
 #: The sliding preset's task: a turn about the vertical, a target that flips refused.
 SLIDING_ONLY = functools.partial(along_route, flips=False, tilt_weight=0.0)
 #: Any target, without the tilt guard.
 UNGUARDED = functools.partial(along_route, tilt_weight=0.0)
 #: Per preset, for objects nobody tuned. "flip" ("auto"'s flips) is "reorient" until the object
-#: lands on its target's face, then the sliding preset's planner and weights: the reorienting
-#: planner lands a flip but leaves the object up to 57° off its target's yaw, which costs it less
-#: than moving the tray. Eight shapes' flips, tuning seeds 0–19 (``benchmarks/any_frame.py
-#: --flips-only --trials 20 --seed 0``): strict 79.4 -> 83.8 %, irregular_c 8 -> 15 of 20; success
-#: 88.1 -> 86.9 % (benchmarks/RESULTS.md, Section 17).
+#: lands on its target's face, then :data:`LANDED_PLANNER` with the sliding weights: the
+#: reorienting planner lands a flip but leaves the object up to 57° off its target's yaw, which
+#: costs it less than moving the tray. Eight shapes' flips, tuning seeds 0–19
+#: (``benchmarks/any_frame.py --flips-only --trials 20 --seed 0``): a first handoff, to the sliding
+#: planner at its own speed and without :data:`TIPPED_OFF`, took strict from 79.4 to 83.8 % and
+#: irregular_c from 8 to 15 of 20 (benchmarks/RESULTS.md, Section 17).
 FALLBACK = {
     "reorient": Preset("reorient", REORIENT_WEIGHTS, UNTUNED_PLANNER, along_route),
     "sliding": Preset("sliding", SLIDING_WEIGHTS, SLIDING_PLANNER, SLIDING_ONLY),
     "flip": Preset("flip", REORIENT_WEIGHTS, UNTUNED_PLANNER,
-                   functools.partial(along_route, then_weights=dataclasses.astuple(SLIDING_WEIGHTS)), then=SLIDING_PLANNER),
+                   functools.partial(along_route, then_weights=dataclasses.astuple(SLIDING_WEIGHTS)), then=LANDED_PLANNER),
 }
 #: The presets whose planner is the reorienting one, scaled to each object (:func:`scaled`).
 REORIENTING = ("reorient", "flip")
