@@ -157,9 +157,9 @@ class Handoff(_Compiled):
     plans the task it is handed (the task's ``handoff(x, handed) -> (handed, task)``,
     ``cfjax.tasks``, told whether the last plan was the second's), each from its own warm start.
     The reorienting planner thus tips an object onto its target face and the sliding one turns it
-    there. One trial runs the branch in charge; a batch (vmapped)
-    computes both. The model (``params``, ``body``) is the first's, as are :attr:`horizon` and
-    :attr:`predict`; :attr:`limit` bounds both."""
+    there. One trial runs the branch in charge; a batch (vmapped) computes both. The model
+    (``params``, ``body``) is the first's, as are :attr:`horizon` and :attr:`predict`;
+    :attr:`limit` bounds both."""
 
     first: MPC
     then: MPC
