@@ -4,7 +4,7 @@ fitted model against the nominal one.
 
     python benchmarks/calibration.py [--object cube] [--seconds 30] [--plants 0,1,2,3,4] [--trials 5]
                                   [--parameters friction,mass,inertia,com,kappa] [--log-targets z+90,...]
-                                  [--substeps N] [--model paper|sticking] [--json PATH]
+                                  [--substeps N] [--model paper|sticking] [--stick S] [--json PATH]
 
 Each plant (:data:`PLANTS`) is the scene's MuJoCo plant with its friction, mass, inertia and centre
 of mass changed (``cfjax.robustness.mismatched``). Its log: the nominal controller (the default
@@ -15,7 +15,8 @@ error is measured on a second log of the same plant (seeds 50, 51, ...), not the
 Closed loop: ``--trials`` trials per target on fresh seeds 100, 101, ... with the nominal and the
 fitted model, on the same plant. ``--substeps N``: the fit predicts in N CF model steps per period
 (``cfjax.identify.SUBSTEPS``), the held-out errors too. ``--model``: the CF model fitted, predicting
-and in the closed loop (``cfjax.model.MODELS``); the logs always come from the default controller.
+and in the closed loop (``cfjax.model.MODELS``), ``--stick`` the sticking variant's σ; the logs
+always come from the default controller.
 
 Beside each, the same fit of the CF model's own motion with the plant's friction, mass and
 inertia (``cfjax.identify.model_log``: the arm swinging the tray for ``--seconds``, 1 mm of pose
@@ -107,6 +108,7 @@ def main():
     ap.add_argument("--log-targets", default=",".join(TARGETS), help="the trials logged, in turn (e.g. the slides alone)")
     ap.add_argument("--substeps", type=int, default=identify.SUBSTEPS, help="CF model steps per period in the fit")
     ap.add_argument("--model", default=model.MODELS[0], choices=model.MODELS, help="the CF model fitted")
+    ap.add_argument("--stick", type=float, default=model.STICK, help="the sticking variant's σ, in (0, 1]")
     ap.add_argument("--json", default="benchmarks/out/identify.json")
     ap.add_argument("--tables", default=None, metavar="JSON", help="print the tables of a finished run's JSON, run nothing")
     args = ap.parse_args()
@@ -116,9 +118,11 @@ def main():
         return
     if args.substeps < 1:
         ap.error(f"--substeps must be at least 1, got {args.substeps}")
+    if not 0 < args.stick <= 1:
+        ap.error(f"--stick must be in (0, 1], got {args.stick}")
     info = common.header()
     logged = build_scene(args.object)  # the default controller logs
-    scene = dataclasses.replace(logged, cf_model=args.model)
+    scene = dataclasses.replace(logged, cf_model=args.model, stick=args.stick)
     log_targets = tuple(args.log_targets.split(","))
     try:
         for t in log_targets:

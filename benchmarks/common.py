@@ -1,4 +1,4 @@
-"""What the benchmarks share: the machine header, a list of CF models, a resting start state, timing
+"""What the benchmarks share: the machine header, lists of CF models and of numbers, a resting start state, timing
 with spread, the GPU's kernels per call.
 
 Run a benchmark as ``python benchmarks/NAME.py``; this module sits beside it. Importing it
@@ -32,6 +32,20 @@ def cf_models(text: str) -> list[str]:
         if m not in model.MODELS:
             raise argparse.ArgumentTypeError(f"unknown model {m!r}; choose from {', '.join(model.MODELS)}")
     return names
+
+
+def numbers(kind, low, high=float("inf")):
+    """An argparse ``type``: comma-separated numbers of ``kind`` (int or float), each in [low, high]."""
+    def parse(text: str) -> list:
+        try:
+            values = [kind(v) for v in text.split(",") if v]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {kind.__name__}s, comma-separated; got {text!r}") from None
+        bad = [v for v in values if not low <= v <= high]
+        if bad or not values:
+            raise argparse.ArgumentTypeError(f"expected values in [{low}, {high}]; got {text!r}")
+        return values
+    return parse
 
 
 def resting(scene):

@@ -1,14 +1,15 @@
 """Friction on an incline and rest, the CF model next to MuJoCo.
 
-    python benchmarks/incline.py [--frictions 0.3,0.6,0.9] [--models paper,sticking] [--substeps N] [--json PATH]
+    python benchmarks/incline.py [--frictions 0.3,0.6,0.9] [--models paper,sticking] [--substeps N] [--stick S] [--json PATH]
 
 The cube rests on the level tray (1.6 m long, so it can slide) and gravity is tilted about the
 tray's y axis by θ, which is the same as tilting the tray; the arm holds q_ref. Reported per μ
 and θ: the speed after 0.6 s (creep, below atan μ) and the acceleration over 0.3–0.6 s (the
 slide, above), for MuJoCo and for each CF model (``cfjax.model.MODELS``, contacts re-queried
 every step), with Coulomb's g (sin θ − μ cos θ). ``--substeps N``: the CF models in steps of a
-period / N (as ``cfjax.identify`` predicts). Then: each object at rest on the level tray for 2 s,
-its drift in the tray's frame.
+period / N (as ``cfjax.identify`` predicts); ``--stick S``: the sticking variant's σ
+(``cfjax.model.STICK``). Then: each object at rest on the level tray for 2 s, its drift in the
+tray's frame.
 """
 
 import argparse
@@ -86,11 +87,14 @@ def main():
     ap.add_argument("--substeps", type=int, default=1, help="CF model steps per control period")
     ap.add_argument("--frictions", default="0.3,0.6,0.9", help="μ of the plant and the model, comma-separated")
     ap.add_argument("--models", type=common.cf_models, default=list(model.MODELS), help="CF models, comma-separated (cfjax.model.MODELS)")
+    ap.add_argument("--stick", type=float, default=model.STICK, help="the sticking variant's σ, in (0, 1]")
     ap.add_argument("--json", default="benchmarks/out/incline.json")
     args = ap.parse_args()
     if args.substeps < 1:
         ap.error(f"--substeps must be at least 1, got {args.substeps}")
-    models = args.models
+    if not 0 < args.stick <= 1:
+        ap.error(f"--stick must be in (0, 1], got {args.stick}")
+    models, stick = args.models, args.stick
     try:
         frictions = [float(v) for v in args.frictions.split(",")]
     except ValueError:
@@ -107,7 +111,7 @@ def main():
             row = {"friction": mu, "tilt_deg": tilt, "coulomb_accel": max(9.81 * (np.sin(th) - mu * np.cos(th)), 0.0)}
             row["mujoco_speed"], row["mujoco_accel"] = mujoco_incline(scene, tilt, scene.period)
             for m in models:
-                params = model.Params.of(scene, h=scene.period / args.substeps, cf_model=m)
+                params = model.Params.of(scene, h=scene.period / args.substeps, cf_model=m, stick=stick)
                 row[f"{m}_speed"], row[f"{m}_accel"] = cf_incline(scene, params, tilt)
             js.append(row)
             rows.append((tilt, *(f"{1000 * row[f'{m}_speed']:.1f}" for m in ("mujoco", *models)),
@@ -129,13 +133,13 @@ def main():
             qs.append(plant.qpos)
         rest[name] = dict(zip(("mujoco_mm", "mujoco_deg"), drift(s, qs, s.initial_qpos())))
         for m in models:
-            traj = simulate_model(s, model.Params.of(s, cf_model=m), model.Body.of(s), x0, hold_arm(s), 100)
+            traj = simulate_model(s, model.Params.of(s, cf_model=m, stick=stick), model.Body.of(s), x0, hold_arm(s), 100)
             rest[name] |= dict(zip((f"{m}_mm", f"{m}_deg"), drift(s, np.asarray(jnp.concatenate([traj.q_r, traj.q_o], 1)),
                                                                   np.asarray(x0.qpos()))))
         rest_rows.append((name, *(f"{rest[name][f'{m}_mm']:.2f} / {rest[name][f'{m}_deg']:.2f}" for m in ("mujoco", *models))))
     print("\nat rest on the level tray for 2 s, largest drift in the tray's frame, mm / °")
     print(report.table(["object", "MuJoCo", *models], rest_rows))
-    report.write_json(args.json, {"machine": info, "substeps": args.substeps, "incline": js, "rest": rest})
+    report.write_json(args.json, {"machine": info, "substeps": args.substeps, "stick": stick, "incline": js, "rest": rest})
     print(f"\nwrote {args.json}")
 
 

@@ -141,14 +141,14 @@ def _in_tray_frame(scene, qpos):
     return Rt.T @ (d.xpos[scene.object_body] - d.xpos[scene.tray_body]), Rt.T @ Ro
 
 
-def _incline_run(scene, tilt_deg, steps, substeps=1, cf_model="paper"):
+def _incline_run(scene, tilt_deg, steps, substeps=1, cf_model="paper", stick=model.STICK):
     """The cube at rest on the level tray with gravity tilted about the tray's y axis by
     ``tilt_deg`` (the same as tilting the tray), the model in steps of a period / ``substeps``;
     returns its x position at each step."""
     t = np.deg2rad(tilt_deg)
     body = model.Body.of(scene, gravity=9.81 * np.array([np.sin(t), 0.0, -np.cos(t)]))
     s = _state(scene)
-    params = model.Params.of(scene, h=scene.period / substeps, cf_model=cf_model)
+    params = model.Params.of(scene, h=scene.period / substeps, cf_model=cf_model, stick=stick)
     traj = simulate_model(scene, params, body, s, _hold(scene), steps)
     return np.asarray(traj.q_o[:, 0])
 
@@ -215,6 +215,25 @@ def test_the_sticking_pass_recovers_each_contacts_tangent_rows_and_cancels_their
     sticking = model.step(params, body, x, jnp.zeros(7), c)
     assert slip(sticking) < 0.01 * slip(paper), (slip(sticking), slip(paper))
     np.testing.assert_allclose(float(sticking.v_o[2]), float(paper.v_o[2]), atol=1e-6)
+
+
+@pytest.mark.parametrize("sigma", [1.0, 0.3])
+def test_the_sticking_pass_takes_sigma_of_a_slip_off_per_step_and_holds_at_rest_at_any_sigma(long_tray, sigma):
+    """The cube sliding at 5 cm/s on the level tray (its friction well inside the cone): a step of
+    the variant leaves (1 − σ) of the contacts' slip F v, whatever the first pass took off. From
+    rest on a slope 7° below atan μ it holds (≤ 1 mm/s after 0.5 s) at σ = 0.3 as at 1: a slip the
+    step's own load would start is cancelled whole."""
+    scene = long_tray
+    c = MujocoContacts(scene)(scene.initial_qpos())
+    params = model.Params.of(scene, cf_model="sticking", stick=sigma)
+    body, x = model.Body.of(scene), _state(scene, v_o=[0.05, 0, 0, 0, 0, 0])
+    F, _ = model.sticking_gains(params, c, model.q_diag(params, body, scene.robot.n))
+    slip = lambda s: np.asarray(F) @ np.asarray(jnp.concatenate([s.v_o, s.v_r]))
+    after = slip(model.step(params, body, x, jnp.zeros(7), c))
+    np.testing.assert_allclose(after, (1 - sigma) * slip(x), atol=0.01 * np.abs(slip(x)).max())
+    below = np.rad2deg(np.arctan(scene.friction)) - 7.0
+    x_hold = _incline_run(scene, below, 25, cf_model="sticking", stick=sigma)
+    assert abs(x_hold[-1] - x_hold[-2]) / scene.period <= 1e-3
 
 
 def _tray_jacobian(scene, q_r):

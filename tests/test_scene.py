@@ -159,6 +159,9 @@ def test_a_scene_picks_its_cf_model_and_refuses_an_unknown_one(cube):
     assert model.Params.of(cube).cf_model == "paper"
     with pytest.raises(InvalidInput, match="unknown cf_model 'stick'; accepted: paper, sticking"):
         dataclasses.replace(cube, cf_model="stick")
+    assert model.Params.of(dataclasses.replace(cube, stick=0.3)).stick == 0.3
+    with pytest.raises(InvalidInput, match=r"stick must be in \(0, 1\], got 1.5"):
+        dataclasses.replace(cube, stick=1.5)
 
 
 def test_physics_changed_once_serves_the_mismatch_study_and_calibration_alike(cube):

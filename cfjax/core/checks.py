@@ -43,6 +43,14 @@ def positive(name: str, x) -> float:
     return v
 
 
+def fraction(name: str, x) -> float:
+    """Return ``x`` as a float, checking that it is in (0, 1]."""
+    v = float(finite(name, x, ()))
+    if not 0 < v <= 1:
+        raise InvalidInput(f"{name} must be in (0, 1], got {v}")
+    return v
+
+
 def unit_quaternion(name: str, q, tol: float = 1e-3) -> np.ndarray:
     """Check a (4,) wxyz quaternion has unit norm within ``tol``; return it renormalised."""
     q = finite(name, q, (4,))

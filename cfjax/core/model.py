@@ -31,11 +31,11 @@ Friction (``Params.cf_model``). In the paper's model (``"paper"``) a row's frict
 from the difference of opposite rows' predicted gaps, so a tangential load needs a standing slip:
 on a tray tilted below the friction angle the object creeps (``benchmarks/incline.py``). The
 ``"sticking"`` variant adds one closed-form pass after eq. (9). With F = μ J_t, each contact's
-tangential Jacobian along (t1, t2) recovered from its cone rows, and ℓ₁ the first pass's friction
-in F's units (its impulse Fᵀ ℓ₁), it takes the friction that cancels the remaining slip F v⁺ of
-every contact at once,
+tangential Jacobian along (t1, t2) recovered from its cone rows, ℓ₁ the first pass's friction in
+F's units (its impulse Fᵀ ℓ₁) and v the step's starting velocity, it takes the friction that
+leaves every contact at once (1 − σ) of the slip it started the step with,
 
-    ℓ = ℓ₁ − h² G F v⁺,   G = σ (F Q⁻¹ Fᵀ + ε)⁻¹,
+    ℓ = ℓ₁ − h² G F (v⁺ − (1 − σ) v),   G = (F Q⁻¹ Fᵀ + ε)⁻¹,
 
 scales the contacts' ℓ together back onto their cone where it leaves it (Σ_c g(ℓ_c) ≤ Σ_c λ_n,c:
 g the gauge of the rows' own cone, the pyramid MuJoCo also uses, λ_n,c the first pass's normal
@@ -43,8 +43,16 @@ impulse Σ β of contact c; a contact without load gets no friction), and adds Q
 The cone is the contacts' together because a tangential load rocks the object onto its downhill
 contacts within the step, which one cone per contact would cap at the uphill contacts' load: it
 held the cube only to tan θ ≈ 0.6 μ. The normal impulses stay the paper's; nothing is iterated.
-σ (:data:`STICK`) is dimensionless: 1 cancels the slip in one step inside the cone. (A diagonal
-G, like the rows' K, left 25–40 % of a cube's slip each step: it crept.)
+
+σ (``Params.stick``, :data:`STICK` by default; dimensionless) is the fraction of a slip taken
+off per step. The slip a step's load would start (gravity on a slope, the tray's push) is
+cancelled whole, so an object at rest holds below the friction angle at any σ; a slip the object
+already has loses σ of itself per step inside the cone (at the cone's edge, Coulomb's μ λ_n), as
+a soft contact's friction damps a slip at its time constant rather than stopping it at once. σ =
+1 stops it in one step. σ = 0.3 predicts MuJoCo's protocol motion closer, but at μ = 0.9 it
+slides 8° above the friction angle 47 % faster than Coulomb (MuJoCo: 22 %), so σ = 1 stays
+(``benchmarks/prediction.py --sticks``, ``benchmarks/incline.py --stick``, RESULTS §2).
+(A diagonal G, like the rows' K, left 25–40 % of a cube's slip each step: it crept.)
 """
 
 import jax
@@ -61,7 +69,8 @@ SCALINGS = ("rowsum", "contact", "diagonal", "literal", "touching")
 TOUCHING = 1e-3
 #: The CF models: the paper's (viscous friction) and the sticking variant.
 MODELS = ("paper", "sticking")
-#: The sticking pass's gain σ: 1 cancels the contacts' slip in one step inside their cone.
+#: The sticking pass's σ: the fraction of a contact's slip it takes off per step inside the cone
+#: (a new slip is cancelled whole): 1 stops a slip in one step.
 STICK = 1.0
 #: Tikhonov term of the sticking pass's solve, relative to its largest diagonal entry: slip modes
 #: a thousand times softer than the stiffest (the arm's own, under the object) are left alone.
@@ -117,7 +126,7 @@ class Params:
       smoothing: None for the exact max; s > 0 for softplus(s x)/s (differentiable).
       scaling: how K and D are built, one of :data:`SCALINGS`.
       cf_model: the paper's model or the sticking variant, one of :data:`MODELS`.
-      stick: the variant's gain σ (dimensionless).
+      stick: the variant's σ, the fraction of a contact's slip it takes off per step (dimensionless).
     """
 
     h: float
@@ -132,9 +141,9 @@ class Params:
     @staticmethod
     def of(scene, **kw) -> "Params":
         """The parameters for ``scene``: its control period, its arm's gains, its contact
-        stiffness, its gains' scaling and its CF model; ``kw`` override."""
+        stiffness, its gains' scaling, its CF model and the variant's σ; ``kw`` override."""
         return Params(**({"h": scene.period, "K_v": tuple(scene.kv), "kappa": scene.kappa, "cf_model": scene.cf_model,
-                          "scaling": scene.scaling} | kw))
+                          "scaling": scene.scaling, "stick": scene.stick} | kw))
 
 
 @pytree_dataclass
@@ -277,7 +286,7 @@ def _spd_inverse(A):
 
 def sticking_gains(params: Params, contacts: Contacts, Qd):
     """The sticking pass's F (2 n_contacts, 6 + n) = μ J_t, each contact's (t1, t2) rows, and its
-    gain G (2 n_contacts, 2 n_contacts) = σ (F Q⁻¹ Fᵀ + ε)⁻¹, for contacts with cone rows J̃ and
+    gain G (2 n_contacts, 2 n_contacts) = (F Q⁻¹ Fᵀ + ε)⁻¹, for contacts with cone rows J̃ and
     normals J_n and Q's diagonal (ε: :data:`SLIP_REGULARISATION` of the largest diagonal entry;
     padding rows and columns zero)."""
     n_c, n_d = contacts.normal.shape[0], contacts.n_d
@@ -287,15 +296,16 @@ def sticking_gains(params: Params, contacts: Contacts, Qd):
     diag = jnp.diagonal(A)
     used = diag > 0
     G = _spd_inverse(A + jnp.diag(jnp.where(used, SLIP_REGULARISATION * diag.max(), 1.0)))
-    return F, params.stick * jnp.where(used[:, None] & used[None], G, 0.0)
+    return F, jnp.where(used[:, None] & used[None], G, 0.0)
 
 
-def _stick(qinv, v, beta, F, G, n_d, h):
-    """The sticking pass after eq. (9): (v⁺, its extra generalised impulse Fᵀ (ℓ − ℓ₁), N s)."""
+def _stick(qinv, v, v0, beta, F, G, n_d, h, sigma):
+    """The sticking pass after eq. (9), from the first pass's v⁺ ``v`` and the step's starting
+    velocity ``v0``: (v⁺, its extra generalised impulse Fᵀ (ℓ − ℓ₁), N s)."""
     b = beta.reshape(-1, n_d)
     C = _cone_directions(n_d)
     normal, first = b.sum(axis=1), -b @ C  # λ_n and ℓ₁ per contact
-    want = first - (h**2 * (G @ (F @ v))).reshape(-1, 2)
+    want = first - (h**2 * (G @ (F @ (v - (1 - sigma) * v0)))).reshape(-1, 2)
     # the cone's gauge (1 on its boundary): the largest projection on its facets' normals
     facets = (np.roll(C, -1, axis=0) + C) / (2 * np.cos(np.pi / n_d) ** 2)
     want = jnp.where((normal > 0)[:, None], want, 0.0)  # no load, no friction
@@ -335,7 +345,7 @@ def _step(params, body, Qd, gains, state, u, J, phi, n_d):
     v, beta = _resolve(qinv, b, J, phi, h, K, D, params.smoothing)
     impulse = J.T @ beta
     if sticking is not None:
-        v, extra = _stick(qinv, v, beta, *sticking, n_d, h)
+        v, extra = _stick(qinv, v, jnp.concatenate([state.v_o, state.v_r]), beta, *sticking, n_d, h, params.stick)
         impulse = impulse + extra
     v_o, v_r = v[:6], v[6:]
     q_o = jnp.concatenate([state.q_o[:3] + h * v_o[:3], quat_integrate(state.q_o[3:], v_o[3:], h)])

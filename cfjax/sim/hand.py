@@ -22,8 +22,8 @@ import numpy as np
 from scipy.spatial import ConvexHull
 
 from cfjax.core import fingers
-from cfjax.core.checks import InvalidInput, one_of, positive
-from cfjax.core.model import KAPPA, MODELS, SCALINGS
+from cfjax.core.checks import InvalidInput, fraction, one_of, positive
+from cfjax.core.model import KAPPA, MODELS, SCALINGS, STICK
 from cfjax.core.robot import Hand, fmt
 from cfjax.core.rotations import axis_angle, quat_angle, quat_mul
 from cfjax.sim.scene import FRICTION, PERIOD, ObjectSpec, get_object, object_vertices, principal_frame
@@ -96,6 +96,7 @@ class HandScene:
         object's hull's faces in its body frame (n, d: n · x + d ≤ 0 inside).
       friction: μ of the object's contacts.
       period: the control period (s). kappa: the CF model's κ. cf_model: see ``cfjax.model.MODELS``.
+      stick: the sticking variant's σ (``cfjax.model``).
       scaling: how the CF model's gains are built: ``"touching"`` (``cfjax.model.SCALINGS``), so
         that the fingers near the object do not weaken the palm's support.
     """
@@ -120,10 +121,11 @@ class HandScene:
     period: float = PERIOD
     kappa: float = KAPPA
     cf_model: str = MODELS[0]
+    stick: float = STICK
     scaling: str = "touching"
 
     def __post_init__(self):
-        one_of("cf_model", self.cf_model, MODELS), one_of("scaling", self.scaling, SCALINGS)
+        one_of("cf_model", self.cf_model, MODELS), one_of("scaling", self.scaling, SCALINGS), fraction("stick", self.stick)
 
     @property
     def kv(self) -> np.ndarray:

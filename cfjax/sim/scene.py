@@ -18,8 +18,8 @@ import mujoco
 import numpy as np
 
 from cfjax.core.robot import FR3, Robot, fmt
-from cfjax.core.model import KAPPA, MODELS, SCALINGS
-from cfjax.core.checks import InvalidInput, finite, one_of, positive, unit_quaternion
+from cfjax.core.model import KAPPA, MODELS, SCALINGS, STICK
+from cfjax.core.checks import InvalidInput, finite, fraction, one_of, positive, unit_quaternion
 from cfjax.core import resting
 from cfjax.core.contacts import face_contacts, face_slots
 from cfjax.core.rotations import axis_angle, quat_mul, quat_to_mat
@@ -160,6 +160,7 @@ class Scene:
       friction: μ of every surface. kv: (n,) the arm's velocity gains (N m s/rad), the robot's.
       period: the control period (s). kappa: the CF model's contact stiffness κ. cf_model: which
         CF model plans and predicts (``cfjax.model.MODELS``): the paper's or the sticking variant.
+        stick: the sticking variant's σ, the fraction of a slip it takes off per step (``cfjax.model``).
       com: (3,) where the body frame (the centre of mass the model uses) is in the mesh's frame,
         the frame poses are given in (m); nonzero after :meth:`with_physics` moves it.
       geom_pose: (pos, quat) strings placing the object's geom in its nominal body frame.
@@ -189,6 +190,7 @@ class Scene:
     period: float = PERIOD
     kappa: float = KAPPA
     cf_model: str = MODELS[0]
+    stick: float = STICK
     com: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
     geom_pose: tuple = ("0 0 0", "1 0 0 0")
     robot: Robot = FR3
@@ -198,7 +200,7 @@ class Scene:
         """One source of truth: the plant's friction, mass and inertia must be the model's (a
         ``dataclasses.replace`` of one alone is refused; :meth:`with_physics` changes both), and a
         known CF model (``dataclasses.replace(scene, cf_model="sticking")`` picks the variant)."""
-        one_of("cf_model", self.cf_model, MODELS), one_of("scaling", self.scaling, SCALINGS)
+        one_of("cf_model", self.cf_model, MODELS), one_of("scaling", self.scaling, SCALINGS), fraction("stick", self.stick)
         m, g, b = self.plant, self.plant.geom("object").id, self.plant.body("object").id
         plant = {"friction": m.geom_friction[g, 0], "mass": m.body_mass[b], "inertia": np.sort(m.body_inertia[b])}
         model = {"friction": self.friction, "mass": self.mass, "inertia": np.sort(np.asarray(self.inertia, float))}
