@@ -6,7 +6,7 @@ Part 1 times one ``MPC.plan`` call (and the MuJoCo contact query before it) from
 ``--calls`` calls after warm-up: the sliding preset with each optimizer, and the flipping preset;
 then the flipping preset's plan for a 12 × 6 × 4 cm brick nobody tuned, with and without its tilt
 guard (``cfjax.tasks.reorient.TILT_WEIGHT``); with ``--models``, the cube's sliding hybrid and
-reorienting plans again with each other CF model (``cfjax.model.MODELS``), in the same run.
+reorienting plans again with each of those CF models (``cfjax.model.MODELS``), their calls in turn.
 Part 2 runs the same closed-loop sliding trials (cube, three targets, seeds 0..N−1) with each
 optimizer: success rates, steps to success, planning time (``--trials 0`` skips it).
 """
@@ -31,30 +31,47 @@ from cfjax.sim.queries import MujocoContacts
 from cfjax.sim.scene import build_scene
 
 
-def time_plan(scene, preset, optimizer, calls, object_name="cube", guard=True):
-    """One plan's time from ``scene`` at rest; ``guard``: with the preset's tilt guard (else none)."""
+def _timer(scene, preset, optimizer, guard=True):
+    """(one plan's timed call -> (query ms, plan ms), its row's fields, compile s) from ``scene``
+    at rest; ``guard``: with the preset's tilt guard (else none)."""
     planner = tasks.make_planner(scene, preset=preset, optimizer=optimizer)
     task, mpc = planner.task, planner.mpc
     if not guard:
         task = dataclasses.replace(task, tilt_weight=0.0)
     qpos, x, _ = common.resting(scene)
     query = MujocoContacts(scene)
-    ps = mpc.init(jax.random.PRNGKey(0))
+    state = {"ps": mpc.init(jax.random.PRNGKey(0))}
     t0 = time.perf_counter()
-    jax.block_until_ready(mpc.plan(ps, x, query(qpos), task))
+    jax.block_until_ready(mpc.plan(state["ps"], x, query(qpos), task))
     compile_s = time.perf_counter() - t0
-    q_ms, p_ms = [], []
-    for _ in range(calls):
+
+    def call():
         t0 = time.perf_counter()
         c = jax.block_until_ready(query(qpos))
         t1 = time.perf_counter()
-        u, ps, _ = mpc.plan(ps, x, c, task)
+        u, state["ps"], _ = mpc.plan(state["ps"], x, c, task)
         u.block_until_ready()
-        t2 = time.perf_counter()
-        q_ms.append(1000 * (t1 - t0)), p_ms.append(1000 * (t2 - t1))
-    return {"object": object_name, "model": scene.cf_model, "tilt_weight": task.tilt_weight if preset == "reorient" else None,
-            "preset": preset, "optimizer": optimizer, "horizon": mpc.horizon, "compile_s": compile_s,
-            "query_ms": report.spread(q_ms), "plan_ms": report.spread(p_ms), "step_ms": report.spread(np.add(q_ms, p_ms))}
+        return 1000 * (t1 - t0), 1000 * (time.perf_counter() - t1)
+
+    row = {"model": scene.cf_model, "tilt_weight": task.tilt_weight if preset == "reorient" else None, "preset": preset,
+           "optimizer": optimizer, "horizon": mpc.horizon, "compile_s": compile_s}
+    return call, row
+
+
+def time_plans(scenes, preset, optimizer, calls, object_name="cube", guard=True):
+    """One plan's time from each of ``scenes`` at rest, ``calls`` calls after warm-up, the scenes'
+    calls taken in turn (so that a busy spell of the machine falls on each alike)."""
+    timers = [_timer(s, preset, optimizer, guard) for s in scenes]
+    times = [[] for _ in scenes]
+    for _ in range(calls):
+        for (call, _), t in zip(timers, times):
+            t.append(call())
+    rows = []
+    for (_, row), t in zip(timers, times):
+        q_ms, p_ms = np.array(t).T
+        rows.append({"object": object_name} | row | {"query_ms": report.spread(q_ms), "plan_ms": report.spread(p_ms),
+                                                       "step_ms": report.spread(q_ms + p_ms)})
+    return rows
 
 
 def main():
@@ -70,10 +87,11 @@ def main():
     scene = build_scene("cube")
     grid = [("sliding", name) for name in optimizers.OPTIMIZERS] + [("reorient", "hybrid")]
     brick = build_scene(str(write_stl(Path(tempfile.mkdtemp()) / "brick_12x6x4.stl", box(0.12, 0.06, 0.04))), mass=0.2)
-    timing = [time_plan(scene, t, o, args.calls) for t, o in tqdm(grid, desc="timing")]
-    timing += [time_plan(brick, "reorient", "hybrid", args.calls, "brick_12x6x4", guard) for guard in (True, False)]
-    timing += [time_plan(dataclasses.replace(scene, cf_model=m), t, "hybrid", args.calls)
-               for m in models if m != scene.cf_model for t in ("sliding", "reorient")]
+    timing = [r for t, o in tqdm(grid, desc="timing") for r in time_plans([scene], t, o, args.calls)]
+    timing += [r for guard in (True, False) for r in time_plans([brick], "reorient", "hybrid", args.calls, "brick_12x6x4", guard)]
+    if len(models) > 1:  # the models side by side, their calls in turn
+        timing += [r for t in ("sliding", "reorient")
+                   for r in time_plans([dataclasses.replace(scene, cf_model=m) for m in models], t, "hybrid", args.calls)]
     fmt = lambda s: f"{s['median']:.2f} [{s['p10']:.2f}, {s['p90']:.2f}]"
     print(f"\none control step, the object at rest, {args.calls} calls; ms median [p10, p90]")
     print(report.table(["object", "model", "preset", "tilt guard", "optimizer", "H", "plan", "contact query", "query + plan", "compile s"],
