@@ -99,6 +99,15 @@ def any_frame(name: str) -> str:
     return _markdown(["shape", "z+90", "z180", "flip (the nearest pose)", "flip ‖p − p_ref‖ (m)"], rows)
 
 
+def prediction(name: str) -> str:
+    """Each CF model's median 10-step error on the logged motion (mm / °), per object."""
+    res = _load(name)["results"]
+    labels = [k for k in next(iter(res.values())) if k != "segments"]
+    rows = [(o, r["segments"], *(f"{r[k]['final_position_mm']:.2f} / {r[k]['final_orientation_deg']:.2f}" for k in labels))
+            for o, r in res.items()]
+    return _markdown(["object", "segments", *labels], rows)
+
+
 #: Each rendered table: (how, its data file).
 TABLES = {
     "protocol": (reorient_rows, "protocol_reorient_cpu_mujoco_seeds100.json"),
@@ -107,6 +116,7 @@ TABLES = {
     "carry": (carry, "carry_cpu_seeds100.json"),
     "carry_speeds": (carry_speeds, "carry_speeds_cpu_seeds0.json"),
     "any_frame": (any_frame, "any_frame_slides_cpu_seeds100.json+any_frame_flips_cpu_seeds100.json"),
+    "prediction": (prediction, "prediction_cpu_seeds100.json"),
 }
 BLOCK = re.compile(r"^(<!-- table (\w+) -->\n)(.*?)^(<!-- end -->)$", re.S | re.M)
 

@@ -49,8 +49,8 @@ off per step. The slip a step's load would start (gravity on a slope, the tray's
 cancelled whole, so an object at rest holds below the friction angle at any σ; a slip the object
 already has loses σ of itself per step inside the cone (at the cone's edge, Coulomb's μ λ_n), as
 a soft contact's friction damps a slip at its time constant rather than stopping it at once. σ =
-1 stops it in one step. σ = 0.3 predicts MuJoCo's protocol motion closer, but at μ = 0.9 it
-slides 8° above the friction angle 47 % faster than Coulomb (MuJoCo: 22 %), so σ = 1 stays
+1 stops it in one step. σ = 0.3 predicts MuJoCo's protocol motion nearer than σ = 1, but at μ =
+0.9 it slides 8° above the friction angle 47 % faster than Coulomb (MuJoCo: 22 %), so σ = 1 stays
 (``benchmarks/prediction.py --sticks``, ``benchmarks/incline.py --stick``, RESULTS §2).
 (A diagonal G, like the rows' K, left 25–40 % of a cube's slip each step: it crept.)
 """
