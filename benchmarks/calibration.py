@@ -108,7 +108,7 @@ def main():
     ap.add_argument("--log-targets", default=",".join(TARGETS), help="the trials logged, in turn (e.g. the slides alone)")
     ap.add_argument("--substeps", type=int, default=identify.SUBSTEPS, help="CF model steps per period in the fit")
     ap.add_argument("--model", default=model.MODELS[0], choices=model.MODELS, help="the CF model fitted")
-    ap.add_argument("--stick", type=float, default=model.STICK, help="the sticking variant's σ, in (0, 1]")
+    ap.add_argument("--stick", type=common.fraction, default=model.STICK, help="the sticking variant's σ, in (0, 1]")
     ap.add_argument("--json", default="benchmarks/out/identify.json")
     ap.add_argument("--tables", default=None, metavar="JSON", help="print the tables of a finished run's JSON, run nothing")
     args = ap.parse_args()
@@ -118,8 +118,6 @@ def main():
         return
     if args.substeps < 1:
         ap.error(f"--substeps must be at least 1, got {args.substeps}")
-    if not 0 < args.stick <= 1:
-        ap.error(f"--stick must be in (0, 1], got {args.stick}")
     info = common.header()
     logged = build_scene(args.object)  # the default controller logs
     scene = dataclasses.replace(logged, cf_model=args.model, stick=args.stick)

@@ -1,4 +1,4 @@
-"""What the benchmarks share: the machine header, lists of CF models and of numbers, a resting start state, timing
+"""What the benchmarks share: the machine header, argument types (CF models, numbers), a resting start state, timing
 with spread, the GPU's kernels per call.
 
 Run a benchmark as ``python benchmarks/NAME.py``; this module sits beside it. Importing it
@@ -14,7 +14,7 @@ import cfjax  # noqa: F401  (XLA CPU flags before JAX starts)
 import jax
 import jax.numpy as jnp
 
-from cfjax.core import model, report
+from cfjax.core import checks, model, report
 from cfjax.sim.queries import MujocoContacts
 
 
@@ -34,18 +34,24 @@ def cf_models(text: str) -> list[str]:
     return names
 
 
-def numbers(kind, low, high=float("inf")):
-    """An argparse ``type``: comma-separated numbers of ``kind`` (int or float), each in [low, high]."""
-    def parse(text: str) -> list:
-        try:
-            values = [kind(v) for v in text.split(",") if v]
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {kind.__name__}s, comma-separated; got {text!r}") from None
-        bad = [v for v in values if not low <= v <= high]
-        if bad or not values:
-            raise argparse.ArgumentTypeError(f"expected values in [{low}, {high}]; got {text!r}")
-        return values
-    return parse
+def fraction(text: str) -> float:
+    """An argparse ``type``: a number in (0, 1]."""
+    try:
+        return checks.fraction("the value", text)
+    except (checks.InvalidInput, ValueError) as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def whole(text: str) -> int:
+    """An argparse ``type``: a whole number ≥ 1."""
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number ≥ 1, got {text!r}")
+    return int(text)
+
+
+def listed(parse):
+    """An argparse ``type``: comma-separated values, each read by the ``type`` ``parse``."""
+    return lambda text: [parse(v) for v in text.split(",") if v] or parse("")
 
 
 def resting(scene):

@@ -87,13 +87,11 @@ def main():
     ap.add_argument("--substeps", type=int, default=1, help="CF model steps per control period")
     ap.add_argument("--frictions", default="0.3,0.6,0.9", help="μ of the plant and the model, comma-separated")
     ap.add_argument("--models", type=common.cf_models, default=list(model.MODELS), help="CF models, comma-separated (cfjax.model.MODELS)")
-    ap.add_argument("--stick", type=float, default=model.STICK, help="the sticking variant's σ, in (0, 1]")
+    ap.add_argument("--stick", type=common.fraction, default=model.STICK, help="the sticking variant's σ, in (0, 1]")
     ap.add_argument("--json", default="benchmarks/out/incline.json")
     args = ap.parse_args()
     if args.substeps < 1:
         ap.error(f"--substeps must be at least 1, got {args.substeps}")
-    if not 0 < args.stick <= 1:
-        ap.error(f"--stick must be in (0, 1], got {args.stick}")
     models, stick = args.models, args.stick
     try:
         frictions = [float(v) for v in args.frictions.split(",")]

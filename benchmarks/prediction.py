@@ -36,9 +36,9 @@ def main():
     ap.add_argument("--seconds", type=float, default=20.0, help="logged motion per object (s)")
     ap.add_argument("--seed", type=int, default=100, help="the first logged trial's seed")
     ap.add_argument("--models", type=common.cf_models, default=list(model.MODELS), help="CF models, comma-separated")
-    ap.add_argument("--substeps", type=common.numbers(int, 1), default=[identify.SUBSTEPS],
+    ap.add_argument("--substeps", type=common.listed(common.whole), default=[identify.SUBSTEPS],
                     help="model steps per period, comma-separated")
-    ap.add_argument("--sticks", type=common.numbers(float, 1e-6, 1.0), default=[model.STICK],
+    ap.add_argument("--sticks", type=common.listed(common.fraction), default=[model.STICK],
                     help="the sticking variant's σ, comma-separated")
     ap.add_argument("--json", default="benchmarks/out/prediction.json")
     args = ap.parse_args()
