@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from cfjax.loops import sweep
+from cfjax.loops.loop import stack
 from cfjax import tasks
 from cfjax.tasks import reorient
 from cfjax.core.checks import InvalidInput
@@ -40,6 +41,15 @@ def test_threaded_plants_and_plans_give_the_outcomes_of_a_plant_per_trial():
     assert [(o["seed"], o["success"]) for o in a] == [(o["seed"], o["success"]) for o in b]
     assert {o["success"] for o in a} == {True, False}  # z+90 succeeds, z180 needs more than 50 steps
     assert all(abs(x["steps"] - y["steps"]) <= 5 for x, y in zip(a, b) if x["success"])
+
+
+def test_a_threaded_batch_compiled_for_this_process_alone_steps_over_chunks(cube):
+    """Without the kept programs (``recipe=None``: no cache folder) the threads backend's compiled
+    decisions are called with the very tree they were compiled for, chunk after chunk."""
+    planner = tasks.make_planner(cube, "z+90", preset="sliding")
+    b = sweep.compile_batch(cube, planner.mpc, stack([planner.task] * 2), [0, 1], 5, chunk=2, plant="threads")
+    outcomes, info = sweep.step_batch(b)
+    assert info["steps"] == 5 and len(outcomes) == 2
 
 
 _KEYS = ("seed", "success", "success_strict", "steps", "steps_strict", "reason")

@@ -265,7 +265,7 @@ def _threaded_batch(scene, mpc, task_batch, seeds, qpos, n, steps, chunk, compil
 
     def advance(carry, tasks, t0, t_end):
         state, *planner = carry
-        plants.state = state
+        plants.state, planner = state, tuple(planner)  # the tree the decisions were compiled for
         for t in range(int(t0), min(int(t0) + chunk, int(t_end))):
             u, planner = batched(planner, tasks, np.int32(t), plants.qpos, plants.qvel)
             plants.step(np.asarray(u))
