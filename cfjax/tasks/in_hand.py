@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from cfjax.core import checks, fingers, optimizers, resting
-from cfjax.core._pytree import pytree_dataclass, static
+from cfjax.core._pytree import pytree_dataclass
 from cfjax.core.model import State
 from cfjax.core.presets import PlannerPreset, Preset
 from cfjax.core.rotations import axis_angle, quat_mul
@@ -86,7 +86,7 @@ def make_task(scene, target=None, weights=None, tip_weight=None) -> "InHand":
         weights=jnp.asarray(w), terminal_scale=jnp.asarray(TERMINAL_SCALE), route=jnp.asarray(np.stack(route)),
         tray_top=jnp.asarray(scene.palm_top), base=jnp.eye(4), flange=jnp.eye(4), tilt_cos=jnp.asarray(1.0),
     )
-    return InHand(task, scene.tree, jnp.asarray(scene.planes), float(tip_weight))
+    return InHand(task, scene.tree, jnp.asarray(scene.planes), jnp.asarray(tip_weight, float))
 
 
 @pytree_dataclass
@@ -99,7 +99,7 @@ class InHand:
     reorient: Reorient
     tree: fingers.Tree
     planes: jax.Array
-    tip_weight: float = static(0.0)
+    tip_weight: jax.Array
 
     def heading(self, x: State, t=0) -> "InHand":
         return self.replace(reorient=self.reorient.heading(x, t))
