@@ -33,11 +33,13 @@ from cfjax.tasks.reorient import (ROUTE_LENGTH, TABLE_HEADERS, TERMINAL_SCALE, R
 PROTOCOL_TARGETS = {"yaw": ("z+90", "z-90", "z180"), "roll_pitch": ("x+90", "x-90", "y+90", "y-90")}
 DEFAULT_TARGET = "z+90"
 #: The cost's weights (w1..w6 of eq. 11): the object's place and orientation, a weak pull of the
-#: fingers back to their start (the terminal cost drops it), the command. Tuning seeds 0–3, z+90
-#: (``benchmarks/hand.py --seed 0 --trials 4 --targets z+90 --weights ...``): at w1 = 40 the fingers
-#: barely turn the cube, at 9 they push it off the palm; at w3 = 0.5 they stop short, pulled back to
-#: their start (benchmarks/RESULTS.md, Section 18).
-WEIGHTS = Weights(position=20.0, orientation=4.0, joints=0.1, linear_velocity=0.0, angular_velocity=1e-4, command=5e-3)
+#: fingers back to their start (the terminal cost drops it), the command. Tuning seeds 0–19, the
+#: three yaws, one GPU (``benchmarks/hand_weights.py --position 20,30,40 --orientation 6,8,12
+#: --tip-weight 10,20``): w1 = 30, w2 = 8 succeeded in 50 / 95–100 / 20–40 % (z+90 / z−90 / z180,
+#: two runs), w1 = 20, w2 = 6 in 30 / 90 / 30; a stronger orientation term turns the cube on where
+#: the fingers stopped short, and at w2 = 12 it falls off the palm more often. At w1 = 40 the
+#: fingers barely turned the cube and at 9 pushed it off (w2 = 4, seeds 0–3).
+WEIGHTS = Weights(position=30.0, orientation=8.0, joints=0.1, linear_velocity=0.0, angular_velocity=1e-4, command=5e-3)
 #: The fingertips' pull: what a plan pays per metre of a fingertip's gap to the object beyond
 #: TIP_GAP (m). Without it a finger that a turn leaves behind is out of reach and the turn stops
 #: (at 30 the fingers crowd the cube and push it off the palm).
