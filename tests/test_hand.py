@@ -9,7 +9,7 @@ import pytest
 
 from cfjax.core import fingers, model
 from cfjax.core.checks import InvalidInput
-from cfjax.core.rotations import quat_angle
+from cfjax.core.rotations import axis_angle, quat_angle, quat_mul
 from cfjax.loops.loop import run_trials
 from cfjax.sim.plant import Plant
 from cfjax.sim.hand import HAND_CUBE, LEAP_START, build_hand_scene, leap_hand
@@ -153,6 +153,16 @@ def test_the_hands_protocol_labels_each_row_and_refuses_a_target_the_palm_cannot
     with pytest.raises(InvalidInput, match="cannot rest in target '0.9239,0.3827,0,0'"):
         sweep.prepare(task="in_hand", targets=["0.9239,0.3827,0,0"], trials=1, backend="mujoco")
     assert cli.main(["run", "--task", "in_hand", "--start", "1"]) == 2
+
+
+def test_an_object_that_rests_leaning_on_the_palm_may_be_turned_about_the_vertical(scene):
+    """An object settled 15° off its face (leaning on a finger, as the duck does) is not refused
+    a yaw, which keeps it as it rests, and is still refused a tip onto no face."""
+    leaning = dataclasses.replace(scene, q_up=np.asarray(quat_mul(axis_angle(np.array([1.0, 0, 0]), np.deg2rad(15)), scene.q_up)))
+    for t in ("z+90", "z-90", "z180"):
+        assert in_hand.make_task(leaning, t).reorient.route.shape[1] == 4
+    with pytest.raises(InvalidInput, match="cannot rest in target 'x\\+90'"):
+        in_hand.make_task(leaning, "x+90")
 
 
 def test_a_half_turn_runs_through_the_quarter_turn_the_grasp_makes(scene):

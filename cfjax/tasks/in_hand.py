@@ -67,12 +67,14 @@ def make_task(scene, target=None, weights=None, tip_weight=None) -> "InHand":
     start to ``target`` (a name of ``cfjax.resting.TARGETS``, rotating the start about the world's
     axes, or a quaternion; default :data:`DEFAULT_TARGET`), with ``weights`` (6,; default :data:`WEIGHTS`), the fingertips' pull ``tip_weight`` (default :data:`TIP_WEIGHT`).
     A target the object cannot rest in on the palm (on an edge, say) is refused: the hand holds
-    it from below and beside, and cannot keep it there."""
+    it from below and beside, and cannot keep it there. A turn about the vertical is not: the
+    object rests there as it rests at its start, even where that leans on a finger."""
     tip_weight = TIP_WEIGHT if tip_weight is None else checks.finite("tip_weight", tip_weight, ())
     target = DEFAULT_TARGET if target is None else target
     w = checks.finite("weights", dataclasses.astuple(WEIGHTS) if weights is None else weights, (6,))
     ref = target_quaternion(scene, target)
-    resting.match(resting.resting_poses(scene.vertices), ref, what=f"target {target!r}")
+    if move(scene, target) != "yaw":  # the start turned about the vertical rests as the start does
+        resting.match(resting.resting_poses(scene.vertices), ref, what=f"target {target!r}")
     route = [scene.q_up, ref]  # from the start: the route policy's first move begins there
     t = parse_target(target)
     if not isinstance(t, np.ndarray):  # in quarter turns; a half turn about the vertical the grasp's way
