@@ -8,7 +8,7 @@ task's leaves, ``cfjax.tasks.in_hand``).
 The other weights are :data:`cfjax.tasks.in_hand.WEIGHTS`'. The plant is MuJoCo's, stepped in a
 thread pool beside one batched plan call per control step (the sweep's ``threads`` backend); the
 planner is the task's preset. Each row: success and strict % and falls, then the angle left to the
-target at the end (median, deg). A grid of a few hundred trials takes minutes on a GPU, an hour on 2 CPU cores.
+target at the end (median, deg). A few hundred trials take minutes on a GPU, tens of minutes on 2 CPU cores.
 """
 
 import argparse
