@@ -123,7 +123,7 @@ def main():
           f"(p10 {plan_ms['p10']:.1f}, p90 {plan_ms['p90']:.1f})", flush=True)
     seeds = list(range(args.seed, args.seed + args.trials))
     rows, table = {}, []
-    for name, sc in scenes.items():
+    for name, sc in (scenes.items() if seeds else ()):  # --trials 0: the push and the plan's time alone
         for target in args.targets.split(","):
             task = preset.task(sc, target, args.weights)
             for opt in args.optimizers.split(","):

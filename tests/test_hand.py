@@ -12,7 +12,7 @@ from cfjax.core.checks import InvalidInput
 from cfjax.core.rotations import axis_angle, quat_angle, quat_mul
 from cfjax.loops.loop import run_trials
 from cfjax.sim.plant import Plant
-from cfjax.sim.hand import HAND_CUBE, LEAP_START, build_hand_scene, leap_hand
+from cfjax.sim.hand import HAND_CUBE, LEAP_START, build_hand_scene, face_planes, leap_hand
 from cfjax.tasks import in_hand
 
 
@@ -89,12 +89,24 @@ def test_the_hands_kinematics_are_mujocos(scene):
             assert np.allclose(fingers.point_jacobian(scene.tree, axes, anchors, tip, jnp.asarray(point)), jacp[:, :16], atol=1e-6)
 
 
+def test_a_hulls_planes_are_its_faces_once_each_and_measure_what_its_triangles_do():
+    from scipy.spatial import ConvexHull
+
+    cube = np.array(np.meshgrid(*[[-0.02, 0.02]] * 3)).reshape(3, -1).T
+    planes = face_planes(cube)
+    assert planes.shape == (6, 4) and np.allclose(np.abs(planes[:, :3]).sum(axis=1), 1) and np.allclose(planes[:, 3], -0.02)
+    hull = np.random.default_rng(0).normal(size=(30, 3))
+    points = np.random.default_rng(1).normal(size=(100, 3))
+    distance = lambda p: (points @ p[:, :3].T + p[:, 3]).max(axis=1)
+    assert np.allclose(distance(face_planes(hull)), distance(ConvexHull(hull).equations))
+
+
 def test_the_palm_holds_the_cube_by_its_corners_and_each_fingertip_is_a_contact_at_mujocos_distance(scene):
     c = scene.query(jnp.asarray(scene.initial_qpos()))
     active, phi = np.asarray(c.active), np.asarray(c.phi).reshape(-1, c.n_d)[:, 0]
     normals = np.asarray(c.normal)
-    palm, tips = slice(0, 8), slice(8, 12)
-    assert active[palm].sum() == 4 and np.allclose(normals[palm][active[palm], :3], [0, 0, 1])  # the bottom face's corners
+    palm, tips = slice(0, 4), slice(4, 8)  # a cube's four slots on a flat face (face_slots), then the tips
+    assert active.shape == (8,) and active[palm].sum() == 4 and np.allclose(normals[palm][active[palm], :3], [0, 0, 1])  # the bottom face's corners
     assert np.all(np.abs(phi[palm][active[palm]]) < 1e-3) and np.all(normals[palm][active[palm], 6:] == 0)  # the palm is fixed
     m, d = scene.plant, mujoco.MjData(scene.plant)
     d.qpos[:] = scene.initial_qpos()

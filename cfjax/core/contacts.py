@@ -170,8 +170,9 @@ def face_slots(verts) -> int:
 
     R = Rotation.random(SLOT_ORIENTATIONS, random_state=0).as_matrix()  # (N, 3, 3)
     height = R[:, 2, :] @ np.asarray(verts, float).T  # (N, V): each vertex along each orientation's vertical
-    touching = jax.vmap(reachable)(jnp.asarray(height - height.min(axis=1, keepdims=True)))
-    return int(min(touching.sum(axis=1).max(), MAX_FACE_CONTACTS))
+    with jax.ensure_compile_time_eval():  # a size: concrete even where a plan is being traced
+        touching = jax.vmap(reachable)(jnp.asarray(height - height.min(axis=1, keepdims=True)))
+        return int(min(touching.sum(axis=1).max(), MAX_FACE_CONTACTS))
 
 
 def face_contacts(verts, tray_half, kin, mu, n_contacts: int = MAX_FACE_CONTACTS, n_d: int = 4):

@@ -7,7 +7,8 @@ body; the object is its convex hull's vertices and face planes in its body frame
 
 * the palm: the object's hull vertices over the palm's face, a fixed rectangle at height ``top``,
   within ``cfjax.contacts.MARGIN`` and in the hull's lower half (``cfjax.contacts.reachable``),
-  the :data:`cfjax.contacts.MAX_FACE_CONTACTS` lowest kept: the exact support set, as on the tray.
+  the lowest kept, as many as can touch a flat face (``cfjax.contacts.face_slots``; a cube's 4):
+  the exact support set, as on the tray.
 * each fingertip: its vertex nearest the object, by the hull's plane distance
   ``max_f (n_f · x + d_f)`` (the distance in the face's region, less near an edge), normal along
   that face's. A fingertip is always a contact; far away its rows are inert.
@@ -18,9 +19,10 @@ part Σ_j z_j × (p − o_j) over the hinges above the fingertip.
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from cfjax.core._pytree import pytree_dataclass, static
-from cfjax.core.contacts import MAX_FACE_CONTACTS, cone_contacts, object_jacobian, reachable
+from cfjax.core.contacts import cone_contacts, face_slots, object_jacobian, reachable
 from cfjax.core.model import Contacts
 from cfjax.core.rotations import quat_to_mat, rodrigues
 
@@ -71,20 +73,26 @@ def point_jacobian(tree: Tree, axes, anchors, body: int, point):
     return (jnp.cross(axes, point - anchors) * tree.above[body][:, None]).T
 
 
+def _plane_distances(tree: Tree, planes, p_b, R_b, p_o, R_o):
+    """The fingertips' vertices, world (T, V, 3), and each one's distance to each of the object's
+    face planes (T, V, F) (m), for :func:`fingertips`' poses and ``planes``."""
+    tips = np.array(tree.tip_body)
+    x = p_b[tips][:, None] + jnp.einsum("tvj,tij->tvi", tree.tip_verts, R_b[tips])
+    return x, (x - p_o) @ (R_o @ planes[:, :3].T) + planes[:, 3]
+
+
 def fingertips(tree: Tree, planes, p_b, R_b, p_o, R_o):
     """Each fingertip's nearest point to the object: (distance (T,) m, normal (T, 3) from the
     fingertip toward the object, contact point (T, 3)), for the bodies' poses ``p_b`` (B, 3),
     ``R_b`` (B, 3, 3) (:func:`forward`) and the object's ``p_o`` (3,), ``R_o`` (3, 3), its hull's
     faces ``planes`` (F, 4) in its body frame."""
-    dist, normal, point = [], [], []
-    for t, b in enumerate(tree.tip_body):
-        x = p_b[b] + tree.tip_verts[t] @ R_b[b].T  # (V_t, 3) world
-        s = (x - p_o) @ R_o @ planes[:, :3].T + planes[:, 3]  # (V_t, F) each vertex's distance to each face's plane
-        v = jnp.argmin(s.max(axis=1))
-        f = jnp.argmax(s[v])
-        out = R_o @ planes[f, :3]  # the face's outward normal, world
-        dist.append(s[v, f]), normal.append(-out), point.append(x[v] - 0.5 * s[v, f] * out)
-    return jnp.stack(dist), jnp.stack(normal), jnp.stack(point)
+    x, s = _plane_distances(tree, planes, p_b, R_b, p_o, R_o)
+    v = jnp.argmin(s.max(axis=2), axis=1)[:, None, None]  # each fingertip's nearest vertex
+    s_v = jnp.take_along_axis(s, v, axis=1)[:, 0]  # (T, F)
+    f = jnp.argmax(s_v, axis=1)  # the face it is nearest, by the hull's plane distance
+    dist = jnp.take_along_axis(s_v, f[:, None], axis=1)[:, 0]
+    out = planes[f, :3] @ R_o.T  # (T, 3) the faces' outward normals, world
+    return dist, -out, jnp.take_along_axis(x, v, axis=1)[:, 0] - 0.5 * dist[:, None] * out
 
 
 def tip_gaps(tree: Tree, planes, qpos):
@@ -92,7 +100,7 @@ def tip_gaps(tree: Tree, planes, qpos):
     n = qpos.shape[0] - 7
     p_b, R_b, _, _ = forward(tree, qpos[:n])
     R_o = quat_to_mat(qpos[n + 3:] / jnp.linalg.norm(qpos[n + 3:]))
-    return fingertips(tree, planes, p_b, R_b, qpos[n:n + 3], R_o)[0]
+    return _plane_distances(tree, planes, p_b, R_b, qpos[n:n + 3], R_o)[1].max(axis=2).min(axis=1)
 
 
 def hand_contacts(tree: Tree, verts, planes, palm, mu, n_d: int = 4):
@@ -100,9 +108,10 @@ def hand_contacts(tree: Tree, verts, planes, palm, mu, n_d: int = 4):
     [hand n, object position 3, quaternion 4]: ``verts`` (V, 3) the object's hull in its body
     frame, ``planes`` (F, 4) its faces (n, d: n · x + d ≤ 0 inside, |n| = 1), ``palm`` (5,) the
     palm's face (x_min, x_max, y_min, y_max, height; m, world), ``mu`` the friction. The palm's
-    :data:`MAX_FACE_CONTACTS` (or V) slots come first, then one per fingertip."""
+    ``cfjax.contacts.face_slots`` slots come first (as many as can touch a flat face), then one per
+    fingertip."""
+    k_palm, n_tips = face_slots(verts), len(tree.tip_body)
     verts, planes, palm = jnp.asarray(verts), jnp.asarray(planes), jnp.asarray(palm)
-    k_palm, n_tips = min(MAX_FACE_CONTACTS, verts.shape[0]), len(tree.tip_body)
 
     def query(qpos) -> Contacts:
         n = qpos.shape[0] - 7

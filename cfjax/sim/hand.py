@@ -51,6 +51,8 @@ MAX_OBJECT_SIZE = 0.09
 SETTLE_S, SETTLED_S, SETTLED_MOVE = 1.5, 0.2, 1e-3
 #: How high (m) over the palm's highest point the object's lowest point is dropped from.
 DROP = 0.005
+#: Decimals to which the hull's triangles' planes are compared: n is a unit vector, d in m.
+PLANE_DIGITS = 9
 #: The palm's boxes whose tops are this near (m) the face the object rests on make up that face.
 FACE_DEPTH = 0.003
 
@@ -226,6 +228,13 @@ def _palm_face(plant: mujoco.MjModel, top: float) -> np.ndarray:
     return np.array([b[:, 0].min(), b[:, 1].max(), b[:, 2].min(), b[:, 3].max(), top])
 
 
+def face_planes(verts) -> np.ndarray:
+    """(F, 4) the faces of the convex hull of ``verts`` (V, 3): n, d with n · x + d ≤ 0 inside,
+    |n| = 1; a face's triangles merged into one plane (a cube's twelve into six), since every
+    fingertip's vertex is measured against every plane."""
+    return np.unique(np.round(ConvexHull(verts).equations, PLANE_DIGITS), axis=0)
+
+
 def _tree(plant: mujoco.MjModel, hand: Hand) -> fingers.Tree:
     """The hand's kinematic tree and fingertips from ``plant`` (every body but the world and the object)."""
     bodies = [b for b in range(1, plant.nbody) if b != plant.body("object").id]
@@ -294,4 +303,4 @@ def build_hand_scene(obj: ObjectSpec | str = "cube", *, mass: float | None = Non
                            f"{fmt(rest[n:n + 3])} m")
     return HandScene(obj, plant, mass, inertia, rest[n + 3:] / np.linalg.norm(rest[n + 3:]), rest[n:n + 3],
                      hand.q_ref.copy(), lowest, verts, hand, _palm_face(plant, lowest), _tree(plant, hand),
-                     ConvexHull(verts).equations, float(friction))
+                     face_planes(verts), float(friction))
