@@ -74,11 +74,14 @@ def point_jacobian(tree: Tree, axes, anchors, body: int, point):
 
 
 def _plane_distances(tree: Tree, planes, p_b, R_b, p_o, R_o):
-    """The fingertips' vertices, world (T, V, 3), and each one's distance to each of the object's
-    face planes (T, V, F) (m), for :func:`fingertips`' poses and ``planes``."""
+    """(T, V, F) each fingertip vertex's distance to each of the object's face planes (m), for
+    :func:`fingertips`' poses and ``planes``: the planes brought into each fingertip's frame, not
+    its vertices into the world."""
     tips = np.array(tree.tip_body)
-    x = p_b[tips][:, None] + jnp.einsum("tvj,tij->tvi", tree.tip_verts, R_b[tips])
-    return x, (x - p_o) @ (R_o @ planes[:, :3].T) + planes[:, 3]
+    normals = R_o @ planes[:, :3].T  # (3, F) world
+    in_tip = jnp.einsum("tij,if->tjf", R_b[tips], normals)  # (T, 3, F)
+    offset = (p_b[tips] - p_o) @ normals + planes[:, 3]  # (T, F)
+    return jnp.einsum("tvj,tjf->tvf", tree.tip_verts, in_tip) + offset[:, None]
 
 
 def fingertips(tree: Tree, planes, p_b, R_b, p_o, R_o):
@@ -86,13 +89,16 @@ def fingertips(tree: Tree, planes, p_b, R_b, p_o, R_o):
     fingertip toward the object, contact point (T, 3)), for the bodies' poses ``p_b`` (B, 3),
     ``R_b`` (B, 3, 3) (:func:`forward`) and the object's ``p_o`` (3,), ``R_o`` (3, 3), its hull's
     faces ``planes`` (F, 4) in its body frame."""
-    x, s = _plane_distances(tree, planes, p_b, R_b, p_o, R_o)
-    v = jnp.argmin(s.max(axis=2), axis=1)[:, None, None]  # each fingertip's nearest vertex
-    s_v = jnp.take_along_axis(s, v, axis=1)[:, 0]  # (T, F)
+    s = _plane_distances(tree, planes, p_b, R_b, p_o, R_o)
+    v = jnp.argmin(s.max(axis=2), axis=1)  # (T,) each fingertip's nearest vertex
+    s_v = jnp.take_along_axis(s, v[:, None, None], axis=1)[:, 0]  # (T, F)
     f = jnp.argmax(s_v, axis=1)  # the face it is nearest, by the hull's plane distance
     dist = jnp.take_along_axis(s_v, f[:, None], axis=1)[:, 0]
     out = planes[f, :3] @ R_o.T  # (T, 3) the faces' outward normals, world
-    return dist, -out, jnp.take_along_axis(x, v, axis=1)[:, 0] - 0.5 * dist[:, None] * out
+    tips = np.array(tree.tip_body)
+    vertex = jnp.take_along_axis(jnp.asarray(tree.tip_verts), v[:, None, None], axis=1)[:, 0]  # (T, 3) in its body
+    x = p_b[tips] + jnp.einsum("tij,tj->ti", R_b[tips], vertex)
+    return dist, -out, x - 0.5 * dist[:, None] * out
 
 
 def tip_gaps(tree: Tree, planes, qpos):
@@ -100,7 +106,7 @@ def tip_gaps(tree: Tree, planes, qpos):
     n = qpos.shape[0] - 7
     p_b, R_b, _, _ = forward(tree, qpos[:n])
     R_o = quat_to_mat(qpos[n + 3:] / jnp.linalg.norm(qpos[n + 3:]))
-    return _plane_distances(tree, planes, p_b, R_b, qpos[n:n + 3], R_o)[1].max(axis=2).min(axis=1)
+    return _plane_distances(tree, planes, p_b, R_b, qpos[n:n + 3], R_o).max(axis=2).min(axis=1)
 
 
 def hand_contacts(tree: Tree, verts, planes, palm, mu, n_d: int = 4):
