@@ -46,8 +46,7 @@ def mjx_planner(scene, n_samples, horizon, limit):
     def plan(ps, qpos, qvel, task):
         d0 = mjx.forward(m, mjx.make_data(m).replace(qpos=qpos, qvel=qvel))
         c = lambda p: cost(d0, task, p)
-        warm = jnp.concatenate([ps.plan[1:], ps.plan[-1:]])
-        ps, _ = opt.update(ps.with_plan(warm), optimizers.Problem(c, c, limit))
+        ps, _ = opt.update(ps.with_plan(optimizers.shift(ps.plan)), optimizers.Problem(c, c, limit))
         return ps.plan[0], ps
 
     return plan, opt.init

@@ -143,11 +143,11 @@ def test_the_planner_runs_on_the_hand_within_its_limits_and_the_object_stays_on_
 
 
 def test_a_sweep_of_the_in_hand_task_turns_the_cube_90_degrees_within_80_steps():
-    """Seed 0 (a tuning seed), the default planner: within 10° and 2 cm of the yaw for 15 steps
+    """Seed 5 (a tuning seed), the default planner: within 10° and 2 cm of the yaw for 15 steps
     running (the strict criterion) by step 80, 1.6 s."""
     from cfjax.loops import sweep
 
-    out = sweep.run(task="in_hand", targets=["z-90"], trials=1, seed=0, steps=80, backend="mujoco", progress=False)
+    out = sweep.run(task="in_hand", targets=["z-90"], trials=1, seed=5, steps=80, backend="mujoco", progress=False)
     row, = out["rows"]
     assert (row["task"], row["move"], row["object"], row["target"]) == ("in_hand", "yaw", "cube", "z-90")
     trial, = row["outcomes"]

@@ -61,6 +61,26 @@ def test_the_default_hybrid_is_no_worse_than_its_parts_and_beats_the_previous_de
     assert hybrid <= sampler and hybrid <= one_descent * (1 + 1e-6) and hybrid < previous, (hybrid, sampler, one_descent, previous)
 
 
+def test_a_hybrid_warm_started_from_its_samples_samples_as_its_sampler_alone_and_executes_the_better_plan(setup):
+    scene, task, x, contacts = setup
+    key, sampler = jax.random.PRNGKey(0), optimizers.mppi(16, 1)
+    runs = {name: MPC(model.Params.of(scene), model.Body.of(scene), optimizer=o)
+            for name, o in {"alone": sampler, "kept": optimizers.hybrid(sampler, optimizers.gradient(3), n_starts=1),
+                            "sampled": optimizers.hybrid(sampler, optimizers.gradient(3), 1, warm_start="sampled")}.items()}
+    states = {name: mpc.init(key) for name, mpc in runs.items()}
+    for _ in range(3):
+        plans = {}
+        for name, mpc in runs.items():
+            _, states[name], info = mpc.plan(states[name], x, contacts, task)
+            plans[name] = states[name].plan if name == "alone" else states[name].sampler.plan
+        np.testing.assert_array_equal(plans["sampled"], plans["alone"])
+        problem = runs["sampled"].problem(x, contacts, task)
+        assert float(problem.cost(states["sampled"].plan)) <= float(problem.cost(plans["sampled"])) * (1 + 1e-6)
+    assert not np.array_equal(plans["kept"], plans["alone"])  # around the refined plan, the samples differ
+    with pytest.raises(InvalidInput, match="'newest'"):
+        optimizers.HybridConfig(warm_start="newest")
+
+
 @pytest.mark.parametrize("refiner", ["newton", "gauss_newton", "newton from 3 starts"])
 def test_a_hybrid_refined_by_newton_steps_is_no_worse_than_its_sampler_and_reports_its_plans_cost(setup, refiner):
     """Newton's steps keep their start unless beaten, so the hybrid takes their plan as it is."""

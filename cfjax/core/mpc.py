@@ -17,7 +17,7 @@ import numpy as np
 from cfjax.core import model
 from cfjax.core._pytree import pytree_dataclass
 from cfjax.core.model import Contacts
-from cfjax.core.optimizers import Optimizer, Problem, hybrid
+from cfjax.core.optimizers import Optimizer, Problem, hybrid, shift
 from cfjax.core.robot import FR3
 from cfjax.core.rotations import skew
 
@@ -124,8 +124,7 @@ class MPC(_Compiled):
         """
 
         def plan(ps, state: model.State, contacts: Contacts, task, t=0):
-            warm = jnp.concatenate([ps.plan[1:], ps.plan[-1:]])  # shift the last solution by one step
-            ps, c = self.optimizer.update(ps.with_plan(warm), self.problem(state, contacts, task, jnp.asarray(t, jnp.int32)))
+            ps, c = self.optimizer.update(ps.with_plan(shift(ps.plan)), self.problem(state, contacts, task, jnp.asarray(t, jnp.int32)))
             ok = jnp.isfinite(c) & jnp.all(jnp.isfinite(ps.plan))
             ps = ps.with_plan(jnp.where(ok, ps.plan, 0.0))
             return ps.plan[0], ps, {"cost": c, "ok": ok}

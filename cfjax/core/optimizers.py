@@ -48,6 +48,8 @@ REFINER_STEPS = 30
 REFINER_RATE = 0.1
 HYBRID_STARTS = 4
 START_SPREAD = 0.6
+#: What a hybrid's next update samples around (see :func:`hybrid`).
+WARM_STARTS = ("kept", "sampled")
 #: Per-joint sampling std of the FR3 (rad/s): small on the arm's joints, large on joint 7, which turns the
 #: tray in its plane (the sliding and twisting motions).
 NOISE = (0.1, 0.1, 0.1, 0.1, 0.2, 0.2, 0.6)
@@ -103,17 +105,18 @@ class GradientState:
 
 @pytree_dataclass
 class HybridState:
-    """The sampler's state and the refiner's; both hold the same plan."""
+    """The sampler's state, its plan the sampler's own (unshifted), and the refiner's, its plan the
+    one kept (``plan``; what a warm start replaces)."""
 
     sampler: Any
     refiner: Any
 
     @property
     def plan(self):
-        return self.sampler.plan
+        return self.refiner.plan
 
     def with_plan(self, plan) -> "HybridState":
-        return HybridState(self.sampler.with_plan(plan), self.refiner.with_plan(plan))
+        return self.replace(refiner=self.refiner.with_plan(plan))
 
 
 @pytree_dataclass
@@ -319,14 +322,24 @@ def multistart(inner: Optimizer, n_starts: int = 8, spread: float = START_SPREAD
     return Optimizer(init, update, never_worse=inner.never_worse)  # the first start is the warm start
 
 
+def shift(plan):
+    """``plan`` (H, n) a step on: its commands from the second, the last repeated (a receding
+    horizon's warm start)."""
+    return jnp.concatenate([plan[1:], plan[-1:]])
+
+
 def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None, n_starts: int = HYBRID_STARTS,
-           spread: float = START_SPREAD) -> Optimizer:
+           spread: float = START_SPREAD, warm_start: str = "kept") -> Optimizer:
     """Sampling, then ``refiner`` (gradient, :func:`newton` or :func:`gauss_newton` steps) from
     ``n_starts`` starts (the sampled plan and copies of it perturbed by N(0, spread²) rad/s,
     refined in parallel by :func:`multistart`; one start: the refiner alone); keeps the best
-    refined plan only where it lowers the exact cost. By default one iteration of
+    refined plan only where it lowers the exact cost. ``warm_start``: what the next update samples
+    around, one of :data:`WARM_STARTS`: ``"kept"``, the plan kept (as warm-started by its caller);
+    ``"sampled"``, the sampler's own last plan a step on (:func:`shift`), so that the sampler runs
+    as it would alone and the refiner improves only what is executed. By default one iteration of
     :data:`HYBRID_SAMPLES` samples, then :data:`REFINER_STEPS` Adam steps from
-    :data:`HYBRID_STARTS` starts."""
+    :data:`HYBRID_STARTS` starts, around the plan kept."""
+    checks.one_of("warm_start", warm_start, WARM_STARTS)
     sampler = sampler or mppi(HYBRID_SAMPLES, n_iters=1)
     refiner = refiner or gradient(REFINER_STEPS, optax.adam(REFINER_RATE))
     if n_starts > 1:
@@ -336,13 +349,15 @@ def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None, n
         return HybridState(sampler.init(key, horizon, n_u), refiner.init(key, horizon, n_u))
 
     def update(state: HybridState, problem: Problem):
-        sampled, c_sampled = sampler.update(state.sampler, problem)
+        own = shift(state.sampler.plan)
+        start = state.plan if warm_start == "kept" else jnp.where(jnp.all(jnp.isfinite(own)), own, 0.0)
+        sampled, c_sampled = sampler.update(state.sampler.with_plan(start), problem)
         refined, c_refined = refiner.update(state.refiner.with_plan(sampled.plan), problem)
         if refiner.never_worse:  # no second rollout of the sampled plan: its cost goes unused
-            return HybridState(sampled.with_plan(refined.plan), refined), c_refined
+            return HybridState(sampled, refined), c_refined
         better = c_refined < c_sampled
         plan = jnp.where(better, refined.plan, sampled.plan)
-        return HybridState(sampled.with_plan(plan), refined.with_plan(plan)), jnp.minimum(c_refined, c_sampled)
+        return HybridState(sampled, refined.with_plan(plan)), jnp.minimum(c_refined, c_sampled)
 
     return Optimizer(init, update)
 
@@ -434,20 +449,22 @@ class MultistartConfig:
 @dataclasses.dataclass(frozen=True)
 class HybridConfig:
     """:func:`hybrid`'s settings: ``sampler``, then ``refiner`` (None: the sampler alone) from
-    ``n_starts`` starts. The defaults: see :data:`HYBRID_SAMPLES`."""
+    ``n_starts`` starts, the next sampling around ``warm_start``. The defaults: see :data:`HYBRID_SAMPLES`."""
 
     sampler: MPPIConfig = MPPIConfig(HYBRID_SAMPLES, n_iters=1)
     refiner: Refiner | None = GradientConfig(REFINER_STEPS, REFINER_RATE)
     n_starts: int = HYBRID_STARTS
     spread: float = START_SPREAD
+    warm_start: str = "kept"
 
     def __post_init__(self):
         _count("n_starts", self.n_starts)
+        checks.one_of("warm_start", self.warm_start, WARM_STARTS)
 
     def make(self) -> Optimizer:
         if self.refiner is None:
             return self.sampler.make()
-        return hybrid(self.sampler.make(), self.refiner.make(), self.n_starts, self.spread)
+        return hybrid(self.sampler.make(), self.refiner.make(), self.n_starts, self.spread, self.warm_start)
 
 
 #: Every optimizer's config type, by name.

@@ -53,13 +53,17 @@ YAW_SENSE = -1
 #: Sampling std of each of the hand's joints (rad/s).
 NOISE = 1.0
 #: The planner: 6 steps (0.12 s), the palm's and fingertips' contacts re-queried at every
-#: predicted state (``cfjax.fingers``), 64 samples, then 3 Adam steps at 0.05. Tuning seeds 0–9
-#: (``benchmarks/hand.py --targets z+90,z-90 --trials 10 --seed 0 [--samples 32 --adam-steps 30
-#: --rate 0.1]``): z+90 10 % both, z−90 100 % (strict 50) against 90 % (strict 70) with 32 samples
-#: and 30 steps, at 17.3 ms a plan against 40.5.
+#: predicted state (``cfjax.fingers``), 64 samples, then 3 Adam steps at 0.05, the next samples
+#: around the sampler's own plan (``warm_start="sampled"``): the refined plan is executed where it
+#: is better, but the samples do not follow it. Tuning seeds 0–19 (``benchmarks/hand.py --targets
+#: z+90,z180,z-90,x-90 --seed 0 [--optimizers mppi]``, ``hand_tuning_*_cpu_seeds0.json``): z+90 /
+#: z180 / z−90 / x−90 65 / 25 / 100 / 30 %, against 25 / 40 / 95 / 15 around the refined plan and
+#: 60 / 20 / 100 / 10 with the sampler alone; at rate 0.1, z+90 40 %. Seeds 0–9 (``--samples 32
+#: --adam-steps 30 --rate 0.1``): 32 samples and 30 steps no better, at 17.3 ms a plan against 40.5.
 PLANNER = PlannerPreset(horizon=6, horizon_contacts="requery", sampling="joint", speed_fraction=1.0,
                         optimizer=optimizers.HybridConfig(optimizers.MPPIConfig(64, n_iters=1, noise=(NOISE,) * 16),
-                                                          optimizers.GradientConfig(3, 0.05), n_starts=1))
+                                                          optimizers.GradientConfig(3, 0.05), n_starts=1,
+                                                          warm_start="sampled"))
 
 
 def make_task(scene, target=None, weights=None, tip_weight=None) -> "InHand":
