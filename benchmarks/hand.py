@@ -4,6 +4,7 @@ planning model predicts of one finger's push against what MuJoCo does.
     python benchmarks/hand.py [--targets z+90,z-90,z180,x+90,x-90,y+90,y-90] [--optimizers hybrid,mppi,gradient]
                               [--objects cube,duck,cylinder,irregular] [--trials 20] [--seed 100] [--steps 300] [--json PATH]
                               [--weights W1,...,W6] [--tip-weight W] [--samples N] [--adam-steps N] [--rate R] [--horizon H]
+                              [--warm-start kept|sampled]
 
 Each (target, optimizer) row runs ``--trials`` trials from seeds ``--seed`` on, batched, on the
 MuJoCo plant, with the default in-hand planner (``cfjax.tasks.in_hand``) and the paper's criterion
@@ -25,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from cfjax.core import model, report
+from cfjax.core.optimizers import WARM_STARTS
 from cfjax.core.presets import Preset
 from cfjax.loops.loop import run_trials
 from cfjax.sim import meshes
@@ -101,10 +103,11 @@ def main():
     ap.add_argument("--adam-steps", type=int, help="the refiner's Adam steps")
     ap.add_argument("--rate", type=float, help="the refiner's learning rate")
     ap.add_argument("--horizon", type=int)
+    ap.add_argument("--warm-start", choices=WARM_STARTS, help="what the hybrid's next samples are around")
     args = ap.parse_args()
     hybrid = in_hand.PLANNER.optimizer
     hybrid = dataclasses.replace(
-        hybrid, sampler=dataclasses.replace(hybrid.sampler, n_samples=args.samples or hybrid.sampler.n_samples),
+        hybrid, warm_start=args.warm_start or hybrid.warm_start, sampler=dataclasses.replace(hybrid.sampler, n_samples=args.samples or hybrid.sampler.n_samples),
         refiner=dataclasses.replace(hybrid.refiner, n_steps=args.adam_steps or hybrid.refiner.n_steps,
                                     learning_rate=args.rate or hybrid.refiner.learning_rate))
     planner = dataclasses.replace(in_hand.PLANNER, horizon=args.horizon or in_hand.PLANNER.horizon, optimizer=hybrid)
