@@ -92,7 +92,7 @@ def test_the_success_rule_on_hand_built_states(scene):
     assert bool(tr.done) and not o["success"] and o["reason"].startswith("slipped at step 2")
     fallen = x.replace(q_o=x.q_o.at[2].add(-0.2))
     _, o = run([x, fallen])
-    assert not o["success"] and o["reason"] == "fell off the tray at step 1"
+    assert not o["success"] and o["reason"] == "fell off at step 1"
     away = task_of(scene, "line@0.1")  # its end 40 cm away, never reached by a tray that stays
     tr = away.tracker()
     for k in range(deadline + 1):

@@ -46,11 +46,11 @@ DEFAULT = "reorient"
 
 
 #: What every task's tracker shares: a trial ends when its object falls or its state is not finite.
-#: An object this far below the tray's surface (m) has fallen off.
+#: An object this far below its support's surface (the tray's, the palm's; m) has fallen off.
 FELL = 0.1
 RUNNING, FELL_OFF, NON_FINITE = 0, 1, 2
 #: Why a trial was lost, by status.
-LOST = {FELL_OFF: "fell off the tray", NON_FINITE: "non-finite state"}
+LOST = {FELL_OFF: "fell off", NON_FINITE: "non-finite state"}
 
 
 def lost(x: State, tray_top, t):
