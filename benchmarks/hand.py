@@ -107,7 +107,8 @@ def main():
     args = ap.parse_args()
     hybrid = in_hand.PLANNER.optimizer
     hybrid = dataclasses.replace(
-        hybrid, warm_start=args.warm_start or hybrid.warm_start, sampler=dataclasses.replace(hybrid.sampler, n_samples=args.samples or hybrid.sampler.n_samples),
+        hybrid, warm_start=args.warm_start or hybrid.warm_start,
+        sampler=dataclasses.replace(hybrid.sampler, n_samples=args.samples or hybrid.sampler.n_samples),
         refiner=dataclasses.replace(hybrid.refiner, n_steps=args.adam_steps or hybrid.refiner.n_steps,
                                     learning_rate=args.rate or hybrid.refiner.learning_rate))
     planner = dataclasses.replace(in_hand.PLANNER, horizon=args.horizon or in_hand.PLANNER.horizon, optimizer=hybrid)
