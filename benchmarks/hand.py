@@ -4,7 +4,7 @@ planning model predicts of one finger's push against what MuJoCo does.
     python benchmarks/hand.py [--targets z+90,z-90,z180,x+90,x-90,y+90,y-90] [--optimizers hybrid,mppi,gradient]
                               [--objects cube,duck,cylinder,irregular] [--trials 20] [--seed 100] [--steps 300] [--json PATH]
                               [--weights W1,...,W6] [--tip-weight W] [--samples N] [--adam-steps N] [--rate R] [--horizon H]
-                              [--warm-start kept|sampled]
+                              [--warm-start kept|sampled] [--temperature T]
 
 Each (target, optimizer) row runs ``--trials`` trials from seeds ``--seed`` on, batched, on the
 MuJoCo plant, with the default in-hand planner (``cfjax.tasks.in_hand``) and the paper's criterion
@@ -100,6 +100,7 @@ def main():
     ap.add_argument("--weights", type=lambda t: tuple(float(v) for v in t.split(",")), help="w1..w6 of eq. (11)")
     ap.add_argument("--tip-weight", type=float, help="the fingertips' pull (cfjax.tasks.in_hand.TIP_WEIGHT)")
     ap.add_argument("--samples", type=int, help="the sampler's samples")
+    ap.add_argument("--temperature", type=float, help="the sampler's temperature")
     ap.add_argument("--adam-steps", type=int, help="the refiner's Adam steps")
     ap.add_argument("--rate", type=float, help="the refiner's learning rate")
     ap.add_argument("--horizon", type=int)
@@ -108,7 +109,8 @@ def main():
     hybrid = in_hand.PLANNER.optimizer
     hybrid = dataclasses.replace(
         hybrid, warm_start=args.warm_start or hybrid.warm_start,
-        sampler=dataclasses.replace(hybrid.sampler, n_samples=args.samples or hybrid.sampler.n_samples),
+        sampler=dataclasses.replace(hybrid.sampler, n_samples=args.samples or hybrid.sampler.n_samples,
+                                    temperature=args.temperature or hybrid.sampler.temperature),
         refiner=dataclasses.replace(hybrid.refiner, n_steps=args.adam_steps or hybrid.refiner.n_steps,
                                     learning_rate=args.rate or hybrid.refiner.learning_rate))
     planner = dataclasses.replace(in_hand.PLANNER, horizon=args.horizon or in_hand.PLANNER.horizon, optimizer=hybrid)
