@@ -349,8 +349,11 @@ def hybrid(sampler: Optimizer | None = None, refiner: Optimizer | None = None, n
         return HybridState(sampler.init(key, horizon, n_u), refiner.init(key, horizon, n_u))
 
     def update(state: HybridState, problem: Problem):
-        own = shift(state.sampler.plan)
-        start = state.plan if warm_start == "kept" else jnp.where(jnp.all(jnp.isfinite(own)), own, 0.0)
+        if warm_start == "kept":
+            start = state.plan
+        else:  # the sampler's own plan a step on; zeros after an update that failed
+            own = shift(state.sampler.plan)
+            start = jnp.where(jnp.all(jnp.isfinite(own)), own, 0.0)
         sampled, c_sampled = sampler.update(state.sampler.with_plan(start), problem)
         refined, c_refined = refiner.update(state.refiner.with_plan(sampled.plan), problem)
         if refiner.never_worse:  # no second rollout of the sampled plan: its cost goes unused
